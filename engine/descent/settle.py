@@ -80,6 +80,19 @@ def world_positions(offsets, rotation, c, out):
 
 
 @njit(cache=True)
+def _turn_pose(turn, a, rotation, c):
+    """Rotate the pose by ``turn`` about the point ``a``: ``rotation <- turn rotation``,
+    ``c <- a + turn (c - a)``, written out (no BLAS, which numba would take from scipy)."""
+    for j in range(3):
+        r0, r1, r2 = rotation[0, j], rotation[1, j], rotation[2, j]
+        for i in range(3):
+            rotation[i, j] = turn[i, 0] * r0 + turn[i, 1] * r1 + turn[i, 2] * r2
+    d0, d1, d2 = c[0] - a[0], c[1] - a[1], c[2] - a[2]
+    for i in range(3):
+        c[i] = a[i] + turn[i, 0] * d0 + turn[i, 1] * d1 + turn[i, 2] * d2
+
+
+@njit(cache=True)
 def start_height(offsets, radii, rotation, c, top, clearance):
     """Height of the cm at which the lowest sphere is ``clearance`` above the pile's ``top``."""
     world = np.empty((len(offsets), 3))
@@ -201,8 +214,7 @@ def settle(
             a = motion[AXIS_POINT : AXIS_POINT + 3].copy()
             n = motion[AXIS_DIRECTION : AXIS_DIRECTION + 3].copy()
             turn = rotation_matrix(n, motion[ANGLE])
-            rotation[:, :] = turn @ rotation
-            c[:] = a + turn @ (c - a)
+            _turn_pose(turn, a, rotation, c)
         world_positions(offsets, rotation, c, r)
         if not single and state[STATUS] == MOVING:
             moved = math.sqrt(
