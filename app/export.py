@@ -12,7 +12,6 @@ the browser (until two small previews agree) as long again or longer (85 s for 1
 
 from __future__ import annotations
 
-import base64
 import contextlib
 import logging
 import math
@@ -27,12 +26,12 @@ from pathlib import Path
 
 import numpy as np
 
+from . import assets
 from .scene import UNIT, CameraView, CellOutline, SphereStreamer, frame_pile
 
 log = logging.getLogger("sdbd.app")
 
 CHROMIUM = "/usr/bin/chromium"
-STATIC = Path(__file__).resolve().parent.parent / "static"
 BACKGROUND = (246, 247, 249)
 CITATION = (
     'N. Topic &amp; T. P&ouml;schel, "Steepest descent ballistic deposition of complex shaped '
@@ -289,12 +288,8 @@ def screenshot(
 # --------------------------------------------------------------------------- offline HTML
 
 
-def _data_uri(path: Path, mime: str) -> str:
-    return f"data:{mime};base64,{base64.b64encode(path.read_bytes()).decode('ascii')}"
-
-
 def _template_parts() -> tuple[str, str]:
-    text = (STATIC / "export_template.html").read_text(encoding="utf-8")
+    text = assets.read_text("export_template.html")
     head = text.split("<!-- HEAD -->", 1)[1].split("<!-- /HEAD -->", 1)[0]
     body = text.split("<!-- BODY -->", 1)[1].split("<!-- /BODY -->", 1)[0]
     return head, body
@@ -307,8 +302,8 @@ def brand_page(page: str, title: str, caption: str) -> str:
     head, body = _template_parts()
     values = {
         "{title}": html.escape(title),
-        "{favicon}": _data_uri(STATIC / "favicon.svg", "image/svg+xml"),
-        "{logo}": _data_uri(STATIC / "logo_small.svg", "image/svg+xml"),
+        "{favicon}": assets.data_uri("favicon.svg"),
+        "{logo}": assets.data_uri("logo_small.svg"),
         "{caption}": caption,
         "{citation}": CITATION,
     }

@@ -9,7 +9,6 @@ cluster file.
 
 from __future__ import annotations
 
-import base64
 import contextlib
 import json
 import logging
@@ -30,6 +29,7 @@ from engine.packing import Packing
 from engine.packing_files import read_packing
 from engine.shapes import Shape
 
+from . import assets
 from .scene import COLOUR_LABELS, COLOUR_MODES
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -37,14 +37,9 @@ if TYPE_CHECKING:  # pragma: no cover
 
 log = logging.getLogger("sdbd.app")
 
-STATIC = Path(__file__).resolve().parent.parent / "static"
 SHAPES = ("sphere", "spiky", "cube", "custom")
 PAPER_URL = "https://doi.org/10.1016/j.jcp.2015.12.031"
 _COLOUR_BY_LABEL = {label: mode for mode, label in COLOUR_LABELS.items()}
-
-
-def data_uri(path: Path, mime: str) -> str:
-    return f"data:{mime};base64,{base64.b64encode(path.read_bytes()).decode('ascii')}"
 
 
 def _number(value):
@@ -227,7 +222,7 @@ class Gui:
 
         # ---- help ----
         with server.gui.add_folder("Help", expand_by_default=False):
-            server.gui.add_markdown((STATIC / "help.md").read_text(encoding="utf-8"))
+            server.gui.add_markdown(assets.read_text("help.md"))
 
         self._wire()
 
@@ -236,7 +231,7 @@ class Gui:
     def _configure_theme(self) -> None:
         from viser.theme import TitlebarButton, TitlebarConfig, TitlebarImage
 
-        logo = data_uri(STATIC / "logo_small.svg", "image/svg+xml")
+        logo = assets.data_uri("logo_small.svg")
         titlebar = TitlebarConfig(
             buttons=(
                 TitlebarButton(text="Paper", icon="Description", href=PAPER_URL),
@@ -247,7 +242,7 @@ class Gui:
             titlebar_content=titlebar, control_width="medium", show_logo=False,
             show_share_button=False, brand_color=(38, 92, 214),
         )
-        set_page_title_and_icon(self.server, "sdbd", data_uri(STATIC / "favicon.svg", "image/svg+xml"))
+        set_page_title_and_icon(self.server, "sdbd", assets.data_uri("favicon.svg"))
 
     # ---- callbacks ------------------------------------------------------------------------------
 

@@ -24,6 +24,7 @@ import io
 import logging
 import math
 import signal
+import sys
 import tempfile
 import threading
 import time
@@ -179,6 +180,9 @@ class App:
         self.outline: CellOutline | None = None
         kwargs = {} if deposition_factory is None else {"deposition_factory": deposition_factory}
         self.worker = Worker(on_error=self._on_worker_error, **kwargs)
+        #: Set when the engine cannot start at all (an import or compile error); `serve` exits.
+        self.failed = threading.Event()
+        self.fatal_error: str | None = None
         self.gui = Gui(self, self.config)
         self.figures = Figures()
         self.replay: _ReplayState | None = None
@@ -344,7 +348,10 @@ class App:
             f"Loaded cluster **{shape.name}**: {len(shape.radii)} spheres, extent {shape.extent:.4g}. "
             "Press **Start new pile** to deposit it.")
 
-    def _on_worker_error(self, message: str) -> None:
+    def _on_worker_error(self, message: str, fatal: bool = False) -> None:
+        if fatal:  # no GUI change can help: `serve` reports it on its terminal and exits
+            self.fatal_error = message
+            self.failed.set()
         self.gui.show_message(
             f"Engine error: {message}. The server keeps running: change the settings and press "
             "**Start new pile**.", "error")
@@ -844,9 +851,23 @@ class App:
         self.close()
 
 
+def _report_progress(status, reported: set) -> None:
+    """Say on the terminal, once per run, that the engine runs and when the pile is done."""
+    if status.first_step_seconds is not None and (status.run_id, "first") not in reported:
+        reported.add((status.run_id, "first"))
+        print(f"sdbd: the engine runs: first particle settled after {status.first_step_seconds:.1f} s",
+              flush=True)
+    if status.state == DONE and (status.run_id, "done") not in reported:
+        reported.add((status.run_id, "done"))
+        print(f"sdbd: pile done: {status.settled} particles in {status.elapsed:.1f} s", flush=True)
+
+
 def serve(host: str = "127.0.0.1", port: int = 8080, config: Config | None = None,
           pile: OpenedPile | None = None) -> int:
-    """Run the app until interrupted (Ctrl-C); with ``pile``, show it instead of depositing."""
+    """Run the app until interrupted (Ctrl-C); with ``pile``, show it instead of depositing.
+
+    Returns 0 when stopped, 1 when the engine cannot start at all (the cause on stderr).
+    """
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
     logging.getLogger("websockets").setLevel(logging.WARNING)
     app = App(config, host=host, port=port, quiet=True, pile=pile)
@@ -856,12 +877,16 @@ def serve(host: str = "127.0.0.1", port: int = 8080, config: Config | None = Non
         raise KeyboardInterrupt
 
     previous = signal.signal(signal.SIGTERM, stop)
+    reported: set[tuple[int, str]] = set()
     try:
-        while True:
-            time.sleep(3600)
+        while not app.failed.wait(0.5):
+            _report_progress(app.worker.status(), reported)
     except KeyboardInterrupt:
         print("sdbd: stopping", flush=True)
     finally:
         signal.signal(signal.SIGTERM, previous)
         app.close()
+    if app.fatal_error is not None:
+        print(f"sdbd serve: error: the engine cannot start: {app.fatal_error}", file=sys.stderr, flush=True)
+        return 1
     return 0

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import collections
 import logging
+import re
 import threading
 import time
 import traceback
@@ -22,6 +23,24 @@ from dataclasses import dataclass
 from engine.deposition import Config, Deposition
 
 log = logging.getLogger("sdbd.app")
+
+
+def cannot_start(error: BaseException) -> str | None:
+    """The one-line cause when ``error`` is one that no GUI value causes or fixes: the engine's
+    code cannot be imported or compiled (a missing module, a numba typing or lowering failure),
+    seen anywhere in the chain of causes; None for any other error."""
+    from numba.core.errors import NumbaError
+
+    seen = set()
+    while error is not None and id(error) not in seen:
+        seen.add(id(error))
+        if isinstance(error, (ImportError, NumbaError)):
+            text = re.sub(r"\x1b\[[0-9;]*m", "", str(error))  # numba colours its messages
+            lines = [line.strip() for line in text.splitlines() if line.strip()]
+            return f"{type(error).__name__}: {lines[0] if lines else ''}".rstrip(": ")
+        error = error.__cause__ or error.__context__
+    return None
+
 
 #: Statuses of a run, in the words the GUI shows.
 IDLE, STARTING, RUNNING, PAUSED, DONE, STOPPED, ERROR = (
@@ -71,13 +90,15 @@ class Worker:
     deposition_factory : callable, optional
         ``Config -> Deposition`` (tests inject failures here).
     on_error : callable, optional
-        Called with the message when a run fails (from the worker thread).
+        Called with the message and a flag, from the worker thread, when a run fails; the flag is
+        True when the engine cannot start at all (`cannot_start`, before the run's first particle;
+        the message is then that one-line cause).
     """
 
     def __init__(
         self,
         deposition_factory: Callable[[Config], Deposition] = Deposition,
-        on_error: Callable[[str], None] | None = None,
+        on_error: Callable[[str, bool], None] | None = None,
     ) -> None:
         self._factory = deposition_factory
         self._on_error = on_error
@@ -232,13 +253,17 @@ class Worker:
                     run.state = DONE
         except Exception as error:  # an engine error must not kill the server
             message = f"{type(error).__name__}: {error}"
-            log.error("deposition run %d failed: %s\n%s", run.run_id, message, traceback.format_exc())
+            cause = cannot_start(error) if run.first_step_seconds is None else None
+            if cause is None:
+                log.error("deposition run %d failed: %s\n%s", run.run_id, message, traceback.format_exc())
+            else:  # `serve` prints the cause and exits; the traceback only for debugging
+                log.debug("the engine cannot start: %s", traceback.format_exc())
             with self._lock:
                 run.error = message
                 run.state = ERROR
             if self._on_error is not None:
                 try:
-                    self._on_error(message)
+                    self._on_error(message if cause is None else cause, cause is not None)
                 except Exception:  # pragma: no cover - the reporter itself failed
                     log.exception("error reporter failed")
 
