@@ -1,0 +1,111 @@
+"""What a user's install needs is declared and shipped (the fresh-venv run of `.ci/smoke` checks
+the same from a wheel): every third-party module that engine/ and app/ import is a declared runtime
+dependency, no numba kernel calls BLAS/LAPACK (numba takes it from scipy, which users lack), and
+every static file the app reads is package data. The engine never imports the app."""
+
+from __future__ import annotations
+
+import ast
+import fnmatch
+import importlib.metadata
+import re
+import sys
+from pathlib import Path
+
+import pytest
+
+tomllib = pytest.importorskip("tomllib")
+
+ROOT = Path(__file__).resolve().parent.parent
+PYPROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))
+OWN = {"engine", "app"}
+
+
+def _sources(package: str) -> list[Path]:
+    return sorted((ROOT / package).rglob("*.py"))
+
+
+def _imported_modules(path: Path) -> set[str]:
+    """Top-level names of every absolute import in the file, at any depth (lazy imports too)."""
+    names = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import):
+            names.update(alias.name.split(".")[0] for alias in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            names.add(node.module.split(".")[0])
+    return names
+
+
+def _requirement_name(requirement: str) -> str:
+    return re.split(r"[\s\[<>=!~;]", requirement, maxsplit=1)[0].lower().replace("_", "-")
+
+
+def test_every_runtime_import_is_a_declared_dependency():
+    declared = {_requirement_name(r) for r in PYPROJECT["project"]["dependencies"]}
+    providers = importlib.metadata.packages_distributions()
+    missing = []
+    for path in _sources("engine") + _sources("app"):
+        for module in _imported_modules(path) - OWN - set(sys.stdlib_module_names):
+            distributions = {name.lower().replace("_", "-") for name in providers.get(module, [])}
+            if not distributions & declared:
+                missing.append(f"{path.relative_to(ROOT)} imports {module} ({sorted(distributions) or 'not installed'})")
+    assert not missing, "undeclared runtime imports:\n" + "\n".join(missing)
+
+
+@pytest.mark.xfail(strict=True, reason="engine/cli assembles the sdbd command with the app's (issue 11)")
+def test_the_engine_never_imports_the_app():
+    offenders = [str(path.relative_to(ROOT)) for path in _sources("engine") if "app" in _imported_modules(path)]
+    assert not offenders
+
+
+_BLAS_CALLS = {"dot", "vdot", "inner", "matmul", "outer", "kron", "trace"}
+
+
+def _is_njit(decorator: ast.expr) -> bool:
+    target = decorator.func if isinstance(decorator, ast.Call) else decorator
+    name = target.attr if isinstance(target, ast.Attribute) else getattr(target, "id", "")
+    return name in {"njit", "jit", "generated_jit", "vectorize", "guvectorize", "cfunc"}
+
+
+def _blas_uses(function: ast.FunctionDef) -> list[str]:
+    found = []
+    for node in ast.walk(function):
+        if isinstance(node, (ast.BinOp, ast.AugAssign)) and isinstance(node.op, ast.MatMult):
+            found.append(f"line {node.lineno}: '@'")
+        elif isinstance(node, ast.Attribute):
+            chain = ast.unparse(node)
+            if chain.startswith(("np.linalg", "numpy.linalg")) or chain in {f"np.{n}" for n in _BLAS_CALLS}:
+                found.append(f"line {node.lineno}: {chain}")
+    return found
+
+
+def test_no_numba_kernel_calls_blas():
+    offenders = []
+    for path in _sources("engine") + _sources("app"):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.FunctionDef) and any(_is_njit(d) for d in node.decorator_list):
+                offenders += [f"{path.relative_to(ROOT)}:{node.name} {use}" for use in _blas_uses(node)]
+    assert not offenders, "BLAS inside njit code (write the products out):\n" + "\n".join(offenders)
+
+
+def test_the_blas_check_sees_a_matrix_product():
+    tree = ast.parse("@njit(cache=True)\ndef f(a, b):\n    return np.dot(a, b) + a @ b\n")
+    assert len(_blas_uses(tree.body[0])) == 2
+
+
+def test_every_static_file_the_app_reads_is_package_data():
+    setuptools = PYPROJECT["tool"]["setuptools"]
+    assert "app.static" in setuptools["packages"]
+    assert setuptools["package-dir"]["app.static"] == "static"
+    patterns = setuptools["package-data"]["app.static"]
+    read = set()
+    for path in _sources("app"):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if (isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute)
+                    and ast.unparse(node.func.value) == "assets" and node.args
+                    and isinstance(node.args[0], ast.Constant)):
+                read.add(node.args[0].value)
+    assert {"help.md", "favicon.svg", "export_template.html"} <= read
+    for name in read:
+        assert (ROOT / "static" / name).is_file(), name
+        assert any(fnmatch.fnmatch(name, pattern) for pattern in patterns), name
