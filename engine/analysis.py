@@ -24,6 +24,14 @@ AXIS_GAP = 0.01
 has no distinct long axis (spiky and cube particles are isotropic) and is left out of S2."""
 ORIENTATION_BINS = 10
 """Bins of the |cos theta| histogram on [0, 1]."""
+MAX_BINS = 100_000
+"""Slabs of phi(z) and blocks of the bulk slab at most: thicker slabs beyond (a pile a million
+radii tall, or a file of tiny spheres), so memory stays bounded whatever the heights."""
+MAX_COLUMNS = 1_000_000
+"""Columns of the height map at most (8 MB); wider columns beyond (a huge cell)."""
+EXACT_EXTENT_SPHERES = 256
+"""Particles of up to this many spheres get their exact diameter (all sphere pairs); larger ones
+the diameter of the sphere about their centroid that holds them (an upper bound, O(K))."""
 
 
 # --------------------------------------------------------------------------- helpers
@@ -94,21 +102,30 @@ def _particle_starts(packing: Packing) -> np.ndarray:
 
 
 @njit(cache=True)
-def _near_pairs_kernel(centres, radii, lx, ly, margin, max_cells):  # pragma: no cover - jitted
-    """All pairs i < j with surface gap ``|si - sj| - Ri - Rj < margin`` (minimum image in x, y).
+def _near_pairs_kernel(
+    centres, radii, lx, ly, margin, overlap_margin, max_cells, max_pairs, max_checks
+):  # pragma: no cover - jitted
+    """Pairs i < j with surface gap ``|si - sj| - Ri - Rj < margin`` (minimum image in x, y).
 
     Cell list: cells at least one interaction range wide, neighbour cells deduplicated when a
-    period holds fewer than 3 cells; the z cells grow when a tall sparse pile would need more
-    than ``max_cells`` of them. Two passes: count, then fill.
+    period holds fewer than 3 cells; the cells grow (in z first, then in x and y) when more than
+    ``max_cells`` would be needed. Two passes: count, then fill, the fill only when at most
+    ``max_pairs`` pairs were found. The first pass also counts the pairs with gap
+    ``< overlap_margin`` and the smallest gap, and stops after ``max_checks`` distance
+    evaluations. Returns ``(i, j, gap, close, overlapping, smallest gap, complete)``.
     """
     m = len(radii)
     reach = 2.0 * radii.max() + max(margin, 0.0)
-    ncx = max(1, int(lx / reach))
-    ncy = max(1, int(ly / reach))
+    ncx = max(1, int(min(lx / reach, max_cells)))
+    ncy = max(1, int(min(ly / reach, max_cells)))
+    if ncx * ncy > max_cells:  # a wide cell of few spheres: wider cells, same result
+        shrink = np.sqrt(ncx * ncy / max_cells)
+        ncx = max(1, int(ncx / shrink))
+        ncy = max(1, int(ncy / shrink))
     zmin = centres[:, 2].min()
     height = centres[:, 2].max() - zmin
     wz = max(reach, height * ncx * ncy / max_cells)
-    ncz = int(height / wz) + 1
+    ncz = int(min(height / wz, max_cells)) + 1
     wx = lx / ncx
     wy = ly / ncy
     cell = np.empty(m, np.int64)
@@ -126,16 +143,24 @@ def _near_pairs_kernel(centres, radii, lx, ly, margin, max_cells):  # pragma: no
     xs = np.arange(-1, 2) if ncx >= 3 else np.arange(ncx)
     ys = np.arange(-1, 2) if ncy >= 3 else np.arange(ncy)
     count = 0
+    overlapping = 0
+    smallest = np.inf
+    checks = 0
+    complete = True
     pi = np.empty(0, np.int64)
     pj = np.empty(0, np.int64)
     pg = np.empty(0, np.float64)
     for stage in range(2):
         if stage == 1:
+            if count > max_pairs or not complete:
+                break
             pi = np.empty(count, np.int64)
             pj = np.empty(count, np.int64)
             pg = np.empty(count, np.float64)
             count = 0
         for a in range(m):
+            if not complete:
+                break
             i = order[a]
             c = cell[i]
             cx = c % ncx
@@ -145,6 +170,8 @@ def _near_pairs_kernel(centres, radii, lx, ly, margin, max_cells):  # pragma: no
                 for ox in xs:
                     for oy in ys:
                         c2 = (oz * ncy + (cy + oy) % ncy) * ncx + (cx + ox) % ncx
+                        if stage == 0:
+                            checks += start[c2 + 1] - start[c2]
                         for b in range(start[c2], start[c2 + 1]):
                             j = order[b]
                             if j <= i:
@@ -160,18 +187,46 @@ def _near_pairs_kernel(centres, radii, lx, ly, margin, max_cells):  # pragma: no
                                     pi[count] = i
                                     pj[count] = j
                                     pg[count] = gap
+                                else:
+                                    smallest = min(smallest, gap)
+                                    if gap < overlap_margin:
+                                        overlapping += 1
                                 count += 1
-    return pi, pj, pg
+            if stage == 0 and checks > max_checks:
+                complete = False
+    return pi, pj, pg, count, overlapping, smallest, complete
 
 
 @njit(cache=True)
-def _max_extent_kernel(centres, radii, starts, lx, ly):  # pragma: no cover - jitted
-    """Largest ``|si - sj| + Ri + Rj`` (or ``2 Ri``) over the sphere pairs of each particle."""
+def _max_extent_kernel(centres, radii, starts, lx, ly, exact_up_to):  # pragma: no cover - jitted
+    """Largest ``|si - sj| + Ri + Rj`` (or ``2 Ri``) over the sphere pairs of each particle; for
+    particles of more than ``exact_up_to`` spheres, twice the largest ``|si - s0| + Ri`` about
+    their centroid ``s0`` (minimum image about the first sphere), an upper bound."""
     best = 0.0
     for p in range(len(starts) - 1):
-        for a in range(starts[p], starts[p + 1]):
+        first, last = starts[p], starts[p + 1]
+        if last - first > exact_up_to:
+            sx = 0.0
+            sy = 0.0
+            sz = 0.0
+            for a in range(first, last):
+                dx = centres[a, 0] - centres[first, 0]
+                dy = centres[a, 1] - centres[first, 1]
+                sx += dx - lx * np.rint(dx / lx)
+                sy += dy - ly * np.rint(dy / ly)
+                sz += centres[a, 2] - centres[first, 2]
+            k = last - first
+            for a in range(first, last):
+                dx = centres[a, 0] - centres[first, 0]
+                dy = centres[a, 1] - centres[first, 1]
+                dx = dx - lx * np.rint(dx / lx) - sx / k
+                dy = dy - ly * np.rint(dy / ly) - sy / k
+                dz = centres[a, 2] - centres[first, 2] - sz / k
+                best = max(best, 2.0 * (np.sqrt(dx * dx + dy * dy + dz * dz) + radii[a]))
+            continue
+        for a in range(first, last):
             best = max(best, 2.0 * radii[a])
-            for b in range(a + 1, starts[p + 1]):
+            for b in range(a + 1, last):
                 dx = centres[b, 0] - centres[a, 0]
                 dy = centres[b, 1] - centres[a, 1]
                 dz = centres[b, 2] - centres[a, 2]
@@ -181,15 +236,69 @@ def _max_extent_kernel(centres, radii, starts, lx, ly):  # pragma: no cover - ji
     return best
 
 
-def _near_pairs(packing: Packing, margin: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Sphere pairs ``(i, j, gap)``, i < j, with surface gap below ``margin`` (minimum image)."""
-    if packing.n_spheres < 2:
+@dataclass(frozen=True)
+class NearPairs:
+    """Sphere pairs ``i < j`` closer than a margin, found by one bounded search.
+
+    A valid pile has a few close pairs per sphere; a degenerate one (e.g. a file of identical
+    spheres) can have ~M^2/2. The search therefore lists the pairs only up to
+    `PAIRS_PER_SPHERE` per sphere and evaluates at most `PAIR_CHECKS` distances (plus
+    `PAIR_CHECKS_PER_SPHERE` per sphere); beyond, the pairs are counted, not listed
+    (``listed`` False), and beyond the checks budget even the count stops (``complete`` False:
+    ``close`` and ``overlapping`` are then lower bounds).
+
+    Attributes
+    ----------
+    i, j : (K,) int64, sphere indices (empty unless ``listed``); gap : (K,) float, surface gaps.
+    close : pairs with gap < the search margin; overlapping : pairs with gap < the overlap margin.
+    smallest : smallest gap found (inf for none).
+    """
+
+    i: np.ndarray
+    j: np.ndarray
+    gap: np.ndarray
+    close: int
+    overlapping: int
+    smallest: float
+    complete: bool
+
+    @property
+    def listed(self) -> bool:
+        return self.complete and len(self.i) == self.close
+
+    def note(self) -> str:
+        """Why pairs are not listed ('' when they are)."""
+        if not self.complete:
+            return (f"degenerate pile: the pair search stopped after its budget of distance checks "
+                    f"with {self.close} close pairs found; counts are lower bounds")
+        if not self.listed:
+            return (f"degenerate pile: {self.close} close sphere pairs (more than {PAIRS_PER_SPHERE} "
+                    f"per sphere); overlaps counted, contacts not computed")
+        return ""
+
+
+PAIRS_PER_SPHERE = 24
+"""Close pairs listed per sphere at most: equal spheres touch at most 12 others (kissing number),
+so twice that leaves room for mixed radii while keeping the lists O(M)."""
+PAIR_CHECKS = 500_000_000
+"""Distance evaluations of one pair search at most (a few seconds), plus the next per sphere."""
+PAIR_CHECKS_PER_SPHERE = 1000
+
+
+def _near_pairs(packing: Packing, margin: float, overlap_margin: float | None = None) -> NearPairs:
+    """Sphere pairs ``(i, j, gap)``, i < j, with surface gap below ``margin`` (minimum image),
+    and the number of them below ``overlap_margin`` (default ``margin``); see `NearPairs`."""
+    overlap_margin = margin if overlap_margin is None else overlap_margin
+    m = packing.n_spheres
+    if m < 2:
         empty = np.empty(0, np.int64)
-        return empty, empty, np.empty(0)
+        return NearPairs(empty, empty, np.empty(0), 0, 0, math.inf, True)
     lx, ly = packing.box
-    return _near_pairs_kernel(
-        packing.centres, packing.radii, lx, ly, float(margin), 16.0 * packing.n_spheres + 4096.0
+    i, j, gap, close, overlapping, smallest, complete = _near_pairs_kernel(
+        packing.centres, packing.radii, lx, ly, float(margin), float(overlap_margin),
+        16.0 * m + 4096.0, PAIRS_PER_SPHERE * m + 1024, PAIR_CHECKS + PAIR_CHECKS_PER_SPHERE * m,
     )
+    return NearPairs(i, j, gap, int(close), int(overlapping), float(smallest), bool(complete))
 
 
 # --------------------------------------------------------------------------- packing fraction
@@ -219,6 +328,8 @@ def phi_profile(
     dz = _positive("dz", dz)
     top = float((z + r).max()) if len(r) else dz
     z_max = top if z_max is None else _positive("z-max", z_max)
+    if z_max / dz > MAX_BINS:
+        dz = z_max / MAX_BINS
     k = max(1, math.ceil(z_max / dz))
     lx, ly = packing.box
     phi = _slab_volumes(z, r, 0.0, dz, k, open_bottom=True) / (lx * ly * dz)
@@ -229,12 +340,15 @@ def particle_diameter(packing: Packing) -> float:
     """Diameter of the particles: the largest extent ``|si - sj| + Ri + Rj`` within a particle.
 
     ``2 R`` for single spheres, about 300 for spiky n = 3; the unit of the bulk slab's margins.
+    Exact for particles of up to `EXACT_EXTENT_SPHERES` spheres, an upper bound beyond (O(K)).
     """
     if packing.n_particles == 0:
         return float("nan")
     lx, ly = packing.box
     return float(
-        _max_extent_kernel(packing.centres, packing.radii, _particle_starts(packing), lx, ly)
+        _max_extent_kernel(
+            packing.centres, packing.radii, _particle_starts(packing), lx, ly, EXACT_EXTENT_SPHERES
+        )
     )
 
 
@@ -282,7 +396,7 @@ def bulk_phi(
         )
         return BulkPhi(math.nan, math.nan, lower, upper, size, 0, reason)
     thickness = upper - lower
-    blocks = max(1, int(thickness // size))
+    blocks = max(1, int(min(thickness / size, MAX_BINS)))
     lx, ly = packing.box
     z, r = packing.centres[:, 2], packing.radii
     volumes = _slab_volumes(z, r, lower, thickness / blocks, blocks, open_bottom=False)
@@ -331,6 +445,7 @@ class Contacts:
     floor_fraction: float
     neighbours: np.ndarray
     mean_neighbours: float
+    reason: str = ""
 
 
 def _ends_per_particle(a: np.ndarray, b: np.ndarray, p: int) -> np.ndarray:
@@ -339,16 +454,29 @@ def _ends_per_particle(a: np.ndarray, b: np.ndarray, p: int) -> np.ndarray:
     return np.bincount(ends[ends < p], minlength=p).astype(np.int64)
 
 
-def _contacts_from(packing: Packing, near: tuple, gap: float) -> Contacts:
-    """`Contacts` from the sphere pairs ``near = (i, j, gap)`` found with a margin >= ``gap``."""
-    i, j, g = near
+def _contacts_from(packing: Packing, near: NearPairs, gap: float) -> Contacts:
+    """`Contacts` from the sphere pairs ``near`` found with a margin >= ``gap``; a degenerate pile
+    whose pairs are not listed gets its floor contacts only (``reason`` says why)."""
+    p = packing.n_particles
+    bottoms = packing.centres[:, 2] - packing.radii
+    deposited = packing.particle >= 0
+    on_floor = np.zeros(p, dtype=bool)
+    on_floor[packing.particle[deposited & (bottoms < gap)]] = True
+    if not near.listed:
+        zeros = np.zeros(p, np.int64)
+        return Contacts(
+            pairs=np.empty((0, 2), np.int64), gaps=np.empty(0), per_particle=zeros,
+            distribution=np.empty(0, np.int64), mean_contacts=math.nan, on_floor=on_floor,
+            floor_fraction=_mean(on_floor), neighbours=zeros, mean_neighbours=math.nan,
+            reason=near.note(),
+        )
+    i, j, g = near.i, near.j, near.gap
     keep = g < gap
     body = _bodies(packing)
     bi, bj = body[i[keep]], body[j[keep]]
     inter = bi != bj
     pairs = np.column_stack([i[keep][inter], j[keep][inter]])
     bi, bj = bi[inter], bj[inter]
-    p = packing.n_particles
     n_bodies = p + int((packing.particle < 0).sum())
 
     counts = _ends_per_particle(bi, bj, p)
@@ -356,10 +484,6 @@ def _contacts_from(packing: Packing, near: tuple, gap: float) -> Contacts:
     linked = np.sort(np.minimum(bi, bj) * n_bodies + np.maximum(bi, bj))
     linked = linked[np.concatenate([[True], linked[1:] != linked[:-1]])] if len(linked) else linked
     neighbours = _ends_per_particle(linked // n_bodies, linked % n_bodies, p)
-    bottoms = packing.centres[:, 2] - packing.radii
-    deposited = packing.particle >= 0
-    on_floor = np.zeros(p, dtype=bool)
-    on_floor[packing.particle[deposited & (bottoms < gap)]] = True
     return Contacts(
         pairs=pairs,
         gaps=g[keep][inter],
@@ -524,17 +648,23 @@ class OverlapAudit:
     below_floor: np.ndarray
     count: int
     worst: float
+    note: str = ""
 
 
-def _audit_from(packing: Packing, near: tuple, tolerance: float) -> OverlapAudit:
-    """`OverlapAudit` from sphere pairs ``near = (i, j, gap)`` found with a margin >= -tolerance."""
-    i, j, g = near
-    bad = g < -tolerance
-    depths = -g[bad]
+def _audit_from(packing: Packing, near: NearPairs, tolerance: float) -> OverlapAudit:
+    """`OverlapAudit` from the sphere pairs ``near`` found with a margin >= -tolerance and the
+    overlap margin -tolerance; unlisted pairs (a degenerate pile) are counted only."""
     bottoms = packing.centres[:, 2] - packing.radii
     below = np.flatnonzero(bottoms < -tolerance)
-    worst = max(float(depths.max(initial=0.0)), float(-bottoms[below].min(initial=0.0)))
-    return OverlapAudit(np.column_stack([i[bad], j[bad]]), depths, below, int(bad.sum()), worst)
+    deepest_floor = float(-bottoms[below].min(initial=0.0))
+    if not near.listed:
+        deepest_pair = -near.smallest if near.smallest < -tolerance else 0.0
+        return OverlapAudit(np.empty((0, 2), np.int64), np.empty(0), below, near.overlapping,
+                            max(deepest_pair, deepest_floor), near.note())
+    bad = near.gap < -tolerance
+    depths = -near.gap[bad]
+    worst = max(float(depths.max(initial=0.0)), deepest_floor)
+    return OverlapAudit(np.column_stack([near.i[bad], near.j[bad]]), depths, below, int(bad.sum()), worst)
 
 
 def overlap_audit(packing: Packing, tolerance: float = TOLERANCES.overlap) -> OverlapAudit:
@@ -594,6 +724,7 @@ class Analysis:
             "overlaps": self.overlaps.count,
             "below_floor": len(self.overlaps.below_floor),
             "worst_overlap": self.overlaps.worst,
+            "pair_search_note": self.overlaps.note,
         }
         return {key: _json_value(value) for key, value in figures.items()}
 
@@ -601,12 +732,14 @@ class Analysis:
 def analyse(packing: Packing, particle_size: float | None = None) -> Analysis:
     """Run every analysis with the project's tolerances (contact gap, overlap tolerance).
 
-    The height map samples columns about one sphere radius wide.
+    The height map samples columns about one sphere radius wide (at most `MAX_COLUMNS` of them).
     """
     gap, tolerance = TOLERANCES.eps_contact, TOLERANCES.overlap
-    near = _near_pairs(packing, max(gap, -tolerance))
+    near = _near_pairs(packing, max(gap, -tolerance), -tolerance)
     r_max = float(packing.radii.max()) if packing.n_spheres else 1.0
-    bins = tuple(max(1, round(side / r_max)) for side in packing.box)
+    nx, ny = (max(1.0, min(side / r_max, MAX_COLUMNS)) for side in packing.box)
+    shrink = max(1.0, math.sqrt(nx * ny / MAX_COLUMNS))
+    bins = (max(1, round(nx / shrink)), max(1, round(ny / shrink)))
     return Analysis(
         packing=packing,
         bulk=bulk_phi(packing, particle_size),

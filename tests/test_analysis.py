@@ -172,7 +172,9 @@ def test_cell_list_matches_naive_twin(side):
     radii = rng.uniform(10, 30, n)
     packing = Packing.uniform(centres, radii, (side, side))
     for margin in (6e-7, 5.0, -2.0):
-        i, j, gap = _near_pairs(packing, margin)
+        near = _near_pairs(packing, margin)
+        i, j, gap = near.i, near.j, near.gap
+        assert near.listed and near.close == len(i)
         assert set(zip(i.tolist(), j.tolist())) == naive_pairs(packing, margin)
         assert np.all(gap < margin) and np.all(i < j)
 

@@ -38,6 +38,7 @@ _LABELS = {
     "overlaps": "overlapping pairs",
     "below_floor": "spheres below the floor",
     "worst_overlap": "worst overlap",
+    "pair_search_note": "pair search note",
 }
 
 
