@@ -33,6 +33,94 @@ class Tolerances:
 TOLERANCES = Tolerances()
 
 
+# ---- limits: what any input may ask for, so that every run ends in bounded memory and time ----
+
+MAX_LENGTH = 1e6
+"""Largest length (cell period, coordinate, radius): the tolerances are absolute (6e-9 at the
+finest), and the float64 spacing at 1e6 is 1.2e-10, still 50 times finer."""
+MIN_RADIUS = 500 * TOLERANCES.on_top
+"""Smallest sphere radius (0.03): the largest tolerance (`Tolerances.on_top`) then stays below a
+thousandth of the diameter; the tolerances are sized for radius 30 (spec §7.5)."""
+MAX_CLUSTER_SPHERES = 10_000
+"""Spheres per particle at most: the template's overlap check compares all K^2/2 sphere pairs
+(5e7 at the limit, about a second) and every event of a descent visits every sphere."""
+DPHI_MIN = math.pi / TOLERANCES.slow_events
+"""Smallest Δφ (3.14e-6 rad). A frustrated roll advances by zig-zags of two events (a Δφ
+rotation, then a short fall), so a roll through an angle θ takes about 2θ/Δφ events; the
+slow-progress guard stops a particle that moved less than `Tolerances.slow_distance` in
+`Tolerances.slow_events` events. With Δφ >= π/slow_events a quarter turn (θ = π/2, the largest
+one roll makes before its contact sphere reaches the horizontal) fits in one window, so a
+particle's events per roll stay below the window instead of growing as 1/Δφ."""
+
+BYTES_PER_SPHERE = 600
+"""Peak memory of a run per sphere, in bytes (the engine's arrays, the output text, the audit).
+Measured: the peak RSS slope of `sdbd deposit` between 2000 and 8000 spiky particles and between
+20 000 and 100 000 spheres (spiky: 8.8 kB per particle of 13 spheres, spheres: 1.66 kB)."""
+BYTES_PER_PARTICLE = 1100
+"""Peak memory of a run per particle besides its spheres (its drawn pose, its record)."""
+BYTES_PER_GRID_COLUMN = 9 * 8
+"""The pile's search grid per column: 8 starting layers of int64 cell heads and the column top."""
+MEMORY_SHARE = 0.5
+"""Share of the machine's physical memory one run may plan to use."""
+
+
+def memory_limit() -> int:
+    """Bytes a run may need: `MEMORY_SHARE` of the machine's physical memory (8 GiB if unknown)."""
+    try:
+        total = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        total = 16 * 2**30
+    return int(MEMORY_SHARE * total)
+
+
+def grid_columns(box: tuple[float, float], rmax: float) -> int:
+    """Columns of the pile's search grid (cells at least 2.2 rmax wide, as `engine.pile.Pile`)."""
+    lx, ly = box
+    return max(1, int(lx // (2.2 * rmax))) * max(1, int(ly // (2.2 * rmax)))
+
+
+def run_memory(count: int, spheres: int, box: tuple[float, float], rmax: float, fixed: int = 0) -> int:
+    """Bytes a deposition of ``count`` particles of ``spheres`` spheres (on ``fixed`` boundary
+    spheres) needs at its peak: ``count * (BYTES_PER_PARTICLE + spheres * BYTES_PER_SPHERE)
+    + fixed * BYTES_PER_SPHERE + grid columns * BYTES_PER_GRID_COLUMN``."""
+    per_particle = BYTES_PER_PARTICLE + spheres * BYTES_PER_SPHERE
+    return count * per_particle + fixed * BYTES_PER_SPHERE + grid_columns(box, rmax) * BYTES_PER_GRID_COLUMN
+
+
+def size_text(size: float) -> str:
+    """Bytes as a short text: 512 B, 3.2 MiB, 18.8 PiB."""
+    for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):
+        if size < 1024 or unit == "PiB":
+            return f"{size:.0f} {unit}" if unit == "B" else f"{size:.1f} {unit}"
+        size /= 1024
+    return f"{size:.1f} PiB"  # pragma: no cover - the loop returns
+
+
+def check_memory(count: int, spheres: int, box: tuple[float, float], rmax: float, fixed: int = 0) -> None:
+    """A `ConfigError` naming the cell or the count when the run would need more than
+    `memory_limit` (cheap: only arithmetic, so it runs before anything is allocated)."""
+    limit = memory_limit()
+    grid = grid_columns(box, rmax) * BYTES_PER_GRID_COLUMN
+    if grid > limit:
+        raise ConfigError(
+            "cell", f"{box[0]:g} x {box[1]:g}",
+            f"a cell whose search grid (columns 2.2 x the largest radius {rmax:g} wide, "
+            f"{BYTES_PER_GRID_COLUMN} B each) fits in memory: this one needs {size_text(grid)}, "
+            f"more than the {size_text(limit)} allowed ({MEMORY_SHARE:g} of this machine's memory)",
+        )
+    need = run_memory(count, spheres, box, rmax, fixed)
+    if need > limit:
+        per_particle = BYTES_PER_PARTICLE + spheres * BYTES_PER_SPHERE
+        most = max(0, (limit - grid - fixed * BYTES_PER_SPHERE) // per_particle)
+        raise ConfigError(
+            "count", count,
+            f"at most {most} particles of {spheres} sphere{'s' if spheres != 1 else ''} here: "
+            f"{count} would need {size_text(need)} ({BYTES_PER_PARTICLE} B per particle + "
+            f"{BYTES_PER_SPHERE} B per sphere), more than the {size_text(limit)} allowed "
+            f"({MEMORY_SHARE:g} of this machine's memory)",
+        )
+
+
 @dataclass(frozen=True)
 class Cell:
     """The periodic cell and the original's search grid (`input` file: nx ny nz dx dy dz xo yo zo).
@@ -54,16 +142,22 @@ class Cell:
     def __post_init__(self) -> None:
         for name in ("nx", "ny", "nz"):
             value = getattr(self, name)
-            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
-                raise ConfigError(name, value, "a whole number >= 1 is allowed")
+            if not isinstance(value, int) or isinstance(value, bool) or not 1 <= value <= MAX_LENGTH:
+                raise ConfigError(name, value, f"a whole number in [1, {MAX_LENGTH:g}] is allowed")
         for name in ("dx", "dy", "dz"):
             value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise ConfigError(name, value, "a finite number > 0 is allowed")
+            if not (_is_number(value) and 0 < value <= MAX_LENGTH):
+                raise ConfigError(name, value, f"a number in (0, {MAX_LENGTH:g}] is allowed")
         for name in ("xo", "yo", "zo"):
             value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value)):
-                raise ConfigError(name, value, "a finite number is allowed")
+            if not (_is_number(value) and abs(value) <= MAX_LENGTH):
+                raise ConfigError(name, value, f"a number in [-{MAX_LENGTH:g}, {MAX_LENGTH:g}] is allowed")
+        for name, cells, size in (("nx*dx", self.nx, self.dx), ("ny*dy", self.ny, self.dy)):
+            if cells * size > MAX_LENGTH:
+                raise ConfigError(
+                    name, f"{cells} x {size:g} = {cells * size:g}",
+                    f"a period up to {MAX_LENGTH:g} (lengths beyond lose the tolerances' precision)",
+                )
 
     @property
     def lx(self) -> float:
@@ -80,10 +174,15 @@ class Cell:
     @classmethod
     def square(cls, side: float) -> "Cell":
         """A square cell of the given side with the original's 120-unit grid (25 x 25 for 3000)."""
-        if not (math.isfinite(side) and side > 0):
-            raise ConfigError("cell", side, "a finite side > 0 is allowed")
+        if not (_is_number(side) and 0 < side <= MAX_LENGTH):
+            raise ConfigError("cell", side, f"a side in (0, {MAX_LENGTH:g}] is allowed")
         cells = max(1, round(side / 120.0))
         return cls(nx=cells, ny=cells, dx=side / cells, dy=side / cells)
+
+
+def _is_number(value) -> bool:
+    """A finite int or float (not a bool)."""
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
 
 
 @dataclass(frozen=True)

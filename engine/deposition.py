@@ -22,7 +22,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .config import TOLERANCES, Cell, Tolerances
+from .analysis import _near_pairs
+from .config import DPHI_MIN, MAX_LENGTH, MIN_RADIUS, TOLERANCES, Cell, Tolerances, check_memory
 from .descent.batch import GROW, REDROP, settle_many
 from .descent.settle import TRACE_FLOATS, settle, start_height, wrapped_positions
 from .descent.state import (
@@ -57,7 +58,8 @@ class Config:
     count : int
         Number of particles to deposit (all are drawn up front).
     dphi : float
-        The Δφ step in radians, in (0, π/2).
+        The Δφ step in radians, in [`engine.config.DPHI_MIN`, π/2) (the lower bound keeps the
+        events of a roll within the slow-progress window).
     seed : int
         Seed of the random stream.
     redrop : bool
@@ -88,14 +90,22 @@ class Config:
             raise ConfigError("shape", self.shape, "a Shape (sphere, spiky, cube or custom)")
         if not _is_int(self.count) or self.count < 1:
             raise ConfigError("count", self.count, "a whole number >= 1 is allowed")
-        if not (_is_real(self.dphi) and 0.0 < self.dphi < math.pi / 2):
-            raise ConfigError("dphi", self.dphi, "a number in (0, pi/2) radians is allowed")
+        if not (_is_real(self.dphi) and DPHI_MIN <= self.dphi < math.pi / 2):
+            raise ConfigError(
+                "dphi", self.dphi,
+                f"a number in [{DPHI_MIN:.3g}, pi/2) radians is allowed (below pi/1e6 a roll "
+                "outlasts the slow-progress window of 1e6 events)",
+            )
         if not _is_int(self.seed) or not 0 <= self.seed < 2**32:
             raise ConfigError("seed", self.seed, "a whole number in [0, 2**32) is allowed")
         if self.redrop not in (0, 1):
             raise ConfigError("redrop", self.redrop, "0 (freeze) or 1 (redrop) is allowed")
         if self.rng not in ("reference", "numpy"):
             raise ConfigError("rng", self.rng, "'reference' or 'numpy' is allowed")
+        if self.boundary is not None:
+            _check_boundary(self.boundary, self.rmax)
+        fixed = 0 if self.boundary is None else np.asarray(self.boundary[1]).size
+        check_memory(self.count, len(self.shape.radii), self.cell.box, self.rmax, fixed)
         needed = 2.0 * (2.0 * self.shape.extent + 3.0 * self.rmax)
         side = min(self.cell.lx, self.cell.ly)
         if side <= needed:
@@ -105,8 +115,6 @@ class Config:
                 f"a cell wider than {needed:g} for this particle (periodic images need twice "
                 f"(2 x extent {self.shape.extent:g} + 3 x search margin {self.rmax:g}))",
             )
-        if self.boundary is not None:
-            _check_boundary(self.boundary, self.rmax)
 
     @property
     def rmax(self) -> float:
@@ -132,17 +140,20 @@ def _check_boundary(boundary, rmax) -> None:
         raise ConfigError("boundary", f"{len(centres)} centres, {len(radii)} radii", "equal counts")
     if not (np.all(np.isfinite(centres)) and np.all(np.isfinite(radii)) and np.all(radii > 0)):
         raise ConfigError("boundary", "non-finite or non-positive values", "finite centres, radii > 0")
+    if np.any(radii < MIN_RADIUS) or np.any(radii > MAX_LENGTH) or np.any(np.abs(centres) > MAX_LENGTH):
+        raise ConfigError("boundary", "a sphere out of range",
+                          f"radii in [{MIN_RADIUS:g}, {MAX_LENGTH:g}], coordinates up to {MAX_LENGTH:g}")
     if np.any(centres[:, 2] < radii - TOLERANCES.overlap):
         raise ConfigError("boundary", "a sphere below the floor", "every sphere with z >= R")
-    # overlap audit of the boundary itself (minimum image is left to the pile's own audit)
-    delta = centres[:, None, :] - centres[None, :, :]
-    distance = np.sqrt((delta**2).sum(-1))
-    limit = radii[:, None] + radii[None, :] - TOLERANCES.overlap
-    np.fill_diagonal(distance, np.inf)
-    bad = np.argwhere(distance < limit)
-    if len(bad):
-        i, j = bad[0]
-        raise ConfigError("boundary", f"spheres {i} and {j} overlap", "non-overlapping fixed spheres")
+    # overlap audit of the boundary itself, with the analysis' bounded pair search (no periodic
+    # images here: the box is made wide enough that none can be nearer)
+    span = np.ptp(centres[:, :2], axis=0) + 4.0 * float(radii.max()) + 1.0
+    packing = Packing(centres - centres.min(axis=0) * [1, 1, 0], radii, np.full(len(radii), -1),
+                      (float(2 * span[0]), float(2 * span[1])))
+    near = _near_pairs(packing, -TOLERANCES.overlap)
+    if near.close:
+        where = f"spheres {near.i[0]} and {near.j[0]}" if len(near.i) else f"{near.close} pairs of spheres"
+        raise ConfigError("boundary", f"{where} overlap", "non-overlapping fixed spheres")
 
 
 @dataclass(frozen=True)

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 from numba import njit
 
+from .config import MAX_CLUSTER_SPHERES, MAX_LENGTH, MIN_RADIUS
 from .errors import ConfigError
 from .random_stream import symmetric, uniform
 
@@ -98,14 +99,17 @@ class Shape:
         radii = np.asarray(self.radii, dtype=np.float64)
         if centres.ndim != 2 or centres.shape[1] != 3 or len(centres) == 0:
             raise ConfigError("centres", centres.shape, "a (K, 3) array with at least one sphere")
-        if not np.isfinite(centres).all():
-            raise ConfigError("centres", "non-finite value", "finite coordinates only")
+        if len(centres) > MAX_CLUSTER_SPHERES:
+            raise ConfigError("spheres", len(centres), f"at most {MAX_CLUSTER_SPHERES} spheres per particle")
+        if not (np.isfinite(centres).all() and (np.abs(centres) <= MAX_LENGTH).all()):
+            raise ConfigError("centres", "a coordinate out of range", f"finite coordinates up to {MAX_LENGTH:g}")
         if radii.shape != (len(centres),):
             allowed = f"one radius per sphere, shape ({len(centres)},)"
             raise ConfigError("radii", radii.shape, allowed)
-        if not (np.isfinite(radii).all() and (radii > 0).all()):
-            bad = radii[~(np.isfinite(radii) & (radii > 0))][0]
-            raise ConfigError("radii", float(bad), "finite radii > 0 only")
+        in_range = np.isfinite(radii) & (radii >= MIN_RADIUS) & (radii <= MAX_LENGTH)
+        if not in_range.all():
+            bad = radii[~in_range][0]
+            raise ConfigError("radii", float(bad), f"radii in [{MIN_RADIUS:g}, {MAX_LENGTH:g}] only")
         object.__setattr__(self, "centres", _readonly(centres))
         object.__setattr__(self, "radii", _readonly(radii))
         object.__setattr__(self, "jitter", bool(self.jitter))
@@ -242,8 +246,13 @@ class Shape:
                 values = []
             if len(values) != 4:
                 raise ConfigError(where, raw, "four numbers 'x y z R' per line")
-            if not all(math.isfinite(v) for v in values) or values[3] <= 0:
-                raise ConfigError(where, raw, "finite numbers and a radius R > 0")
+            if not all(math.isfinite(v) and abs(v) <= MAX_LENGTH for v in values) or values[3] < MIN_RADIUS:
+                raise ConfigError(
+                    where, raw, f"numbers up to {MAX_LENGTH:g} in size and a radius R >= {MIN_RADIUS:g}"
+                )
+            if len(rows) == MAX_CLUSTER_SPHERES:
+                raise ConfigError(f"shape file {path}", f"more than {MAX_CLUSTER_SPHERES} spheres",
+                                  f"at most {MAX_CLUSTER_SPHERES} spheres per particle")
             rows.append(values)
             line_numbers.append(number)
         if not rows:
@@ -270,6 +279,11 @@ class Shape:
                 raise ConfigError("particle", name, "0 (sphere), 1 (spiky) or 2 (cube)")
             text = _CODES[int(text)]
         n = _check_n(n)
+        spheres = {"spiky": 6 * n - 5, "cube": n**3 - max(n - 2, 0) ** 3}.get(text, 1)
+        if spheres > MAX_CLUSTER_SPHERES:
+            raise ConfigError(
+                "n", n, f"a size with at most {MAX_CLUSTER_SPHERES} spheres per particle ({text} n = {n} has {spheres})"
+            )
         if text == "sphere":
             return cls.sphere()
         if text == "spiky":
