@@ -8,6 +8,7 @@ another configuration, or from a damaged file, is refused with a clear error.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import zipfile
@@ -20,25 +21,39 @@ from .errors import ConfigError
 from .packing import Packing
 
 FORMAT = "sdbd-checkpoint-1"
+ARRAYS = ("centres", "radii", "particle", "stream")
+
+
+def _digest(arrays: dict) -> str:
+    """SHA-256 of the arrays (dtype, shape and bytes, in a fixed order): an edited or rebuilt
+    checkpoint (a sphere moved) no longer matches the one its run wrote."""
+    digest = hashlib.sha256()
+    for name in ARRAYS:
+        array = np.ascontiguousarray(arrays[name])
+        digest.update(f"{name}:{array.dtype.str}:{array.shape};".encode())
+        digest.update(array.tobytes())
+    return digest.hexdigest()
 
 
 def save_checkpoint(path: str | os.PathLike, run: Deposition, fingerprint: dict) -> None:
     """Write ``run``'s pile, stream and counters with ``fingerprint`` to ``path`` atomically."""
+    arrays = {
+        "centres": run.pile.centres,
+        "radii": run.pile.radii,
+        "particle": run.pile.particle,
+        "stream": run.stream.get_state(),
+    }
     meta = {
         "format": FORMAT,
         "fingerprint": fingerprint,
         "settled": run.settled,
         "events": run.total_events,
         "redrops": run.redrops,
+        "digest": _digest(arrays),
     }
     with atomic_write(path, "wb") as handle:
         np.savez(
-            handle,
-            centres=run.pile.centres,
-            radii=run.pile.radii,
-            particle=run.pile.particle,
-            stream=run.stream.get_state(),
-            meta=np.frombuffer(json.dumps(meta, sort_keys=True).encode(), dtype=np.uint8),
+            handle, **arrays, meta=np.frombuffer(json.dumps(meta, sort_keys=True).encode(), dtype=np.uint8)
         )
 
 
@@ -47,7 +62,7 @@ def load_checkpoint(path: str | os.PathLike, run: Deposition, fingerprint: dict)
     try:
         with np.load(path, allow_pickle=False) as data:
             meta = json.loads(bytes(data["meta"]).decode())
-            arrays = {name: data[name] for name in ("centres", "radii", "particle", "stream")}
+            arrays = {name: data[name] for name in ARRAYS}
     except FileNotFoundError:
         raise ConfigError("checkpoint", str(path), "an existing checkpoint file to resume from") from None
     except (OSError, ValueError, KeyError, zipfile.BadZipFile, UnicodeDecodeError, EOFError) as error:
@@ -57,6 +72,12 @@ def load_checkpoint(path: str | os.PathLike, run: Deposition, fingerprint: dict)
     counters = [meta.get(key) for key in ("settled", "events", "redrops")]
     if not all(isinstance(value, int) and not isinstance(value, bool) and value >= 0 for value in counters):
         raise ConfigError("checkpoint", str(path), "a checkpoint written by sdbd (its counters are damaged)")
+    try:
+        intact = meta.get("digest") == _digest(arrays)
+    except (TypeError, ValueError):
+        intact = False
+    if not intact:
+        raise ConfigError("checkpoint", str(path), "a checkpoint as sdbd wrote it (its arrays were changed)")
     saved = meta.get("fingerprint", {})
     if saved != fingerprint:
         differ = sorted(k for k in set(saved) | set(fingerprint) if saved.get(k) != fingerprint.get(k))

@@ -192,11 +192,19 @@ class Trace:
     settled: Settled
 
 
+class RunStopped(Exception):
+    """`Deposition.request_stop` was called while a particle descended: it was not placed (the
+    stream is as before it), so the run holds whole particles and can go on."""
+
+
 class Deposition:
     """A deposition run: the pile, the random stream and the particles still to come."""
 
     def __init__(self, config: Config) -> None:
         self.config = config
+        # set by request_stop (any thread, e.g. a signal handler); read by the run loop between
+        # kernel calls and by the kernels themselves, which then return mid-particle
+        self.stop_flag = np.zeros(1, np.int64)
         self.tolerances = tolerance_array(config.tolerances)
         self.pile = Pile(config.cell.box, config.rmax)
         if config.boundary is not None and len(config.boundary[1]):
@@ -230,17 +238,27 @@ class Deposition:
     def done(self) -> bool:
         return self.settled >= self.config.count
 
+    def request_stop(self) -> None:
+        """Ask a running `run` to stop soon (safe from any thread or a signal handler): it
+        returns the particles settled so far; a particle still descending is not placed."""
+        self.stop_flag[0] = 1
+
+    @property
+    def stop_requested(self) -> bool:
+        return bool(self.stop_flag[0])
+
     def __iter__(self) -> Iterator[Settled]:
         while not self.done:
             yield self.step()
 
     def run(self, count: int | None = None) -> list[Settled]:
         """Settle the next ``count`` particles (all remaining by default), many per kernel call;
-        the same result as as many `step` calls."""
+        the same result as as many `step` calls. After `request_stop` it returns early with the
+        particles settled so far."""
         stop = self.config.count if count is None else min(self.config.count, self.settled + count)
         done: list[Settled] = []
         spheres = len(self._radii[0])
-        while self.settled < stop:
+        while self.settled < stop and not self.stop_flag[0]:
             self._mark_stream()
             self.pile.reserve(self.pile.count + (stop - self.settled) * spheres)
             pile_size = np.array([self.pile.count, self.pile.top], dtype=np.float64)
@@ -263,7 +281,10 @@ class Deposition:
             if reason == GROW:
                 self.pile.reserve_height(self.pile.top + DROP_CLEARANCE + 3 * (self.config.shape.extent + self.config.rmax))
             elif reason == REDROP:
-                done.append(self.step())
+                try:
+                    done.append(self.step())
+                except RunStopped:
+                    break
         return done
 
     def _mark_stream(self) -> None:
@@ -285,7 +306,7 @@ class Deposition:
         )
 
     def step(self) -> Settled:
-        """Settle the next particle and add it to the pile."""
+        """Settle the next particle and add it to the pile (`RunStopped` after `request_stop`)."""
         self._mark_stream()
         settled = self.simulate_next()
         self.place_next(settled.centres)
@@ -360,7 +381,11 @@ class Deposition:
     def _settle(self, particle: Particle, index: int, trace_rows: int):
         redrops = 0
         events = 0
+        before = self.stream.get_state()
         while True:
+            if self.stop_flag[0] and not trace_rows:
+                self.stream.set_state(before)
+                raise RunStopped(f"stopped before particle {index} settled")
             rotation = particle.rotation.copy()
             centre = particle.centre.copy()
             centre[2] = start_height(particle.offsets, particle.radii, rotation, centre, self.pile.top, DROP_CLEARANCE)

@@ -16,6 +16,7 @@ import time
 import numpy as np
 import pytest
 
+from engine import checkpoint
 from engine.cli import main
 
 COUNT, EVERY = 600, 50
@@ -155,13 +156,16 @@ def test_resume_from_good_small_checkpoint_works(tmp_path, monkeypatch, capsys, 
 
 
 def test_resume_continues_from_the_checkpoints_pile(tmp_path, monkeypatch, capsys, small_checkpoint):
-    """Lift particle 0 of the checkpoint by 500: the resumed run keeps it there (the pile is read
-    from the checkpoint, not recomputed) and deposits exactly the 10 particles still to come."""
+    """Lift particle 0 of the checkpoint by 500 (and seal it again): the resumed run keeps it
+    there (the pile is read from the checkpoint, not recomputed) and deposits exactly the 10
+    particles still to come."""
     with np.load(small_checkpoint, allow_pickle=False) as data:
-        centres = np.array(data["centres"])
+        arrays = {name: np.array(data[name]) for name in checkpoint.ARRAYS}
+    centres = arrays["centres"]
     lifted = centres.copy()
     lifted[:13, 2] += 500.0
-    code, err = _resume(tmp_path, monkeypatch, capsys, _rewritten(small_checkpoint, centres=lifted))
+    meta = {**_meta(small_checkpoint), "digest": checkpoint._digest({**arrays, "centres": lifted})}
+    code, err = _resume(tmp_path, monkeypatch, capsys, _rewritten(small_checkpoint, centres=lifted, meta=_encoded(meta)))
     assert code == 0, err
     written = np.loadtxt((tmp_path / "positions" / "positionsr").read_text().splitlines(), ndmin=2)
     assert len(written) == 30 * 13
@@ -222,7 +226,7 @@ def _encoded(meta) -> np.ndarray:
 @pytest.mark.parametrize(
     "case",
     ["no-meta", "meta-not-json", "meta-a-list", "no-counters", "short-centres", "nan-centres", "negative-radii",
-     "no-stream", "other-particle-order"],
+     "no-stream", "other-particle-order", "sphere-moved", "no-digest"],
 )
 def test_damaged_checkpoint_contents_are_refused(tmp_path, monkeypatch, capsys, small_checkpoint, case, tools):
     """Well-formed archives with wrong contents: refused with a message, never a traceback."""
@@ -240,6 +244,8 @@ def test_damaged_checkpoint_contents_are_refused(tmp_path, monkeypatch, capsys, 
         "negative-radii": {"radii": -radii},
         "no-stream": {"stream": None},
         "other-particle-order": {"particle": particle[::-1].copy()},
+        "sphere-moved": {"centres": np.where(np.arange(len(centres))[:, None] == 5, centres + [0, 0, 1e-6], centres)},
+        "no-digest": {"meta": _encoded({k: v for k, v in meta.items() if k != "digest"})},
     }[case]
     code, err = _resume(tmp_path, monkeypatch, capsys, _rewritten(small_checkpoint, **changes))
     assert code == 2

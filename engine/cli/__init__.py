@@ -7,6 +7,7 @@ read any pile; ``serve`` and ``screenshot`` come from the browser app (imported 
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 
 from ..errors import ConfigError
@@ -16,8 +17,24 @@ _ENGINE_COMMANDS = {"deposit": deposit, "verify": verify, "analyze": analyze, "e
 _APP_COMMANDS = ("serve", "screenshot")
 
 
+NUMBER = re.compile(r"^-(\d|\.\d|inf|nan)", re.IGNORECASE)
+"""Arguments that are negative numbers (-1e-9, -inf, -nan), never options: argparse's own rule
+takes only '-1' and '-.5' so, and would read DPHI=-inf as an unknown option."""
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (exit 2) and negative numbers read as values."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = NUMBER  # argparse's hook for what counts as a number
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser(with_app: bool = True) -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="sdbd",
         description="Steepest descent ballistic deposition of rigid clusters of spheres.",
     )
@@ -43,8 +60,21 @@ def main(argv: list[str] | None = None) -> int:
             return _ENGINE_COMMANDS[args.command].run(args)
         return args.func(args)
     except ConfigError as error:
-        print(f"sdbd {args.command}: error: {error}", file=sys.stderr)
+        print(f"sdbd {args.command}: error: {_one_line(str(error))}", file=sys.stderr)
+        return 2
+    except OSError as error:  # a file that vanished or failed between the checks and the use
+        where = error.filename if error.filename is not None else "a file"
+        print(f"sdbd {args.command}: error: {where}: {error.strerror or error}", file=sys.stderr)
+        return 2
+    except MemoryError:
+        print(f"sdbd {args.command}: error: out of memory (this machine has too little for the request)",
+              file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"sdbd {args.command}: interrupted", file=sys.stderr)
         return 130
+
+
+def _one_line(text: str) -> str:
+    """Messages quote values with repr, so a value's newline prints as \\n; this catches the rest."""
+    return " ".join(text.splitlines())

@@ -3,7 +3,8 @@
 Positional arguments as the original's (``sdbd deposit 0.01 84328 3 1 1000 1 tmp``), the `input`
 file of the working directory when present, and the original's three output files:
 ``positions/positions<TAG>`` (overwritten, atomically), ``details/state<TAG>`` and ``cms/cms<TAG>``
-(one line appended per run). Ctrl-C writes the particles settled so far. Checkpoints
+(one line appended per run). Ctrl-C or SIGTERM writes the particles settled so far. Every output
+is tried before the run; a write that fails at the end still leaves the others. Checkpoints
 (``--checkpoint FILE --every K``, ``--resume``) make a long run restartable with identical output.
 """
 
@@ -12,9 +13,10 @@ from __future__ import annotations
 import argparse
 import contextlib
 import hashlib
-import signal
 import os
+import signal
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -28,6 +30,7 @@ from ..deposition import Config, Deposition
 from ..errors import ConfigError
 from ..packing_files import read_positions, save_pile, write_positions
 from ..shapes import Shape
+from . import outputs
 
 _POSITIONAL = (
     ("dphi", "Δφ step in radians, in (0, pi/2), e.g. 0.01"),
@@ -85,16 +88,47 @@ def progress_bar(label: str, enabled: bool):
         yield advance
 
 
+STOP_SIGNALS = {signal.SIGINT: 130, signal.SIGTERM: 143}
+"""Signals that stop a run with the particles settled so far written, and their exit codes."""
+POLL = 0.05
+"""Seconds between two looks of the main thread at the worker (signals are handled between)."""
+
+
 @contextlib.contextmanager
-def interrupt_after_particle():
-    """Turn Ctrl-C (SIGINT) into a flag checked between particles, so the pile, the checkpoint
-    and the output files always hold whole particles; yields ``interrupted() -> bool``."""
-    caught = []
-    previous = signal.signal(signal.SIGINT, lambda signum, frame: caught.append(signum))
+def stop_on_signals(deposition: Deposition):
+    """Turn Ctrl-C (SIGINT) and SIGTERM into `Deposition.request_stop`, so the pile, the
+    checkpoint and the output files hold whole particles; yields the list of signals caught."""
+    caught: list[int] = []
+
+    def handler(signum, frame):
+        caught.append(signum)
+        deposition.request_stop()
+
+    previous = {number: signal.signal(number, handler) for number in STOP_SIGNALS}
     try:
-        yield lambda: bool(caught)
+        yield caught
     finally:
-        signal.signal(signal.SIGINT, previous)
+        for number, old in previous.items():
+            signal.signal(number, old)
+
+
+def run_in_worker(work, *args) -> None:
+    """Run ``work(*args)`` in a worker thread (the kernels release the GIL) while the main thread
+    waits in short steps, so a signal handler runs at once; re-raise what the worker raised."""
+    raised: list[BaseException] = []
+
+    def target():
+        try:
+            work(*args)
+        except BaseException as error:  # handed to the main thread, re-raised there
+            raised.append(error)
+
+    worker = threading.Thread(target=target, name="sdbd-deposit", daemon=True)
+    worker.start()
+    while worker.is_alive():
+        worker.join(POLL)
+    if raised:
+        raise raised[0]
 
 
 def configuration(args: argparse.Namespace) -> tuple[Config, dict, object]:
@@ -144,71 +178,113 @@ def configuration(args: argparse.Namespace) -> tuple[Config, dict, object]:
     return config, fingerprint, inputs
 
 
-def check_outputs(inputs, tag: str, extra: tuple[str | None, ...]) -> None:
-    """Create the output folders and check they are writable before the run (not after it)."""
-    paths = [inputs.positions_prefix + tag, inputs.details_prefix + tag, inputs.cms_prefix + tag]
-    paths += [name for name in extra if name]
-    for name in paths:
-        path = Path(name)
-        try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-        except OSError as error:
-            raise ConfigError("output file", name, f"a path whose folder can be created ({error.strerror})") from None
-        if path.is_dir() or not os.access(path.parent, os.W_OK) or (path.exists() and not os.access(path, os.W_OK)):
-            raise ConfigError("output file", name, "a writable file (the prefixes come from the input file)")
+def output_names(inputs, tag: str, args: argparse.Namespace) -> dict[str, str]:
+    """The files this run writes, by the name the errors use."""
+    names = {
+        "positions file": inputs.positions_prefix + tag,
+        "state file": inputs.details_prefix + tag,
+        "cms file": inputs.cms_prefix + tag,
+    }
+    if args.pile:
+        names["--pile"] = args.pile
+    if args.checkpoint:
+        names["--checkpoint"] = args.checkpoint
+    return names
 
 
-def write_outputs(run: Deposition, inputs, tag: str, pile_file: str | None) -> None:
-    """The original's three files (positions overwritten atomically, state and cms appended)."""
+def check_outputs(names: dict[str, str]) -> None:
+    """Before the run: distinct files, each writable (tried, see `engine.cli.outputs`)."""
+    outputs.check_distinct(names)
+    for label, name in names.items():
+        outputs.probe(label, name, append=label in ("state file", "cms file"))
+
+
+def write_outputs(run: Deposition, inputs, tag: str, pile_file: str | None) -> list[str]:
+    """The original's three files (positions overwritten atomically, state and cms appended) and
+    the pile file; each is written even when another fails. Returns the failures (path: reason)."""
     packing = run.packing()
-    write_positions(inputs.positions_prefix + tag, packing)
+    failures: list[str] = []
+
+    def attempt(name: str, write) -> None:
+        try:
+            write()
+        except OSError as error:
+            failures.append(outputs.failure(name, error))
+
+    positions = inputs.positions_prefix + tag
+    attempt(positions, lambda: write_positions(positions, packing))
     overlaps = overlap_audit(packing).count if packing.n_spheres else 0
-    append_line(
-        inputs.details_prefix + tag,
-        f"  Number of complex particles:  {run.settled}  Number of intersections  {overlaps}",
-    )
-    append_line(inputs.cms_prefix + tag, format(packing.filling_height(), ".15g"))
+    state = inputs.details_prefix + tag
+    attempt(state, lambda: append_line(
+        state, f"  Number of complex particles:  {run.settled}  Number of intersections  {overlaps}"
+    ))
+    cms = inputs.cms_prefix + tag
+    attempt(cms, lambda: append_line(cms, format(packing.filling_height(), ".15g")))
     if pile_file:
-        save_pile(pile_file, packing, {"tag": tag, "dphi": run.config.dphi, "seed": run.config.seed})
+        metadata = {"tag": tag, "dphi": run.config.dphi, "seed": run.config.seed}
+        attempt(pile_file, lambda: save_pile(pile_file, packing, metadata))
+    return failures
+
+
+def deposit_loop(deposition: Deposition, args, every: int, fingerprint: dict, advance, failures: list) -> None:
+    """Settle particles in adaptive chunks (~0.1-0.5 s per kernel call) until done or stopped,
+    saving a checkpoint every ``every`` particles; a checkpoint that cannot be written stops the
+    run (its reason goes to ``failures``)."""
+    config = deposition.config
+    chunk = 1
+    while not deposition.done and not deposition.stop_requested:
+        if args.checkpoint:
+            chunk = min(chunk, every - deposition.settled % every)
+        began = time.perf_counter()
+        deposition.run(chunk)
+        took = time.perf_counter() - began
+        chunk = min(4096, 2 * chunk) if took < 0.1 else max(1, chunk // 2) if took > 0.5 else chunk
+        advance(deposition.settled, config.count)
+        if args.checkpoint and deposition.settled % every == 0 and not deposition.stop_requested:
+            try:
+                save_checkpoint(args.checkpoint, deposition, fingerprint)
+            except OSError as error:
+                failures.append(outputs.failure(args.checkpoint, error))
+                deposition.request_stop()
 
 
 def run(args: argparse.Namespace) -> int:
+    outputs.check_tag(args.tag)
     config, fingerprint, inputs = configuration(args)
     every = parse_number("every", args.every, int)
     if every < 1:
         raise ConfigError("every", args.every, "a whole number >= 1 is allowed")
     if args.resume and not args.checkpoint:
         raise ConfigError("resume", True, "--resume needs --checkpoint FILE")
-    check_outputs(inputs, args.tag, (args.pile, args.checkpoint))
+    names = output_names(inputs, args.tag, args)
+    check_outputs(names)
     deposition = Deposition(config)
     if args.resume:
         load_checkpoint(args.checkpoint, deposition, fingerprint)
     start = time.perf_counter()
+    failures: list[str] = []
     with progress_bar("depositing", enabled=not args.quiet and sys.stderr.isatty()) as advance, (
-        interrupt_after_particle()
-    ) as interrupted:
-        chunk = 1  # particles per kernel call, adapted to ~0.1-0.5 s so Ctrl-C stays prompt
-        while not deposition.done and not interrupted():
-            if args.checkpoint:
-                chunk = min(chunk, every - deposition.settled % every)
-            began = time.perf_counter()
-            deposition.run(chunk)
-            took = time.perf_counter() - began
-            chunk = min(4096, 2 * chunk) if took < 0.1 else max(1, chunk // 2) if took > 0.5 else chunk
-            advance(deposition.settled, config.count)
-            if args.checkpoint and deposition.settled % every == 0:
-                save_checkpoint(args.checkpoint, deposition, fingerprint)
-        write_outputs(deposition, inputs, args.tag, args.pile)
+        stop_on_signals(deposition)
+    ) as caught:
+        run_in_worker(deposit_loop, deposition, args, every, fingerprint, advance, failures)
+        failures += write_outputs(deposition, inputs, args.tag, args.pile)
     elapsed = time.perf_counter() - start
+    if failures:
+        print(
+            f"sdbd deposit: error: could not write {'; '.join(failures)} "
+            f"(the other outputs hold the {deposition.settled} particles settled)",
+            file=sys.stderr,
+        )
+        return 2
     if not args.quiet:
         print(
             f"{deposition.settled} particles in {elapsed:.1f} s, "
             f"{deposition.total_events / max(deposition.settled, 1):.2f} events per particle, "
             f"{deposition.redrops} redrops; H = {deposition.packing().filling_height():.6g}; "
-            f"wrote {inputs.positions_prefix + args.tag}",
+            f"wrote {names['positions file']}",
             file=sys.stderr,
         )
-    if interrupted():
+    if caught:
         print(f"interrupted: wrote the {deposition.settled} particles settled so far", file=sys.stderr)
-        return 130
+        return STOP_SIGNALS[caught[0]]
     return 0
