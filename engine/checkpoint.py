@@ -12,6 +12,7 @@ import hashlib
 import json
 import os
 import zipfile
+import zlib
 
 import numpy as np
 
@@ -19,6 +20,7 @@ from .atomic import atomic_write
 from .deposition import Deposition
 from .errors import ConfigError
 from .packing import Packing
+from .packing_files import check_npz_sizes
 
 FORMAT = "sdbd-checkpoint-1"
 ARRAYS = ("centres", "radii", "particle", "stream")
@@ -59,13 +61,17 @@ def save_checkpoint(path: str | os.PathLike, run: Deposition, fingerprint: dict)
 
 def load_checkpoint(path: str | os.PathLike, run: Deposition, fingerprint: dict) -> None:
     """Restore a fresh ``run`` from ``path``; the checkpoint must carry the same ``fingerprint``."""
+    if not os.path.exists(path):
+        raise ConfigError("checkpoint", str(path), "an existing checkpoint file to resume from")
+    check_npz_sizes(path, "checkpoint")
     try:
         with np.load(path, allow_pickle=False) as data:
             meta = json.loads(bytes(data["meta"]).decode())
             arrays = {name: data[name] for name in ARRAYS}
     except FileNotFoundError:
         raise ConfigError("checkpoint", str(path), "an existing checkpoint file to resume from") from None
-    except (OSError, ValueError, KeyError, zipfile.BadZipFile, UnicodeDecodeError, EOFError) as error:
+    except (OSError, ValueError, KeyError, zipfile.BadZipFile, UnicodeDecodeError, EOFError, zlib.error,
+            RecursionError) as error:
         raise ConfigError("checkpoint", str(path), f"a checkpoint written by sdbd (unreadable: {error})") from None
     if not isinstance(meta, dict) or meta.get("format") != FORMAT:
         raise ConfigError("checkpoint", str(path), f"a checkpoint of format {FORMAT}")

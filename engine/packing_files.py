@@ -14,12 +14,13 @@ import json
 import math
 import os
 import zipfile
+import zlib
 from pathlib import Path
 
 import numpy as np
 
 from .atomic import atomic_write
-from .config import default_input
+from .config import MAX_LENGTH, default_input, memory_limit, size_text
 from .errors import ConfigError
 from .packing import Packing
 
@@ -27,17 +28,58 @@ PILE_FORMAT = "sdbd-pile"
 PILE_VERSION = 1
 _GZIP_MAGIC = b"\x1f\x8b"
 _ZIP_MAGIC = b"PK\x03\x04"
+TEXT_SHARE = 0.1
+"""A positions file's text (after gunzip) may take this share of `memory_limit`: parsing it
+takes a few times its size, and a gzip of repeated lines expands a thousandfold."""
+
+
+def text_limit() -> int:
+    return int(TEXT_SHARE * memory_limit())
 
 
 def _read_text(path: Path) -> str:
-    """The text of a file, gunzipped when it is gzip-compressed (by content, not by suffix)."""
+    """The text of a file, gunzipped when it is gzip-compressed (by content, not by suffix), at
+    most `text_limit` bytes of it."""
+    limit = text_limit()
     try:
-        raw = path.read_bytes()
-        if raw[:2] == _GZIP_MAGIC:
-            raw = gzip.decompress(raw)
-    except (OSError, EOFError, gzip.BadGzipFile) as error:
+        with open(path, "rb") as handle:
+            compressed = handle.read(2) == _GZIP_MAGIC
+            handle.seek(0)
+            if compressed:
+                with gzip.GzipFile(fileobj=handle) as unzipped:
+                    raw = unzipped.read(limit + 1)
+            else:
+                raw = handle.read(limit + 1)
+    except (OSError, EOFError, gzip.BadGzipFile, zlib.error) as error:
         raise ConfigError("file", str(path), f"a readable (optionally gzipped) file ({error})") from None
+    if len(raw) > limit:
+        raise ConfigError(
+            "file", str(path),
+            f"a positions text of at most {size_text(limit)} (reading it takes a few times its size; "
+            f"{TEXT_SHARE:g} of the memory a run may use)",
+        )
     return raw.decode("ascii", errors="replace")
+
+
+def check_npz_sizes(path: Path, label: str) -> None:
+    """Refuse an .npz whose arrays would need more than `memory_limit` once loaded (a compressed
+    archive can declare a huge array in a few bytes): the sizes are read from the members'
+    headers, before any data."""
+    limit, total = memory_limit(), 0
+    try:
+        with zipfile.ZipFile(path) as archive:
+            for info in archive.infolist():
+                with archive.open(info) as member:
+                    major, _ = np.lib.format.read_magic(member)
+                    read_header = (np.lib.format.read_array_header_1_0 if major == 1
+                                   else np.lib.format.read_array_header_2_0)
+                    shape, _, dtype = read_header(member)
+                    total += int(np.prod(shape, dtype=object)) * dtype.itemsize
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, zlib.error, TypeError) as error:
+        raise ConfigError(label, str(path), f"an .npz written by sdbd ({error})") from None
+    if total > limit:
+        raise ConfigError(label, str(path), f"arrays that fit in memory: they would need {size_text(total)}, "
+                          f"more than the {size_text(limit)} allowed")
 
 
 def _first_bad_line(text: str, path: Path) -> ConfigError:
@@ -117,8 +159,8 @@ def _checked_box(box) -> tuple[float, float]:
         lx, ly = (float(v) for v in box)
     except (TypeError, ValueError):
         raise ConfigError("cell", box, "two periods LX LY") from None
-    if not (math.isfinite(lx) and math.isfinite(ly) and lx > 0 and ly > 0):
-        raise ConfigError("cell", box, "two finite periods LX LY > 0")
+    if not (math.isfinite(lx) and math.isfinite(ly) and 0 < lx <= MAX_LENGTH and 0 < ly <= MAX_LENGTH):
+        raise ConfigError("cell", box, f"two periods LX LY in (0, {MAX_LENGTH:g}]")
     return lx, ly
 
 
@@ -161,26 +203,52 @@ def save_pile(path: str | os.PathLike, packing: Packing, metadata: dict) -> None
 
 
 def load_pile(path: str | os.PathLike) -> tuple[Packing, dict]:
-    """Load a pile file written by `save_pile`: ``(packing, metadata)``."""
+    """Load a pile file written by `save_pile`: ``(packing, metadata)``; anything else, damaged
+    or inconsistent (non-finite centres, radii <= 0, spheres outside the cell) is a `ConfigError`."""
     path = Path(path)
+    check_npz_sizes(path, "pile file")
     try:
         with np.load(path, allow_pickle=False) as npz:
             arrays = {name: npz[name] for name in ("centres", "radii", "particle", "box", "header")}
-    except (OSError, KeyError, ValueError, zipfile.BadZipFile) as error:
+    except (OSError, KeyError, ValueError, zipfile.BadZipFile, EOFError, zlib.error) as error:
         raise ConfigError("pile file", str(path), f"an .npz written by sdbd ({error})") from None
     try:
         header = json.loads(str(arrays["header"]))
-    except json.JSONDecodeError:
+    except (json.JSONDecodeError, RecursionError):
         header = {}
-    if header.get("format") != PILE_FORMAT or header.get("version") != PILE_VERSION:
+    if not isinstance(header, dict) or header.get("format") != PILE_FORMAT or header.get("version") != PILE_VERSION:
         raise ConfigError("pile file", str(path), f"format {PILE_FORMAT!r} version {PILE_VERSION}")
     try:
-        packing = Packing(
-            arrays["centres"], arrays["radii"], arrays["particle"], tuple(arrays["box"])
-        )
-    except ValueError as error:
+        box = _checked_box(np.asarray(arrays["box"], dtype=np.float64).reshape(-1))
+        packing = Packing(arrays["centres"], arrays["radii"], arrays["particle"], box)
+    except (ValueError, TypeError) as error:
         raise ConfigError("pile file", str(path), f"consistent arrays ({error})") from None
-    return packing, header["metadata"]
+    except ConfigError as error:
+        raise ConfigError("pile file", str(path), f"a cell of two periods ({error.allowed})") from None
+    problem = _pile_problem(packing)
+    if problem:
+        raise ConfigError("pile file", str(path), f"a pile as sdbd writes it ({problem})")
+    return packing, header.get("metadata", {})
+
+
+def _pile_problem(packing: Packing) -> str:
+    """What makes a packing not a pile ('' when nothing): the analysis relies on each of these."""
+    lx, ly = packing.box
+    if not (np.isfinite(packing.centres).all() and np.isfinite(packing.radii).all()):
+        return "non-finite centres or radii"
+    if (packing.radii <= 0).any():
+        return "radii <= 0"
+    if (np.abs(packing.centres) > MAX_LENGTH * 10).any() or (packing.radii > MAX_LENGTH).any():
+        return f"lengths beyond {MAX_LENGTH * 10:g}"
+    x, y = packing.centres[:, 0], packing.centres[:, 1]
+    slack = 1e-9  # as read_positions allows
+    if len(x) and (x.min() < -slack * lx or x.max() > lx * (1 + slack) or y.min() < -slack * ly
+                   or y.max() > ly * (1 + slack)):
+        return f"spheres outside the cell [0, {lx:g}] x [0, {ly:g}]"
+    particle = packing.particle
+    if (particle < -1).any() or (np.diff(particle[particle >= 0]) < 0).any():
+        return "particle numbers not -1 or non-decreasing"
+    return ""
 
 
 def read_packing(

@@ -13,7 +13,9 @@ from rich.table import Table
 
 from ..analysis import Analysis, analyse
 from ..atomic import atomic_write
+from ..errors import ConfigError
 from ..packing_files import read_packing
+from . import outputs
 
 _LABELS = {
     "particles": "particles",
@@ -138,7 +140,10 @@ def write_plots(analysis: Analysis, directory: Path) -> list[Path]:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Read the packing, analyse it, print the table (or JSON) and write the plots."""
+    """Read the packing, analyse it, print the table (or JSON) and write the plots (their folder
+    is tried first; a failed write names the path)."""
+    if args.plots:
+        outputs.probe("plots", str(Path(args.plots) / "phi_profile.png"))
     packing = read_packing(args.file, args.per_particle, args.cell)
     analysis = analyse(packing)
     summary = analysis.summary()
@@ -148,6 +153,11 @@ def run(args: argparse.Namespace) -> int:
     else:
         console.print(_table(summary, str(args.file)))
     if args.plots:
-        for path in write_plots(analysis, Path(args.plots)):
+        try:
+            written = write_plots(analysis, Path(args.plots))
+        except OSError as error:
+            name = error.filename or args.plots
+            raise ConfigError("plots", args.plots, f"a folder the plots can be written to ({outputs.failure(str(name), error)})") from None
+        for path in written:
             console.print(f"wrote {path}")
     return 0

@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import argparse
 
+from ..errors import ConfigError
 from ..export import SUFFIXES, export
 from ..packing_files import read_packing
+from . import outputs
 from .analyze import add_input_arguments
 
 
@@ -27,8 +29,13 @@ def add_parser(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Read the packing and write it to ``--out``."""
+    """Read the packing and write it to ``--out`` (tried first; a failed write names the path)."""
+    outputs.probe("out", args.out)
+    outputs.check_distinct({"FILE": args.file, "out": args.out})
     packing = read_packing(args.file, args.per_particle, args.cell)
-    export(packing, args.out, format=args.format)
+    try:
+        export(packing, args.out, format=args.format)
+    except OSError as error:
+        raise ConfigError("out", args.out, f"a file that can be written ({outputs.failure(args.out, error)})") from None
     print(f"wrote {args.out}: {packing.n_spheres} spheres, {packing.n_particles} particles")
     return 0
