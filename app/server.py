@@ -59,6 +59,7 @@ from .scene import (
     frame_pile,
     frame_points,
 )
+from .uploads import UploadGuard
 from .worker import DONE, ERROR, IDLE, PAUSED, RUNNING, STARTING, STOPPED, Worker
 
 log = logging.getLogger("sdbd.app")
@@ -184,6 +185,7 @@ class App:
         self.failed = threading.Event()
         self.fatal_error: str | None = None
         self.gui = Gui(self, self.config)
+        self.uploads = UploadGuard(self.server, lambda text: self.gui.show_message(text, "error")).install().start()
         self.figures = Figures()
         self.replay: _ReplayState | None = None
         self.opened: OpenedPile | None = None
@@ -841,6 +843,7 @@ class App:
             self.worker.stop()
         for thread in self._threads:
             thread.join(timeout=5)
+        self.uploads.close()
         with _quiet():
             self.server.stop()
 
