@@ -71,6 +71,8 @@ def probe(label: str, name: str, append: bool = False) -> None:
     check_name(label, name)
     if path.is_dir():
         raise ConfigError(label, name, "a file path (this is a folder)")
+    if path.exists() and not path.is_file():  # a device, a pipe: a rename would replace it
+        raise ConfigError(label, name, "a regular file (this is a device, pipe or socket)")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
     except OSError as error:

@@ -1,0 +1,378 @@
+"""The probe's cases of issue 9, replayed: every command ends with exit 0 and a sane result, or
+exit 2 and one line naming the parameter (or the path and the reason), never a traceback; memory
+stays bounded by the input; a stop signal writes the particles settled so far.
+
+Commands run in-process (`engine.cli.main`) where they can; signals need a real process.
+"""
+
+from __future__ import annotations
+
+import gzip
+import inspect
+import math
+import os
+import signal
+import subprocess
+import time
+import tracemalloc
+
+import numpy as np
+import pytest
+
+from engine import checkpoint as checkpoint_module
+from engine import export as export_module
+from engine.analysis import analyse
+from engine.cli import main
+from engine.config import DPHI_MIN, MAX_CLUSTER_SPHERES, memory_limit
+from engine.descent import batch
+from engine.packing_files import read_packing
+
+GOOD = ["0.01", "1", "3", "1", "4", "1", "t"]
+
+
+def sdbd(tmp_path, monkeypatch, capsys, *args) -> tuple[int, str, str]:
+    monkeypatch.chdir(tmp_path)
+    code = main([str(a) for a in args])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def refused(result, tools, *names) -> str:
+    code, out, err = result
+    assert code == 2, err
+    return tools.assert_clean_error(err, *names)
+
+
+def identical_spheres(path, count: int = 20_000) -> None:
+    """The probe's upload: ``count`` identical lines, gzipped (591 bytes for 20 000)."""
+    path.write_bytes(gzip.compress(b"100 100 30 30\n" * count, 9))
+
+
+# ---- 1. a degenerate pile: overlaps counted, memory bounded -------------------------------------
+
+
+def test_identical_spheres_are_counted_not_listed(tmp_path, monkeypatch, capsys):
+    path = tmp_path / "same.gz"
+    identical_spheres(path)
+    assert path.stat().st_size < 1000
+    code, out, err = sdbd(tmp_path, monkeypatch, capsys, "analyze", path, "--json")
+    assert code == 0, err
+    import json
+
+    summary = json.loads(out)
+    assert summary["spheres"] == 20_000
+    assert summary["overlaps"] == 20_000 * 19_999 // 2  # every pair overlaps by a diameter
+    assert summary["worst_overlap"] == 60.0
+    assert summary["mean_contacts"] is None and "degenerate pile" in summary["pair_search_note"]
+
+
+def test_identical_spheres_analysis_memory_is_bounded():
+    """tracemalloc sees numpy's buffers: listing the 2e8 pairs took 4.8 GB, counting them takes
+    a few MB (the limit here, 64 MB, is ~3 kB per sphere)."""
+    packing = read_packing_from_lines(b"100 100 30 30\n" * 20_000)
+    tracemalloc.start()
+    try:
+        analysis = analyse(packing)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert analysis.overlaps.count == 20_000 * 19_999 // 2
+    assert peak < 64 * 2**20, f"peak {peak / 2**20:.1f} MiB"
+
+
+def read_packing_from_lines(text: bytes, box=(3000.0, 3000.0)):
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as folder:
+        path = os.path.join(folder, "p.txt")
+        with open(path, "wb") as handle:
+            handle.write(text)
+        return read_packing(path, 1, box)
+
+
+def test_a_huge_cell_is_analysed_in_bounded_memory(tmp_path, monkeypatch, capsys):
+    """``analyze --cell 1e6 1e6`` allocated 8.3 GiB of height-map columns."""
+    (tmp_path / "p.txt").write_text("100 100 30 30\n400 400 30 30\n")
+    packing = read_packing(tmp_path / "p.txt", 1, (1e6, 1e6))
+    tracemalloc.start()
+    try:
+        summary = analyse(packing).summary()
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert summary["spheres"] == 2 and summary["overlaps"] == 0
+    assert peak < 64 * 2**20, f"peak {peak / 2**20:.1f} MiB"
+
+
+@pytest.mark.parametrize("cell", [["1e308", "1e308"], ["inf", "1"], ["1e7", "1e7"], ["-1", "5"]])
+def test_analyze_out_of_range_cell(tmp_path, monkeypatch, capsys, tools, cell):
+    (tmp_path / "p.txt").write_text("100 100 30 30\n")
+    refused(sdbd(tmp_path, monkeypatch, capsys, "analyze", "p.txt", "--cell", *cell), tools, "cell")
+
+
+# ---- 2. the particle count and the cell: limits from memory ------------------------------------
+
+
+@pytest.mark.parametrize("count", ["10000000", "1000000000000", "1e12"])
+def test_too_many_particles_say_how_much_memory(tmp_path, monkeypatch, capsys, tools, count):
+    started = time.perf_counter()
+    line = refused(sdbd(tmp_path, monkeypatch, capsys, "deposit", "0.01", "1", "3", "1", count, "1", "t"),
+                   tools, "count", "GiB", "at most")
+    assert time.perf_counter() - started < 10
+    assert not (tmp_path / "positions").exists()
+    print(line)
+
+
+def test_the_limit_follows_the_machine():
+    assert 0 < memory_limit() <= os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+
+
+# ---- 3. Δφ ----------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("dphi", ["1e-9", "1e-320", "-inf", "inf", "nan", "-0.01", "0", "3e-6", "1.5708"])
+def test_dphi_outside_its_bounds(tmp_path, monkeypatch, capsys, tools, dphi):
+    refused(sdbd(tmp_path, monkeypatch, capsys, "deposit", dphi, "1", "3", "2", "50", "1", "c"), tools, "dphi")
+
+
+def test_dphi_at_its_lower_bound_runs(tmp_path, monkeypatch, capsys, warm_numba):
+    code, _, err = sdbd(tmp_path, monkeypatch, capsys, "deposit", repr(DPHI_MIN), "1", "3", "1", "3", "1", "m")
+    assert code == 0, err
+    assert len((tmp_path / "positions" / "positionsm").read_text().splitlines()) == 3 * 13
+
+
+# ---- 3, 10. SIGINT and SIGTERM ---------------------------------------------------------------------
+
+
+def _stop(tools, tmp_path, args, signum, spheres: int):
+    process = tools.popen(["deposit", *args], tmp_path)
+    try:
+        time.sleep(5.0)  # start-up (cached numba) and a few chunks
+        assert process.poll() is None, "the run ended before the signal"
+        sent = time.monotonic()
+        process.send_signal(signum)
+        _, err = process.communicate(timeout=60)
+        took = time.monotonic() - sent
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.communicate()
+    assert "Traceback" not in err
+    lines = (tmp_path / "positions" / f"positions{args[-1]}").read_text().splitlines()
+    assert 0 < len(lines) and len(lines) % spheres == 0
+    assert all(len(line.split()) == 4 and all(math.isfinite(float(v)) for v in line.split()) for line in lines)
+    state = (tmp_path / "details" / f"state{args[-1]}").read_text()
+    assert f"particles:  {len(lines) // spheres} " in state
+    return process.returncode, took
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("signum, code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
+def test_a_stop_signal_writes_the_particles_settled_so_far(tmp_path, warm_numba, tools, signum, code):
+    """Spiky particles at Δφ = 0.01: kernel calls last at most ~0.5 s, so the run stops within
+    that plus the writing of the outputs."""
+    returned, took = _stop(tools, tmp_path, ["0.01", "1", "3", "1", "100000", "1", "s"], signum, 13)
+    assert returned == code
+    print(f"\n{signal.Signals(signum).name}: stopped and written {took:.2f} s after the signal")
+    assert took < 5.0
+
+
+@pytest.mark.slow
+@pytest.mark.skipif("stop_flag" not in inspect.signature(batch.settle_many).parameters,
+                    reason="the kernels do not take stop_flag yet: a particle is not stopped mid-descent")
+def test_a_stop_signal_ends_a_long_descent_at_once(tmp_path, warm_numba, tools):
+    """Cubes at the smallest Δφ: one particle can take seconds, so only a kernel that watches the
+    stop flag ends the run within a second (plus the writing of the outputs)."""
+    returned, took = _stop(tools, tmp_path, [repr(DPHI_MIN), "1", "5", "2", "1000", "1", "d"], signal.SIGTERM, 98)
+    assert returned == 143
+    assert took < 1.5
+
+
+# ---- 4. write failures: before the run, or the others are kept ----------------------------------
+
+
+def test_a_checkpoint_on_a_full_disk_keeps_the_positions(tmp_path, monkeypatch, capsys, tools):
+    def full(*args, **kwargs):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(checkpoint_module.np, "savez", full)
+    line = refused(sdbd(tmp_path, monkeypatch, capsys, "deposit", "0.01", "1", "3", "1", "20", "1", "f",
+                        "--checkpoint", "ck.npz", "--every", "5", "--quiet"), tools, "ck.npz", "No space left")
+    assert "5 particles" in line
+    assert len((tmp_path / "positions" / "positionsf").read_text().splitlines()) == 5 * 13
+    assert (tmp_path / "cms" / "cmsf").read_text().count("\n") == 1
+    assert not any(p.name.endswith(".tmp") for p in tmp_path.rglob("*"))
+
+
+def test_an_export_on_a_full_disk_names_the_path(tmp_path, monkeypatch, capsys, tools):
+    (tmp_path / "p.txt").write_text("100 100 30 30\n")
+
+    def full(*args, **kwargs):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setitem(export_module._WRITERS, ".csv", full)
+    refused(sdbd(tmp_path, monkeypatch, capsys, "export", "p.txt", "--out", "o.csv"), tools, "o.csv", "No space left")
+
+
+def test_a_long_tag_is_refused_before_the_run(tmp_path, monkeypatch, capsys, tools):
+    refused(sdbd(tmp_path, monkeypatch, capsys, "deposit", *GOOD[:-1], "x" * 240), tools, "positions", "bytes")
+    assert not (tmp_path / "details").exists()
+
+
+@pytest.mark.parametrize("prefix", ["/proc/sdbd/positions", "/sys/positions", "/proc/positions"])
+def test_outputs_under_proc_and_sys_are_refused(tmp_path, monkeypatch, capsys, tools, prefix):
+    (tmp_path / "input").write_text(f"positionsfile: {prefix}\n")
+    refused(sdbd(tmp_path, monkeypatch, capsys, "deposit", *GOOD), tools, prefix)
+
+
+@pytest.mark.parametrize("args", [
+    ["deposit", *GOOD, "--pile", "/proc/p.npz"],
+    ["deposit", *GOOD, "--checkpoint", "/sys/ck.npz"],
+    ["deposit", *GOOD, "--checkpoint", "/dev/null"],
+    ["export", "p.txt", "--out", "/proc/p.vtu"],
+    ["export", "p.txt", "--out", "/dev/full"],
+    ["export", "p.txt", "--out", "/sys/p.csv"],
+    ["export", "p.txt", "--out", "."],
+    ["export", "p.txt", "--out", "p.txt", "--format", "positions"],
+    ["analyze", "p.txt", "--plots", "/proc/plots"],
+    ["analyze", "p.txt", "--plots", "/sys/plots"],
+    ["analyze", "p.txt", "--plots", "p.txt"],
+])
+def test_special_and_unwritable_outputs_are_refused(tmp_path, monkeypatch, capsys, tools, args):
+    (tmp_path / "p.txt").write_text("100 100 30 30\n")
+    refused(sdbd(tmp_path, monkeypatch, capsys, *args), tools)
+    assert (tmp_path / "p.txt").read_text() == "100 100 30 30\n"
+
+
+# ---- 5. values the checks let through ------------------------------------------------------------
+
+
+@pytest.mark.parametrize("line, name", [
+    ("nx: 1e300", "nx"), ("nx: 10000000", "nx"), ("dx: 1e308", "dx"), ("ny: 1e-300", "ny"),
+    ("nx: 9000", "nx*dx"), ("zo: -1e300", "zo"), ("dz: nan", "dz"),
+])
+def test_input_file_values_out_of_range(tmp_path, monkeypatch, capsys, tools, line, name):
+    (tmp_path / "input").write_text(line + "\n")
+    refused(sdbd(tmp_path, monkeypatch, capsys, "deposit", *GOOD), tools, name)
+
+
+def test_a_cell_whose_grid_does_not_fit_says_the_memory(tmp_path, monkeypatch, capsys, tools):
+    (tmp_path / "input").write_text("nx: 8000\ndx: 120\nny: 8000\ndy: 120\n")  # periods 960 000
+    (tmp_path / "c.txt").write_text("0 0 0 0.05\n")  # tiny spheres: 2e14 grid columns
+    refused(sdbd(tmp_path, monkeypatch, capsys, "deposit", *GOOD, "--custom", "c.txt"), tools, "cell", "need")
+
+
+@pytest.mark.parametrize("radius", ["1e-6", "1e-300", "1e300", "0.01"])
+def test_custom_radii_out_of_range(tmp_path, monkeypatch, capsys, tools, radius):
+    (tmp_path / "c.txt").write_text(f"0 0 0 {radius}\n")
+    refused(sdbd(tmp_path, monkeypatch, capsys, "deposit", *GOOD, "--custom", "c.txt"), tools, "c.txt")
+    assert not (tmp_path / "positions").exists()
+
+
+def _pile(tmp_path, header='{"format": "sdbd-pile", "version": 1, "metadata": {}}', centres=None):
+    centres = np.array([[100.0, 100.0, 30.0]]) if centres is None else centres
+    np.savez(tmp_path / "p.npz", centres=centres, radii=np.full(len(centres), 30.0),
+             particle=np.arange(len(centres)), box=np.array([3000.0, 3000.0]), header=np.array(header))
+
+
+@pytest.mark.parametrize("command", ["analyze", "export"])
+@pytest.mark.parametrize("case", ["header-list", "header-number", "nan-centres", "outside-cell", "bomb"])
+def test_damaged_pile_files_are_refused(tmp_path, monkeypatch, capsys, tools, command, case):
+    if case == "header-list":
+        _pile(tmp_path, header="[1, 2]")
+    elif case == "header-number":
+        _pile(tmp_path, header="7")
+    elif case == "nan-centres":
+        _pile(tmp_path, centres=np.array([[100.0, 100.0, np.nan]]))
+    elif case == "outside-cell":
+        _pile(tmp_path, centres=np.array([[5000.0, 100.0, 30.0]]))
+    else:  # 40 GB of zeros in a few kB
+        import zipfile
+
+        with zipfile.ZipFile(tmp_path / "p.npz", "w", zipfile.ZIP_DEFLATED) as archive:
+            with archive.open("centres.npy", "w", force_zip64=True) as member:
+                np.lib.format.write_array_header_1_0(
+                    member, {"descr": "<f8", "fortran_order": False, "shape": (5 * 10**9,)})
+                member.write(b"\0" * 1024)
+    args = ["--json"] if command == "analyze" else ["--out", "o.csv"]
+    refused(sdbd(tmp_path, monkeypatch, capsys, command, "p.npz", *args), tools, "p.npz")
+
+
+# ---- 6. cheap checks first -----------------------------------------------------------------------
+
+
+def test_a_huge_spiky_particle_is_refused_at_once(tmp_path, monkeypatch, capsys, tools):
+    started = time.perf_counter()
+    refused(sdbd(tmp_path, monkeypatch, capsys, "deposit", "0.01", "1", "1000000", "1", "5", "1", "t"), tools, "n")
+    assert time.perf_counter() - started < 5
+
+
+def test_a_huge_custom_cluster_is_refused_at_once(tmp_path, monkeypatch, capsys, tools):
+    rows = "\n".join(f"{60 * i} 0 0 29" for i in range(100_000))
+    (tmp_path / "c.txt").write_text(rows + "\n")
+    started = time.perf_counter()
+    refused(sdbd(tmp_path, monkeypatch, capsys, "deposit", *GOOD, "--custom", "c.txt"), tools,
+            "c.txt", str(MAX_CLUSTER_SPHERES))
+    assert time.perf_counter() - started < 10
+
+
+# ---- 7. TAG and prefixes --------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("tag", ["../../escape", "a/b", "a\nb", "tab\there", "..", "x.tmp", "a\\b"])
+def test_unsafe_tags_are_refused(tmp_path, monkeypatch, capsys, tools, tag):
+    refused(sdbd(tmp_path, monkeypatch, capsys, "deposit", *GOOD[:-1], tag), tools, "tag")
+    assert not (tmp_path / "positions").exists() and not (tmp_path.parent / "escape").exists()
+
+
+@pytest.mark.parametrize("input_text, name", [
+    ("cmsfile: positions/positions\n", "cms file"),
+    ("detailsfile: out/x\ncmsfile: out/x\npositionsfile: out/x\n", "state file"),
+    ("detailsfile: positions/../positions/positions\n", "state file"),
+])
+def test_outputs_that_are_one_file_are_refused(tmp_path, monkeypatch, capsys, tools, input_text, name):
+    (tmp_path / "input").write_text(input_text)
+    refused(sdbd(tmp_path, monkeypatch, capsys, "deposit", *GOOD), tools, name, "its own")
+
+
+def test_pile_and_checkpoint_cannot_be_the_positions(tmp_path, monkeypatch, capsys, tools):
+    refused(sdbd(tmp_path, monkeypatch, capsys, "deposit", *GOOD, "--pile", "positions/positionst"),
+            tools, "--pile")
+
+
+# ---- 9. stale temporaries --------------------------------------------------------------------------
+
+
+def test_stale_temporaries_of_a_killed_writer_are_removed(tmp_path, monkeypatch, capsys):
+    folder = tmp_path / "positions"
+    folder.mkdir()
+    old = folder / ".positionst.abcd1234.tmp"  # an older sdbd's, without a pid
+    old.write_text("x" * 100)
+    os.utime(old, (time.time() - 3600, time.time() - 3600))
+    dead = subprocess.Popen(["true"])
+    dead.wait()
+    killed = folder / f".positionst.{dead.pid}-wxyz.tmp"
+    killed.write_text("x")
+    alive = folder / f".positionst.{os.getppid()}-live.tmp"  # a running writer's: kept
+    alive.write_text("x")
+    fresh = folder / ".positionst.efgh5678.tmp"  # recent, no pid: kept
+    fresh.write_text("x")
+    code, _, err = sdbd(tmp_path, monkeypatch, capsys, "deposit", *GOOD, "--quiet")
+    assert code == 0, err
+    assert sorted(p.name for p in folder.iterdir()) == sorted(["positionst", alive.name, fresh.name])
+
+
+# ---- 10. DPHI=-inf is a value ------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("value", ["-inf", "-1e-9", "-nan", "-.5"])
+def test_negative_numbers_are_values_not_options(tmp_path, monkeypatch, capsys, tools, value):
+    line = refused(sdbd(tmp_path, monkeypatch, capsys, "deposit", value, "1", "3", "1", "4", "1", "t"), tools, "dphi")
+    assert "unrecognized" not in line
+
+
+def test_argparse_errors_are_one_line(tmp_path, monkeypatch, capsys, tools):
+    with pytest.raises(SystemExit) as exit_:
+        sdbd(tmp_path, monkeypatch, capsys, "deposit", "0.01", "1")
+    assert exit_.value.code == 2
+    tools.assert_clean_error(capsys.readouterr().err, "COUNT")
