@@ -60,6 +60,10 @@ BYTES_PER_PARTICLE = 1100
 """Peak memory of a run per particle besides its spheres (its drawn pose, its record)."""
 BYTES_PER_GRID_COLUMN = 9 * 8
 """The pile's search grid per column: 8 starting layers of int64 cell heads and the column top."""
+ANALYSIS_BYTES_PER_SPHERE = 1500
+"""Peak memory of reading and analysing a pile per sphere: measured 430 B (`sdbd analyze` of a
+2.5 million sphere lattice, 1.27 GB peak), plus the pair lists at their cap of 24 per sphere
+(576 B), plus margin."""
 MEMORY_SHARE = 0.5
 """Share of the machine's physical memory one run may plan to use."""
 
@@ -71,6 +75,11 @@ def memory_limit() -> int:
     except (ValueError, OSError, AttributeError):
         total = 16 * 2**30
     return int(MEMORY_SHARE * total)
+
+
+def max_read_spheres() -> int:
+    """Spheres a pile or positions file may hold: what `memory_limit` can read and analyse."""
+    return memory_limit() // ANALYSIS_BYTES_PER_SPHERE
 
 
 def grid_columns(box: tuple[float, float], rmax: float) -> int:

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from .atomic import atomic_write
-from .config import MAX_LENGTH, default_input, memory_limit, size_text
+from .config import ANALYSIS_BYTES_PER_SPHERE, MAX_LENGTH, default_input, max_read_spheres, memory_limit, size_text
 from .errors import ConfigError
 from .packing import Packing
 
@@ -61,11 +61,23 @@ def _read_text(path: Path) -> str:
     return raw.decode("ascii", errors="replace")
 
 
+def _check_sphere_count(spheres: int, path: Path, label: str = "file") -> None:
+    """At most `max_read_spheres` spheres (counted before they are parsed)."""
+    most = max_read_spheres()
+    if spheres > most:
+        raise ConfigError(
+            label, str(path),
+            f"at most {most} spheres: reading and analysing {spheres} would need "
+            f"{size_text(spheres * ANALYSIS_BYTES_PER_SPHERE)} ({ANALYSIS_BYTES_PER_SPHERE} B per sphere), "
+            f"more than the {size_text(memory_limit())} allowed",
+        )
+
+
 def check_npz_sizes(path: Path, label: str) -> None:
     """Refuse an .npz whose arrays would need more than `memory_limit` once loaded (a compressed
     archive can declare a huge array in a few bytes): the sizes are read from the members'
     headers, before any data."""
-    limit, total = memory_limit(), 0
+    limit, total, spheres = memory_limit(), 0, 0
     try:
         with zipfile.ZipFile(path) as archive:
             for info in archive.infolist():
@@ -75,8 +87,11 @@ def check_npz_sizes(path: Path, label: str) -> None:
                                    else np.lib.format.read_array_header_2_0)
                     shape, _, dtype = read_header(member)
                     total += int(np.prod(shape, dtype=object)) * dtype.itemsize
+                    if info.filename == "radii.npy":
+                        spheres = int(np.prod(shape, dtype=object))
     except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, zlib.error, TypeError) as error:
         raise ConfigError(label, str(path), f"an .npz written by sdbd ({error})") from None
+    _check_sphere_count(spheres, path, label)
     if total > limit:
         raise ConfigError(label, str(path), f"arrays that fit in memory: they would need {size_text(total)}, "
                           f"more than the {size_text(limit)} allowed")
@@ -121,6 +136,7 @@ def read_positions(
     """
     path = Path(path)
     text = _read_text(path)
+    _check_sphere_count(text.count("\n") + 1, path)
     data = np.empty((0, 4))
     if text.strip():
         try:
