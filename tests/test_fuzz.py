@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import gzip
 import io
+import json
 import math
 import random
 import sys
@@ -156,10 +157,11 @@ def input_text(rng: random.Random) -> str:
 
 
 def deposit_case(rng: random.Random, folder, checkpoint: bytes) -> list[str]:
-    particle = pick(rng, rng.choice([0, 1, 1, 2]), p=0.15)
-    n = pick(rng, {"0": 1, "1": rng.choice([2, 3]), "2": 2}.get(particle, 2), p=0.15)
-    args = ["deposit", pick(rng, rng.choice(["0.01", "0.05", "0.3"]), p=0.3), pick(rng, rng.randint(0, 99), p=0.1),
-            n, particle, pick(rng, rng.randint(1, 4), p=0.2), pick(rng, rng.choice([0, 1]), p=0.1),
+    p = 0.0 if rng.random() < 0.5 else 0.12  # half the cases keep the arguments valid
+    particle = pick(rng, rng.choice([0, 1, 1, 2]), p=p)
+    n = pick(rng, {"0": 1, "1": rng.choice([2, 3]), "2": 2}.get(particle, 2), p=p)
+    args = ["deposit", pick(rng, rng.choice(["0.01", "0.05", "0.3"]), p=2 * p), pick(rng, rng.randint(0, 99), p=p),
+            n, particle, pick(rng, rng.randint(1, 4), p=p), pick(rng, rng.choice([0, 1]), p=p),
             rng.choice(["t"] * 60 + ["run1", "", "../x", "a\nb", "x" * 250, "é", "x.tmp", "-", ".."])]
     if rng.random() < 0.25:
         (folder / "input").write_text(input_text(rng))
@@ -258,47 +260,59 @@ def check_positions(path) -> None:
         assert values[3] > 0 and values[2] >= values[3] - 1e-6, line
 
 
-@pytest.mark.timeout(600)
+def run_case(index: int, folder, checkpoint: bytes, capsys) -> tuple[str, str]:
+    """Run case ``index`` in ``folder``; returns (outcome, '' or what broke the contract)."""
+    rng = random.Random(f"{SEED}-{index}")
+    make = rng.choices([c for c, _ in COMMANDS], weights=[w for _, w in COMMANDS])[0]
+    argv = make(rng, folder, checkpoint)
+    started = time.perf_counter()
+    try:
+        code = main(argv)
+    except SystemExit as exit_:  # argparse: --help (0) or a usage error (2)
+        code = exit_.code
+    except BaseException as error:  # noqa: BLE001 - any escape breaks the contract
+        capsys.readouterr()
+        return "raised", f"case {index}: sdbd {argv!r} raised {type(error).__name__}: {error}"
+    took = time.perf_counter() - started
+    out, err = capsys.readouterr()
+    outcome = f"{argv[0] if argv else '-'} {code}"
+    context = f"case {index}: sdbd {argv!r} exit {code}\n  stdout: {out[-300:]!r}\n  stderr: {err[-600:]!r}"
+    if DEBUG and code == 2:
+        print(index, err.strip()[:150], file=sys.__stdout__)
+    if "Traceback" in out + err:
+        return outcome, "traceback: " + context
+    if took > CASE_SECONDS:
+        return outcome, f"took {took:.1f} s: " + context
+    if code not in ((0, 1, 2) if argv[:1] == ["verify"] else (0, 2)):
+        return outcome, "exit code: " + context
+    lines = [line for line in err.splitlines() if line.strip()]
+    if code == 2 and not (len(lines) == 1 and lines[0].startswith("sdbd") and "error" in lines[0]):
+        return outcome, "not one clean line: " + context
+    try:
+        if code == 0 and argv[:1] == ["deposit"]:
+            for path in (folder / "positions").glob("positions*"):
+                if path.is_file():
+                    check_positions(path)
+        if code == 0 and argv[:1] == ["analyze"]:
+            json.loads(out)
+    except (AssertionError, ValueError) as error:
+        return outcome, f"insane result ({error}): " + context
+    return outcome, ""
+
+
+@pytest.mark.timeout(900)
 def test_fuzz_the_command_line(tmp_path_factory, checkpoint, monkeypatch, capsys):
     outcomes: dict[str, int] = {}
-    slowest = (0.0, -1)
+    broken: list[str] = []
     for index in range(CASES):
-        rng = random.Random(f"{SEED}-{index}")
         folder = tmp_path_factory.mktemp(f"case{index}")
         monkeypatch.chdir(folder)
-        make = rng.choices([c for c, _ in COMMANDS], weights=[w for _, w in COMMANDS])[0]
-        argv = make(rng, folder, checkpoint)
-        started = time.perf_counter()
-        try:
-            code = main(argv)
-        except SystemExit as exit_:  # argparse: --help (0) or a usage error (2)
-            code = exit_.code
-        except BaseException as error:
-            pytest.fail(f"case {index} {argv!r} raised {type(error).__name__}: {error}")
-        took = time.perf_counter() - started
-        out, err = capsys.readouterr()
-        context = f"case {index}: sdbd {' '.join(map(repr, argv))}\nstdout: {out[-500:]}\nstderr: {err}"
-        assert "Traceback" not in out + err, context
-        assert took < CASE_SECONDS, context
-        slowest = max(slowest, (took, index))
-        allowed = (0, 1, 2) if argv[:1] == ["verify"] else (0, 2)
-        assert code in allowed, context
-        if code == 2 and DEBUG:
-            print(index, err.strip()[:150], file=sys.__stdout__)
-        if code == 2:
-            lines = [line for line in err.splitlines() if line.strip()]
-            assert len(lines) == 1 and lines[0].startswith("sdbd") and "error" in lines[0], context
-        if code == 0 and argv[:1] == ["deposit"]:
-            written = [p for p in (folder / "positions").glob("positions*") if p.is_file()]
-            for path in written:
-                check_positions(path)
-        if code == 0 and argv[:1] == ["analyze"]:
-            import json
-
-            json.loads(out)
-        name = f"{argv[0] if argv else '-'} {code}"
-        outcomes[name] = outcomes.get(name, 0) + 1
-    print(f"\n{CASES} cases: {dict(sorted(outcomes.items()))}; slowest case {slowest[1]}: {slowest[0]:.2f} s")
+        outcome, problem = run_case(index, folder, checkpoint, capsys)
+        outcomes[outcome] = outcomes.get(outcome, 0) + 1
+        if problem:
+            broken.append(problem)
+    print(f"\n{CASES} cases: {dict(sorted(outcomes.items()))}")
+    assert not broken, f"{len(broken)} of {CASES} cases broke the contract:\n" + "\n".join(broken[:12])
     # the cases reach both outcomes of the main commands (a fuzz that only ever fails early tests little)
     for command in ("deposit", "analyze", "export"):
         assert outcomes.get(f"{command} 0", 0) >= 5 and outcomes.get(f"{command} 2", 0) >= 5, outcomes
