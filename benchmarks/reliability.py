@@ -1,0 +1,95 @@
+"""Bounded time and memory on hostile input, and how fast a stop signal ends a run.
+
+    python benchmarks/reliability.py [--repeats 3]
+
+Each figure comes from a fresh ``sdbd`` process: wall time, and its peak resident memory
+(``ru_maxrss`` of the child), next to the baseline of ``sdbd analyze`` on a one-sphere file
+(start-up and imports). Cases:
+
+- ``analyze`` of the probe's 591-byte gzip of 20 000 identical spheres (2e8 overlapping pairs),
+  and of 200 000 identical spheres (the pair search's distance budget ends the count);
+- ``analyze --cell 1e6 1e6`` of two spheres (the height map and the cell list are capped);
+- ``deposit`` refusals that used to allocate or hang: count 1e7, n = 1e6, Δφ = 1e-9;
+- SIGTERM and SIGINT to ``deposit 0.01 1 3 1 100000 1 s`` after 5 s: seconds from the signal
+  to the process's end, outputs written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import gzip
+import shutil
+import signal
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+SDBD = [str(Path(sys.executable).parent / "sdbd")] if (Path(sys.executable).parent / "sdbd").exists() else [
+    sys.executable, "-m", "engine"]
+
+
+def measured(args: list[str], cwd: Path) -> tuple[float, float, int]:
+    """(wall seconds, peak RSS in MB, exit code) of ``sdbd ARGS`` in a fresh process."""
+    started = time.perf_counter()
+    result = subprocess.run(
+        ["python3", "-c", "import resource, subprocess, sys; code = subprocess.call(sys.argv[1:], "
+         "stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL); "
+         "print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss); sys.exit(code)", *SDBD, *args],
+        cwd=cwd, capture_output=True, text=True,
+    )
+    took = time.perf_counter() - started
+    return took, int(result.stdout.strip() or 0) / 1024, result.returncode
+
+
+def stop_latency(signum: int, cwd: Path) -> tuple[float, int, int]:
+    """Seconds from ``signum`` to the end of a running deposit, its exit code, particles written."""
+    for folder in ("positions", "details", "cms"):
+        shutil.rmtree(cwd / folder, ignore_errors=True)
+    process = subprocess.Popen([*SDBD, "deposit", "0.01", "1", "3", "1", "100000", "1", "s"], cwd=cwd,
+                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    time.sleep(5.0)
+    sent = time.perf_counter()
+    process.send_signal(signum)
+    process.wait(timeout=120)
+    took = time.perf_counter() - sent
+    lines = len((cwd / "positions" / "positionss").read_text().splitlines())
+    return took, process.returncode, lines // 13
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--repeats", type=int, default=3)
+    repeats = parser.parse_args().repeats
+    with tempfile.TemporaryDirectory() as folder:
+        cwd = Path(folder)
+        (cwd / "one.txt").write_text("100 100 30 30\n")
+        (cwd / "two.txt").write_text("100 100 30 30\n400 400 30 30\n")
+        (cwd / "same20k.gz").write_bytes(gzip.compress(b"100 100 30 30\n" * 20_000, 9))
+        (cwd / "same200k.gz").write_bytes(gzip.compress(b"100 100 30 30\n" * 200_000, 9))
+        cases = {
+            "baseline: analyze one sphere": ["analyze", "one.txt", "--json"],
+            f"analyze 20 000 identical ({(cwd / 'same20k.gz').stat().st_size} B gzip)": ["analyze", "same20k.gz", "--json"],
+            f"analyze 200 000 identical ({(cwd / 'same200k.gz').stat().st_size} B gzip)": ["analyze", "same200k.gz", "--json"],
+            "analyze two spheres --cell 1e6 1e6": ["analyze", "two.txt", "--cell", "1e6", "1e6", "--json"],
+            "deposit count 1e7 (refused)": ["deposit", "0.01", "1", "3", "1", "10000000", "1", "t"],
+            "deposit n = 1e6 (refused)": ["deposit", "0.01", "1", "1000000", "1", "5", "1", "t"],
+            "deposit dphi 1e-9 (refused)": ["deposit", "1e-9", "1", "3", "2", "50", "1", "c"],
+        }
+        measured(cases["baseline: analyze one sphere"], cwd)  # warm the numba cache
+        for name, args in cases.items():
+            runs = [measured(args, cwd) for _ in range(repeats)]
+            times, peaks, codes = zip(*runs)
+            print(f"{name:48s} exit {codes[0]}  {statistics.median(times):6.2f} s "
+                  f"(max {max(times):.2f})  peak {statistics.median(peaks):6.0f} MB (max {max(peaks):.0f})")
+        for signum in (signal.SIGTERM, signal.SIGINT):
+            runs = [stop_latency(signum, cwd) for _ in range(repeats)]
+            took = [r[0] for r in runs]
+            print(f"{signal.Signals(signum).name} to deposit after 5 s: ended {statistics.median(took):.2f} s after "
+                  f"the signal (max {max(took):.2f}), exit {runs[0][1]}, {runs[0][2]} particles written")
+
+
+if __name__ == "__main__":
+    main()
