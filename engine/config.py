@@ -225,6 +225,8 @@ _INPUT_KEYS = {
     "detailsfile": "details_prefix",
 }
 _INTEGER_KEYS = {"count", "nx", "ny", "nz"}
+INPUT_CHARACTERS = 100_000
+"""Largest `input` file read (the original's has 15 short lines)."""
 _TEXT_KEYS = {"cms_prefix", "positions_prefix", "details_prefix"}
 
 
@@ -238,9 +240,12 @@ def read_input_file(path: str | os.PathLike) -> InputFile:
     values: dict[str, object] = {}
     lines: dict[str, int] = {}  # line number of each key, for errors found after parsing
     try:
-        text = path.read_text(encoding="utf-8", errors="replace")
+        with open(path, encoding="utf-8", errors="replace") as handle:
+            text = handle.read(INPUT_CHARACTERS + 1)
     except OSError as error:
         raise ConfigError("input", str(path), f"a readable file is needed ({error.strerror})") from None
+    if len(text) > INPUT_CHARACTERS:
+        raise ConfigError("input", str(path), f"an input file of at most {INPUT_CHARACTERS} characters (15 'key: value' lines)")
     for number, raw in enumerate(text.splitlines(), start=1):
         line = raw.strip()
         if not line:

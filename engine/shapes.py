@@ -64,6 +64,20 @@ def _first_overlap(centres: np.ndarray, radii: np.ndarray, jitter: bool) -> tupl
     return None
 
 
+CLUSTER_FILE_CHARACTERS = 10_000_000
+"""Largest cluster file read (10 000 sphere lines with long comments fit)."""
+
+
+def _bounded_lines(path: Path) -> list[str]:
+    """The lines of a cluster file, read only up to `CLUSTER_FILE_CHARACTERS` (a larger file is a
+    `ConfigError`), so a huge file is never read whole."""
+    with open(path, encoding="utf-8", errors="replace") as handle:
+        text = handle.read(CLUSTER_FILE_CHARACTERS + 1)
+    if len(text) > CLUSTER_FILE_CHARACTERS:
+        raise ConfigError("shape file", str(path), f"a file of at most {CLUSTER_FILE_CHARACTERS} characters")
+    return text.splitlines()
+
+
 def _check_n(n: object, minimum: int = 1) -> int:
     if isinstance(n, bool) or not isinstance(n, numbers.Integral) or n < minimum:
         raise ConfigError("n", n, f"a whole number >= {minimum} is allowed")
@@ -229,13 +243,13 @@ class Shape:
         """
         path = Path(path)
         try:
-            text = path.read_text(encoding="utf-8", errors="replace")
+            text = _bounded_lines(path)
         except OSError as error:
             allowed = f"a readable file is needed ({error.strerror})"
             raise ConfigError("shape file", str(path), allowed) from None
         rows: list[list[float]] = []
         line_numbers: list[int] = []
-        for number, raw in enumerate(text.splitlines(), start=1):
+        for number, raw in enumerate(text, start=1):
             fields = raw.split("#", 1)[0].split()
             if not fields:
                 continue
