@@ -10,7 +10,7 @@ Each figure comes from a fresh ``sdbd`` process: wall time, and its peak residen
   and of 200 000 identical spheres (the pair search's distance budget ends the count);
 - ``analyze --cell 1e6 1e6`` of two spheres (the height map and the cell list are capped);
 - ``deposit`` refusals that used to allocate or hang: count 1e7, n = 1e6, Δφ = 1e-9;
-- SIGTERM and SIGINT to ``deposit 0.01 1 3 1 100000 1 s`` after 5 s: seconds from the signal
+- SIGTERM and SIGINT to ``deposit 0.01 1 3 1 100000 1 s`` 4 s into the run: seconds from the signal
   to the process's end, outputs written.
 """
 
@@ -50,12 +50,15 @@ def stop_latency(signum: int, cwd: Path) -> tuple[float, int, int]:
         shutil.rmtree(cwd / folder, ignore_errors=True)
     process = subprocess.Popen([*SDBD, "deposit", "0.01", "1", "3", "1", "100000", "1", "s"], cwd=cwd,
                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    time.sleep(5.0)
+    while not (cwd / "details").exists() and process.poll() is None:
+        time.sleep(0.05)
+    time.sleep(4.0)  # outputs tried, particles drawn, handlers in place: a few kernel calls done
     sent = time.perf_counter()
     process.send_signal(signum)
     process.wait(timeout=120)
     took = time.perf_counter() - sent
-    lines = len((cwd / "positions" / "positionss").read_text().splitlines())
+    written = cwd / "positions" / "positionss"
+    lines = len(written.read_text().splitlines()) if written.exists() else 0
     return took, process.returncode, lines // 13
 
 
@@ -87,7 +90,7 @@ def main() -> None:
         for signum in (signal.SIGTERM, signal.SIGINT):
             runs = [stop_latency(signum, cwd) for _ in range(repeats)]
             took = [r[0] for r in runs]
-            print(f"{signal.Signals(signum).name} to deposit after 5 s: ended {statistics.median(took):.2f} s after "
+            print(f"{signal.Signals(signum).name} to deposit 4 s into the run: ended {statistics.median(took):.2f} s after "
                   f"the signal (max {max(took):.2f}), exit {runs[0][1]}, {runs[0][2]} particles written")
 
 

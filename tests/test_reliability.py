@@ -147,7 +147,10 @@ def test_dphi_at_its_lower_bound_runs(tmp_path, monkeypatch, capsys, warm_numba)
 def _stop(tools, tmp_path, args, signum, spheres: int):
     process = tools.popen(["deposit", *args], tmp_path)
     try:
-        time.sleep(5.0)  # start-up (cached numba) and a few chunks
+        deadline = time.monotonic() + 120  # outputs tried (folders made), then particles drawn
+        while not (tmp_path / "details").exists() and process.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        time.sleep(4.0)  # the signal handlers are in place, a few kernel calls are done
         assert process.poll() is None, "the run ended before the signal"
         sent = time.monotonic()
         process.send_signal(signum)
