@@ -10,8 +10,8 @@ Each figure comes from a fresh ``sdbd`` process: wall time, and its peak residen
   and of 200 000 identical spheres (the pair search's distance budget ends the count);
 - ``analyze --cell 1e6 1e6`` of two spheres (the height map and the cell list are capped);
 - ``deposit`` refusals that used to allocate or hang: count 1e7, n = 1e6, Δφ = 1e-9;
-- SIGTERM and SIGINT to ``deposit 0.01 1 3 1 100000 1 s`` 4 s into the run: seconds from the signal
-  to the process's end, outputs written.
+- SIGTERM and SIGINT to ``deposit 0.01 1 3 1 20000 1 s --checkpoint ck.npz --every 20`` one
+  second after its first checkpoint: seconds from the signal to the process's end, outputs written.
 """
 
 from __future__ import annotations
@@ -48,11 +48,12 @@ def stop_latency(signum: int, cwd: Path) -> tuple[float, int, int]:
     """Seconds from ``signum`` to the end of a running deposit, its exit code, particles written."""
     for folder in ("positions", "details", "cms"):
         shutil.rmtree(cwd / folder, ignore_errors=True)
-    process = subprocess.Popen([*SDBD, "deposit", "0.01", "1", "3", "1", "100000", "1", "s"], cwd=cwd,
-                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    while not (cwd / "details").exists() and process.poll() is None:
+    (cwd / "ck.npz").unlink(missing_ok=True)
+    process = subprocess.Popen([*SDBD, "deposit", "0.01", "1", "3", "1", "20000", "1", "s", "--checkpoint",
+                                "ck.npz", "--every", "20"], cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    while not (cwd / "ck.npz").exists() and process.poll() is None:
         time.sleep(0.05)
-    time.sleep(4.0)  # outputs tried, particles drawn, handlers in place: a few kernel calls done
+    time.sleep(1.0)  # the run has begun (its first checkpoint), a few kernel calls more
     sent = time.perf_counter()
     process.send_signal(signum)
     process.wait(timeout=120)
@@ -90,7 +91,7 @@ def main() -> None:
         for signum in (signal.SIGTERM, signal.SIGINT):
             runs = [stop_latency(signum, cwd) for _ in range(repeats)]
             took = [r[0] for r in runs]
-            print(f"{signal.Signals(signum).name} to deposit 4 s into the run: ended {statistics.median(took):.2f} s after "
+            print(f"{signal.Signals(signum).name} to deposit 1 s into the run: ended {statistics.median(took):.2f} s after "
                   f"the signal (max {max(took):.2f}), exit {runs[0][1]}, {runs[0][2]} particles written")
 
 

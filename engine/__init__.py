@@ -5,10 +5,21 @@ it made (`Packing`); bad input raises `ConfigError`. Analysis, exports and files
 `engine.analysis`, `engine.export` and `engine.packing_files`.
 """
 
+import importlib
+
 from .config import Cell, Tolerances
-from .deposition import Config, Deposition, Settled, Trace
 from .errors import ConfigError
-from .packing import Packing
-from .shapes import Shape
+
+# imported when first used: numpy and numba take a second, and ``sdbd`` (which imports this
+# package first) must already handle Ctrl-C by then
+_LAZY = {"Config": "deposition", "Deposition": "deposition", "Settled": "deposition", "Trace": "deposition",
+         "Packing": "packing", "Shape": "shapes"}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        return getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 __all__ = ["Cell", "Config", "ConfigError", "Deposition", "Packing", "Settled", "Shape", "Tolerances", "Trace"]

@@ -98,6 +98,8 @@ def run_memory(count: int, spheres: int, box: tuple[float, float], rmax: float, 
 
 def size_text(size: float) -> str:
     """Bytes as a short text: 512 B, 3.2 MiB, 18.8 PiB."""
+    if size >= 1024**6:
+        return f"{float(size):.3g} B" if size < 1e300 else "more than 1e300 B"
     for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):
         if size < 1024 or unit == "PiB":
             return f"{size:.0f} {unit}" if unit == "B" else f"{size:.1f} {unit}"

@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 
+VALUE_CHARACTERS = 120
+"""A value longer than this is shortened in the message (it stays whole in ``error.value``)."""
+
+
 class ConfigError(ValueError):
     """A parameter, file or file line the user gave is invalid.
 
@@ -13,4 +17,7 @@ class ConfigError(ValueError):
         self.parameter = parameter
         self.value = value
         self.allowed = allowed
-        super().__init__(f"{parameter}: {value!r} is not allowed; {allowed}")
+        shown = repr(value)
+        if len(shown) > VALUE_CHARACTERS:  # a 300-digit number, a whole file's line
+            shown = f"{shown[:VALUE_CHARACTERS // 2]}...({len(shown)} characters)"
+        super().__init__(f"{parameter}: {shown} is not allowed; {allowed}")

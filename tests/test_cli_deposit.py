@@ -394,9 +394,12 @@ def test_failing_run_keeps_the_earlier_output(tmp_path, monkeypatch, capsys, cas
 
 @pytest.mark.slow
 def test_ctrl_c_writes_the_particles_settled_so_far(tmp_path, warm_numba, tools):
-    process = tools.popen(["deposit", "0.01", "1", "3", "1", "20000", "1", "c"], tmp_path)
+    process = tools.popen(["deposit", "0.01", "1", "3", "1", "20000", "1", "c", "--checkpoint", "ck.npz"], tmp_path)
     try:
-        time.sleep(6.0)
+        deadline = time.monotonic() + 120  # the first checkpoint (100 particles): the run has begun
+        while not (tmp_path / "ck.npz").exists() and process.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        time.sleep(1.0)
         assert process.poll() is None, "the run ended before it could be interrupted"
         process.send_signal(signal.SIGINT)
         _, err = process.communicate(timeout=60)

@@ -113,7 +113,7 @@ def test_analyze_out_of_range_cell(tmp_path, monkeypatch, capsys, tools, cell):
 # ---- 2. the particle count and the cell: limits from memory ------------------------------------
 
 
-@pytest.mark.parametrize("count", ["10000000", "1000000000000", "1e12"])
+@pytest.mark.parametrize("count", ["10000000", "1000000000000", "1e12", "1e308"])
 def test_too_many_particles_say_how_much_memory(tmp_path, monkeypatch, capsys, tools, count):
     started = time.perf_counter()
     line = refused(sdbd(tmp_path, monkeypatch, capsys, "deposit", "0.01", "1", "3", "1", count, "1", "t"),
@@ -145,12 +145,12 @@ def test_dphi_at_its_lower_bound_runs(tmp_path, monkeypatch, capsys, warm_numba)
 
 
 def _stop(tools, tmp_path, args, signum, spheres: int):
-    process = tools.popen(["deposit", *args], tmp_path)
+    process = tools.popen(["deposit", *args, "--checkpoint", "ck.npz", "--every", "20"], tmp_path)
     try:
-        deadline = time.monotonic() + 120  # outputs tried (folders made), then particles drawn
-        while not (tmp_path / "details").exists() and process.poll() is None and time.monotonic() < deadline:
+        deadline = time.monotonic() + 120  # the first checkpoint: the run has begun
+        while not (tmp_path / "ck.npz").exists() and process.poll() is None and time.monotonic() < deadline:
             time.sleep(0.05)
-        time.sleep(4.0)  # the signal handlers are in place, a few kernel calls are done
+        time.sleep(1.0)
         assert process.poll() is None, "the run ended before the signal"
         sent = time.monotonic()
         process.send_signal(signum)
@@ -174,10 +174,21 @@ def _stop(tools, tmp_path, args, signum, spheres: int):
 def test_a_stop_signal_writes_the_particles_settled_so_far(tmp_path, warm_numba, tools, signum, code):
     """Spiky particles at Δφ = 0.01: kernel calls last at most ~0.5 s, so the run stops within
     that plus the writing of the outputs."""
-    returned, took = _stop(tools, tmp_path, ["0.01", "1", "3", "1", "100000", "1", "s"], signum, 13)
+    returned, took = _stop(tools, tmp_path, ["0.01", "1", "3", "1", "20000", "1", "s"], signum, 13)
     assert returned == code
     print(f"\n{signal.Signals(signum).name}: stopped and written {took:.2f} s after the signal")
     assert took < 5.0
+
+
+@pytest.mark.parametrize("after", [0.2, 0.6, 1.5])
+def test_ctrl_c_while_starting_is_one_line(tmp_path, warm_numba, tools, after):
+    """Ctrl-C while the modules load or the particles are drawn, before the run's own handler."""
+    process = tools.popen(["deposit", "0.01", "1", "3", "1", "100000", "1", "s"], tmp_path)
+    time.sleep(after)
+    process.send_signal(signal.SIGINT)
+    _, err = process.communicate(timeout=120)
+    assert process.returncode == 130, err
+    tools.assert_clean_error(err, "interrupted")
 
 
 @pytest.mark.slow
@@ -186,7 +197,7 @@ def test_a_stop_signal_writes_the_particles_settled_so_far(tmp_path, warm_numba,
 def test_a_stop_signal_ends_a_long_descent_at_once(tmp_path, warm_numba, tools):
     """Cubes at the smallest Δφ: one particle can take seconds, so only a kernel that watches the
     stop flag ends the run within a second (plus the writing of the outputs)."""
-    returned, took = _stop(tools, tmp_path, [repr(DPHI_MIN), "1", "5", "2", "1000", "1", "d"], signal.SIGTERM, 98)
+    returned, took = _stop(tools, tmp_path, [repr(DPHI_MIN), "1", "5", "2", "200", "1", "d"], signal.SIGTERM, 98)
     assert returned == 143
     assert took < 1.5
 

@@ -11,10 +11,16 @@ import re
 import sys
 
 from ..errors import ConfigError
-from . import analyze, deposit, export, verify
 
-_ENGINE_COMMANDS = {"deposit": deposit, "verify": verify, "analyze": analyze, "export": export}
+_ENGINE_COMMANDS = ("deposit", "verify", "analyze", "export")
 _APP_COMMANDS = ("serve", "screenshot")
+
+
+def _engine_commands() -> dict:
+    """The sub-command modules (imported on first use: they bring numpy and numba)."""
+    from . import analyze, deposit, export, verify
+
+    return {"deposit": deposit, "verify": verify, "analyze": analyze, "export": export}
 
 
 NUMBER = re.compile(r"^-(\d|\.\d|inf|nan)", re.IGNORECASE)
@@ -39,7 +45,7 @@ def build_parser(with_app: bool = True) -> argparse.ArgumentParser:
         description="Steepest descent ballistic deposition of rigid clusters of spheres.",
     )
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for module in _ENGINE_COMMANDS.values():
+    for module in _engine_commands().values():
         module.add_parser(commands)
     if with_app:
         from app import cli as app_cli
@@ -52,12 +58,20 @@ def build_parser(with_app: bool = True) -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Run one sub-command; return its exit code (2 for bad input, 130 when interrupted)."""
     argv = sys.argv[1:] if argv is None else argv
+    try:
+        return _run(argv)
+    except KeyboardInterrupt:  # Ctrl-C before a command handles it (while the modules load)
+        print("sdbd: interrupted", file=sys.stderr)
+        return 130
+
+
+def _run(argv: list[str]) -> int:
     needs_app = not argv or argv[0] in _APP_COMMANDS or argv[0] in ("-h", "--help")
     parser = build_parser(with_app=needs_app)
     args = parser.parse_args(argv)
     try:
         if args.command in _ENGINE_COMMANDS:
-            return _ENGINE_COMMANDS[args.command].run(args)
+            return _engine_commands()[args.command].run(args)
         return args.func(args)
     except ConfigError as error:
         print(f"sdbd {args.command}: error: {_one_line(str(error))}", file=sys.stderr)

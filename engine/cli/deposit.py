@@ -94,19 +94,36 @@ POLL = 0.05
 """Seconds between two looks of the main thread at the worker (signals are handled between)."""
 
 
+class Stopper:
+    """What SIGINT and SIGTERM do during ``deposit``: before a run is attached (the particles are
+    being drawn) they abort at once (KeyboardInterrupt: nothing settled, nothing written); then
+    they call `Deposition.request_stop`, so the run ends with whole particles, which are written."""
+
+    def __init__(self) -> None:
+        self.caught: list[int] = []
+        self.deposition: Deposition | None = None
+
+    def __call__(self, signum, frame) -> None:
+        self.caught.append(signum)
+        if self.deposition is None:
+            raise KeyboardInterrupt
+        self.deposition.request_stop()
+
+    def attach(self, deposition: Deposition) -> None:
+        self.deposition = deposition
+
+    @property
+    def exit_code(self) -> int:
+        return STOP_SIGNALS[self.caught[0]]
+
+
 @contextlib.contextmanager
-def stop_on_signals(deposition: Deposition):
-    """Turn Ctrl-C (SIGINT) and SIGTERM into `Deposition.request_stop`, so the pile, the
-    checkpoint and the output files hold whole particles; yields the list of signals caught."""
-    caught: list[int] = []
-
-    def handler(signum, frame):
-        caught.append(signum)
-        deposition.request_stop()
-
-    previous = {number: signal.signal(number, handler) for number in STOP_SIGNALS}
+def stop_on_signals():
+    """SIGINT and SIGTERM handled by a `Stopper` (yielded) inside the block."""
+    stopper = Stopper()
+    previous = {number: signal.signal(number, stopper) for number in STOP_SIGNALS}
     try:
-        yield caught
+        yield stopper
     finally:
         for number, old in previous.items():
             signal.signal(number, old)
@@ -258,16 +275,20 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError("resume", True, "--resume needs --checkpoint FILE")
     names = output_names(inputs, args.tag, args)
     check_outputs(names)
-    deposition = Deposition(config)
-    if args.resume:
-        load_checkpoint(args.checkpoint, deposition, fingerprint)
-    start = time.perf_counter()
     failures: list[str] = []
-    with progress_bar("depositing", enabled=not args.quiet and sys.stderr.isatty()) as advance, (
-        stop_on_signals(deposition)
-    ) as caught:
-        run_in_worker(deposit_loop, deposition, args, every, fingerprint, advance, failures)
-        failures += write_outputs(deposition, inputs, args.tag, args.pile)
+    with stop_on_signals() as stopper:
+        try:
+            deposition = Deposition(config)  # draws every particle: seconds for a million
+            if args.resume:
+                load_checkpoint(args.checkpoint, deposition, fingerprint)
+        except KeyboardInterrupt:
+            print("sdbd deposit: interrupted before the first particle settled; nothing written", file=sys.stderr)
+            return stopper.exit_code
+        stopper.attach(deposition)
+        start = time.perf_counter()
+        with progress_bar("depositing", enabled=not args.quiet and sys.stderr.isatty()) as advance:
+            run_in_worker(deposit_loop, deposition, args, every, fingerprint, advance, failures)
+            failures += write_outputs(deposition, inputs, args.tag, args.pile)
     elapsed = time.perf_counter() - start
     if failures:
         print(
@@ -284,7 +305,7 @@ def run(args: argparse.Namespace) -> int:
             f"wrote {names['positions file']}",
             file=sys.stderr,
         )
-    if caught:
+    if stopper.caught:
         print(f"interrupted: wrote the {deposition.settled} particles settled so far", file=sys.stderr)
-        return STOP_SIGNALS[caught[0]]
+        return stopper.exit_code
     return 0
