@@ -17,7 +17,6 @@ import math
 import random
 import sys
 import time
-import zipfile
 
 import numpy as np
 import pytest
@@ -112,8 +111,6 @@ def pile_bytes(rng: random.Random) -> bytes:
         "box": np.array([3000.0, 3000.0]),
         "header": np.array('{"format": "sdbd-pile", "version": 1, "metadata": {"seed": 1}}'),
     }
-    if len(rows) % 2 and arrays["particle"].max(initial=0) * 2 + 1 == len(rows):
-        pass
     for _ in range(rng.choice([0, 0, 1, 2])):
         name = rng.choice(list(arrays))
         change = rng.random()

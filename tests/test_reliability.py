@@ -9,12 +9,14 @@ from __future__ import annotations
 
 import gzip
 import inspect
+import json
 import math
 import os
 import signal
 import subprocess
 import time
 import tracemalloc
+import zipfile
 
 import numpy as np
 import pytest
@@ -57,8 +59,6 @@ def test_identical_spheres_are_counted_not_listed(tmp_path, monkeypatch, capsys)
     assert path.stat().st_size < 1000
     code, out, err = sdbd(tmp_path, monkeypatch, capsys, "analyze", path, "--json")
     assert code == 0, err
-    import json
-
     summary = json.loads(out)
     assert summary["spheres"] == 20_000
     assert summary["overlaps"] == 20_000 * 19_999 // 2  # every pair overlaps by a diameter
@@ -66,10 +66,11 @@ def test_identical_spheres_are_counted_not_listed(tmp_path, monkeypatch, capsys)
     assert summary["mean_contacts"] is None and "degenerate pile" in summary["pair_search_note"]
 
 
-def test_identical_spheres_analysis_memory_is_bounded():
+def test_identical_spheres_analysis_memory_is_bounded(tmp_path):
     """tracemalloc sees numpy's buffers: listing the 2e8 pairs took 4.8 GB, counting them takes
     a few MB (the limit here, 64 MB, is ~3 kB per sphere)."""
-    packing = read_packing_from_lines(b"100 100 30 30\n" * 20_000)
+    (tmp_path / "same.txt").write_bytes(b"100 100 30 30\n" * 20_000)
+    packing = read_packing(tmp_path / "same.txt", 1, (3000.0, 3000.0))
     tracemalloc.start()
     try:
         analysis = analyse(packing)
@@ -78,16 +79,6 @@ def test_identical_spheres_analysis_memory_is_bounded():
         tracemalloc.stop()
     assert analysis.overlaps.count == 20_000 * 19_999 // 2
     assert peak < 64 * 2**20, f"peak {peak / 2**20:.1f} MiB"
-
-
-def read_packing_from_lines(text: bytes, box=(3000.0, 3000.0)):
-    import tempfile
-
-    with tempfile.TemporaryDirectory() as folder:
-        path = os.path.join(folder, "p.txt")
-        with open(path, "wb") as handle:
-            handle.write(text)
-        return read_packing(path, 1, box)
 
 
 def test_a_huge_cell_is_analysed_in_bounded_memory(tmp_path, monkeypatch, capsys):
@@ -180,14 +171,34 @@ def test_a_stop_signal_writes_the_particles_settled_so_far(tmp_path, warm_numba,
     assert took < 5.0
 
 
-@pytest.mark.parametrize("after", [0.2, 0.6, 1.5])
-def test_ctrl_c_while_starting_is_one_line(tmp_path, warm_numba, tools, after):
-    """Ctrl-C while the modules load or the particles are drawn, before the run's own handler."""
-    process = tools.popen(["deposit", "0.01", "1", "3", "1", "100000", "1", "s"], tmp_path)
-    time.sleep(after)
-    process.send_signal(signal.SIGINT)
-    _, err = process.communicate(timeout=120)
-    assert process.returncode == 130, err
+def test_ctrl_c_while_the_particles_are_drawn(tmp_path, monkeypatch, capsys, tools):
+    """A signal before the run's first kernel call (drawing a million particles takes seconds):
+    the run ends at once, one line, nothing written."""
+    import engine.cli.deposit as deposit_cli
+
+    real = deposit_cli.Deposition
+
+    def interrupted(config):
+        os.kill(os.getpid(), signal.SIGTERM)  # handled by the command's own handler
+        return real(config)
+
+    monkeypatch.setattr(deposit_cli, "Deposition", interrupted)
+    code, _, err = sdbd(tmp_path, monkeypatch, capsys, "deposit", *GOOD)
+    assert code == 143
+    tools.assert_clean_error(err, "interrupted", "nothing written")
+    assert not (tmp_path / "positions" / "positionst").exists()
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL  # the handlers are given back
+
+
+def test_ctrl_c_while_the_modules_load(tmp_path, monkeypatch, capsys, tools):
+    import engine.cli
+
+    def loading():
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(engine.cli, "_engine_commands", loading)
+    code, _, err = sdbd(tmp_path, monkeypatch, capsys, "deposit", *GOOD)
+    assert code == 130
     tools.assert_clean_error(err, "interrupted")
 
 
@@ -301,8 +312,6 @@ def test_damaged_pile_files_are_refused(tmp_path, monkeypatch, capsys, tools, co
     elif case == "outside-cell":
         _pile(tmp_path, centres=np.array([[5000.0, 100.0, 30.0]]))
     else:  # 40 GB of zeros in a few kB
-        import zipfile
-
         with zipfile.ZipFile(tmp_path / "p.npz", "w", zipfile.ZIP_DEFLATED) as archive:
             with archive.open("centres.npy", "w", force_zip64=True) as member:
                 np.lib.format.write_array_header_1_0(
