@@ -6,6 +6,7 @@ A reader (or a crash) never sees a half-written file; output produced before sta
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
 import tempfile
 import time
@@ -60,8 +61,11 @@ def glob_escape(name: str) -> str:
 
 @contextlib.contextmanager
 def atomic_write(path: str | os.PathLike, mode: str = "w", **open_kwargs):
-    """Open a temporary file for writing; on success it replaces ``path`` atomically."""
+    """Open a temporary file for writing; on success it replaces ``path`` atomically. A device,
+    pipe or folder at ``path`` is never replaced (an OSError)."""
     path = Path(path)
+    if path.exists() and not path.is_file():
+        raise OSError(errno.EINVAL, "not a regular file (a device, pipe or folder is never replaced)", str(path))
     path.parent.mkdir(parents=True, exist_ok=True)
     remove_stale_temporaries(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.{os.getpid()}-", suffix=".tmp", dir=path.parent)

@@ -399,3 +399,16 @@ def test_argparse_errors_are_one_line(tmp_path, monkeypatch, capsys, tools):
         sdbd(tmp_path, monkeypatch, capsys, "deposit", "0.01", "1")
     assert exit_.value.code == 2
     tools.assert_clean_error(capsys.readouterr().err, "COUNT")
+
+
+def test_atomic_writes_never_replace_a_pipe_or_a_folder(tmp_path):
+    from engine.atomic import atomic_write
+
+    os.mkfifo(tmp_path / "pipe")
+    (tmp_path / "folder").mkdir()
+    for name in ("pipe", "folder"):
+        with pytest.raises(OSError, match="not a regular file"):
+            with atomic_write(tmp_path / name) as handle:
+                handle.write("x")
+    assert (tmp_path / "folder").is_dir() and not (tmp_path / "pipe").is_file()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["folder", "pipe"]
