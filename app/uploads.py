@@ -126,8 +126,8 @@ class UploadGuard:
             if parts != -(-size // PART_BYTES) and not (size == 0 and parts == 0):
                 self.notify(f"Upload **{name}** refused: {parts} parts do not fit its {size} bytes.")
                 return
-            mine = sorted((t.started, uuid) for uuid, t in self.transfers.items() if t.client == client_id)
-            for _, uuid in mine[: max(0, len(mine) - self.per_client + 1)]:
+            mine = [uuid for uuid, t in self.transfers.items() if t.client == client_id]  # oldest first
+            for uuid in mine[: max(0, len(mine) - self.per_client + 1)]:
                 self._drop(uuid, "a newer upload of the same page replaced it")
             pending = sum(t.declared - t.received for t in self.transfers.values())
             if pending + size > self.max_bytes * self.in_flight:
