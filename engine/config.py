@@ -42,8 +42,8 @@ MIN_RADIUS = 500 * TOLERANCES.on_top
 """Smallest sphere radius (0.03): the largest tolerance (`Tolerances.on_top`) then stays below a
 thousandth of the diameter; the tolerances are sized for radius 30 (spec §7.5)."""
 MAX_CLUSTER_SPHERES = 10_000
-"""Spheres per particle at most: the template's overlap check compares all K^2/2 sphere pairs
-(5e7 at the limit, about a second) and every event of a descent visits every sphere."""
+"""Spheres per particle at most: every event of a descent visits every sphere of the particle,
+and a template of massively overlapping spheres is checked by comparing all K^2/2 pairs."""
 DPHI_MIN = math.pi / TOLERANCES.slow_events
 """Smallest Δφ (3.14e-6 rad). A frustrated roll advances by zig-zags of two events (a Δφ
 rotation, then a short fall), so a roll through an angle θ takes about 2θ/Δφ events; the

@@ -412,3 +412,31 @@ def test_atomic_writes_never_replace_a_pipe_or_a_folder(tmp_path):
                 handle.write("x")
     assert (tmp_path / "folder").is_dir() and not (tmp_path / "pipe").is_file()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["folder", "pipe"]
+
+
+def test_cluster_overlap_check_by_cell_list_matches_all_pairs():
+    """The template check (cell-list candidates, exact test) against the all-pairs twin, on random
+    clusters: spread, on the 60-lattice (touching, where the jitter rule decides), mixed radii."""
+    from engine import shapes
+
+    rng = np.random.default_rng(3)
+    found = 0
+    for _ in range(1500):
+        k = int(rng.integers(2, 12))
+        centres = rng.uniform(-150, 150, (k, 3)) * rng.choice([0.2, 1.0, 3.0])
+        if rng.random() < 0.3:
+            centres = np.round(centres / 60) * 60
+        radii = np.full(k, shapes.R_P) if rng.random() < 0.3 else rng.uniform(5, 35, k)
+        jitter = bool(rng.random() < 0.5)
+        expected = shapes._first_overlap_of_all_pairs(centres, radii, jitter)
+        assert shapes._first_overlap(centres, radii, jitter) == expected
+        found += expected is not None
+    assert 100 < found < 1400  # both outcomes are exercised
+
+
+def test_the_largest_clusters_are_checked_fast():
+    from engine.shapes import Shape
+
+    started = time.perf_counter()
+    assert len(Shape.spiky(1667).radii) == 9997  # all-pairs took ~12 s on a busy machine
+    assert time.perf_counter() - started < 10
