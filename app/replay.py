@@ -1,19 +1,9 @@
 """Replay of one particle's descent: poses at event boundaries and exact motion within an event.
 
-No viser here: this module turns an `engine.deposition.Trace` into poses, sphere positions, a
-centre-of-mass path and sentences, so it can be tested without a browser.
-
-Event ``i`` starts from the pose after event ``i - 1`` (the trace's start pose for ``i = 0``) and
-is either a vertical fall by ``DROP`` or a rotation by ``ANGLE`` about the axis through ``a`` with
-direction ``n``. At a fraction ``t`` of event ``i``::
-
-    fall:      R(t) = R,                     c(t) = c - (0, 0, t DROP)
-    rotation:  R(t) = Rot(n, t ANGLE) R,     c(t) = a + Rot(n, t ANGLE) (c - a)
-
-and at ``t = 1`` the periodic shift the engine applied (``TRACE_WRAP``) is added to the centre of
-mass, which gives the trace's row ``i`` exactly. Sphere ``k`` is at ``c + R offsets[k]``. Motion
-is therefore interpolated along the event's own path (a circle about the axis, or a vertical
-line), never linearly between poses.
+No viser here: this module turns an `engine.trace.Trace` into poses, sphere positions, a
+centre-of-mass path and sentences, so it can be tested without a browser. The motion within an
+event (a fall along a vertical line, or a rotation about the event's axis, never a linear
+interpolation between poses) is the engine's own rule, `engine.trace.Trace.pose`.
 """
 
 from __future__ import annotations
@@ -22,32 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from engine.descent.settle import TRACE_CM, TRACE_MOTION, TRACE_ROTATION, TRACE_WRAP
-from engine.descent.state import (
-    ANGLE,
-    AXIS_DIRECTION,
-    AXIS_POINT,
-    CONTACTS,
-    D1,
-    D2,
-    D3,
-    DROP,
-    EVENT,
-    EVENT_NAMES,
-    EVENT_P,
-    FALL_ON_GROUND,
-    GROUND,
-    MOVING,
-    NONE,
-    P1,
-    P2,
-    P3,
-    STATUS,
-    STATUS_NAMES,
-)
-from engine.geometry import rotation_matrix
-
-_PAIRS = ((D1, P1), (D2, P2), (D3, P3))
+from engine.descent.state import EVENT_NAMES, FALL_ON_GROUND, GROUND, MOVING, NONE, STATUS_NAMES
 
 
 @dataclass(frozen=True)
@@ -82,9 +47,8 @@ class Replay:
 
     Parameters
     ----------
-    trace : engine.deposition.Trace
-        ``particle.offsets`` (K, 3), ``particle.radii`` (K,), ``start_rotation``,
-        ``start_centre``, ``states`` (E, 14) and ``floats`` (E, 22).
+    trace : engine.trace.Trace
+        ``particle.offsets`` (K, 3), ``particle.radii`` (K,), the start pose and ``events``.
     box : (float, float), optional
         Periods of the cell, to wrap sphere positions for display (`spheres_at(..., wrap=True)`).
     """
@@ -94,34 +58,27 @@ class Replay:
         self.box = box
         self.offsets = np.asarray(trace.particle.offsets, dtype=np.float64)
         self.radii = np.asarray(trace.particle.radii, dtype=np.float64)
-        self.states = np.asarray(trace.states)
-        self.floats = np.asarray(trace.floats, dtype=np.float64)
-        start = Pose(np.array(trace.start_rotation, dtype=np.float64), np.array(trace.start_centre, dtype=np.float64))
-        self._boundaries = [start] + [self._row_pose(i) for i in range(len(self.states))]
+        self.events = trace.events
+        self._boundaries = [Pose(*trace.pose_after(k)) for k in range(len(self.events) + 1)]
 
     # ---- size and boundaries ----------------------------------------------------------------
 
     @property
     def n_events(self) -> int:
-        return len(self.states)
+        return len(self.events)
 
     def boundary(self, k: int) -> Pose:
         """Pose after ``k`` events (``k = 0``: the start pose; ``k = n_events``: settled)."""
         return self._boundaries[k]
 
-    def _row_pose(self, i: int) -> Pose:
-        row = self.floats[i]
-        rotation = row[TRACE_ROTATION : TRACE_ROTATION + 9].reshape(3, 3).copy()
-        return Pose(rotation, row[TRACE_CM : TRACE_CM + 3].copy())
-
     def motion(self, i: int) -> Motion:
-        row = self.floats[i, TRACE_MOTION:]
+        row = self.events[i]
         return Motion(
-            point=row[AXIS_POINT : AXIS_POINT + 3].copy(),
-            axis=row[AXIS_DIRECTION : AXIS_DIRECTION + 3].copy(),
-            angle=float(row[ANGLE]),
-            drop=float(row[DROP]),
-            wrap=self.floats[i, TRACE_WRAP : TRACE_WRAP + 2].copy(),
+            point=row["axis_point"].copy(),
+            axis=row["axis_direction"].copy(),
+            angle=float(row["angle"]),
+            drop=float(row["drop"]),
+            wrap=row["wrap"].copy(),
         )
 
     # ---- poses within an event ------------------------------------------------------------
@@ -130,23 +87,9 @@ class Replay:
         """Pose at fraction ``t`` in [0, 1] of event ``i``, moved along the event's own path.
 
         ``t = 0`` is the pose before the event; ``t = 1`` includes the periodic shift and equals
-        the trace's row ``i`` (to rounding).
+        the trace's row ``i``.
         """
-        if not 0 <= i < self.n_events:
-            raise IndexError(f"event {i} is not in 0..{self.n_events - 1}")
-        t = min(max(float(t), 0.0), 1.0)
-        before = self._boundaries[i]
-        m = self.motion(i)
-        if m.is_fall:
-            rotation = before.rotation.copy()
-            centre = before.centre - np.array([0.0, 0.0, t * m.drop])
-        else:
-            turn = rotation_matrix(np.ascontiguousarray(m.axis, dtype=np.float64), t * m.angle)
-            rotation = turn @ before.rotation
-            centre = m.point + turn @ (before.centre - m.point)
-        if t == 1.0:
-            centre = centre + np.array([m.wrap[0], m.wrap[1], 0.0])
-        return Pose(rotation, centre)
+        return Pose(*self.trace.pose(i, t))
 
     def pose_at(self, position: float) -> Pose:
         """Pose at a continuous position ``k + t`` on the timeline (``0 .. n_events``)."""
@@ -199,48 +142,48 @@ class Replay:
         event ``i - 1``; none before the first)."""
         if i <= 0:
             return []
-        return self._contacts(self.states[i - 1])
+        return self._contacts(self.events[i - 1])
 
     def contacts_after(self, k: int) -> list[tuple[int, int]]:
         """Contacts after ``k`` events."""
-        return [] if k <= 0 else self._contacts(self.states[k - 1])
+        return [] if k <= 0 else self._contacts(self.events[k - 1])
 
     @staticmethod
-    def _contacts(row: np.ndarray) -> list[tuple[int, int]]:
-        count = int(row[CONTACTS])
-        pairs = []
-        for d, p in _PAIRS[: max(0, min(count, 3))]:
-            if row[p] != NONE:
-                pairs.append((int(row[d]), int(row[p])))
-        return pairs
+    def _contacts(row) -> list[tuple[int, int]]:
+        count = max(0, min(int(row["contacts"]), 3))
+        return [
+            (int(d), int(p))
+            for d, p in zip(row["contact_sphere"][:count], row["fixed_sphere"][:count])
+            if p != NONE
+        ]
 
     def hit(self, i: int) -> int | None:
         """Pile sphere (or GROUND) that ends event ``i`` by a collision, else None."""
-        row = self.states[i]
-        p = int(row[EVENT_P])
+        p = int(self.events[i]["event_fixed"])
         return None if p == NONE else p
 
     def event_name(self, i: int) -> str:
-        return EVENT_NAMES.get(int(self.states[i, EVENT]), f"event code {int(self.states[i, EVENT])}")
+        code = int(self.events[i]["event"])
+        return EVENT_NAMES.get(code, f"event code {code}")
 
     def describe(self, i: int) -> str:
         """One line in words, e.g. ``rolling on 2 contacts (spheres 17, 230) → collision with
         sphere 1234``."""
-        row = self.states[i]
-        code = int(row[EVENT])
+        row = self.events[i]
+        code = int(row["event"])
         name = self.event_name(i)
         before = self.contacts_before(i)
         if before:
             on = ", ".join(_sphere_word(p) for _, p in before)
             head, _, tail = name.partition(" → ")
             name = f"{head} ({on}) → {tail}" if tail else f"{name} ({on})"
-        p = int(row[EVENT_P])
+        p = int(row["event_fixed"])
         if p != NONE and code != FALL_ON_GROUND and name.endswith("collision"):
             name += f" with {_sphere_word(p)}"
         m = self.motion(i)
         amount = f"fall {m.drop:.4g}" if m.is_fall else f"turn {np.degrees(m.angle):.4g}°"
         words = f"{name}; {amount}"
-        status = int(row[STATUS])
+        status = int(row["status"])
         if status != MOVING:
             words += f"; stops: {STATUS_NAMES[status]}"
         return words

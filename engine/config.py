@@ -28,6 +28,7 @@ class Tolerances:
     overlap: float = 60 * 1e-8  # overlap counted by the audit of the finished pile
     slow_events: int = 1_000_000  # slow-progress window, in events
     slow_distance: float = 60.0  # minimal cm progress per window
+    max_events: int = 10_000_000  # events of one particle after which it is frozen (EVENT_LIMIT)
 
 
 TOLERANCES = Tolerances()

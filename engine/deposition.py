@@ -24,27 +24,22 @@ import numpy as np
 
 from .analysis import _near_pairs
 from .config import DPHI_MIN, MAX_LENGTH, MIN_RADIUS, TOLERANCES, Cell, Tolerances, check_memory
-from .descent.batch import GROW, REDROP, settle_many
-from .descent.settle import TRACE_FLOATS, settle, start_height, wrapped_positions
-from .descent.state import (
-    COLLAPSED,
-    CONTACTS,
-    STALLED,
-    STATE_SIZE,
-    STATUS,
-    STATUS_NAMES,
-    new_state,
-    tolerance_array,
-)
+from .descent.batch import GROW, REDROP, STOP, Outcomes, Particles, settle_many
+from .descent.settle import settle, start_height, wrapped_positions
+from .descent.state import COLLAPSED, STALLED, STATE, STATUS_NAMES, STOPPED, TRACE_EVENT, make_rules
 from .errors import ConfigError
 from .packing import Packing
 from .pile import Pile
 from .random_stream import RandomStream
 from .shapes import Shape
 from .source import Particle, ParticleSource
+from .trace import Trace
 
 #: Height above the pile's top at which the lowest sphere of a new particle starts falling.
 DROP_CLEARANCE = 10.0
+#: Redrops of one particle after which it is left where its last descent stopped (a particle that
+#: collapses or stalls wherever it lands must not loop forever).
+REDROP_LIMIT = 1000
 
 
 @dataclass(frozen=True)
@@ -175,23 +170,6 @@ class Settled:
         return STATUS_NAMES[self.status]
 
 
-@dataclass(frozen=True)
-class Trace:
-    """Every event of one particle's descent, for replay.
-
-    ``start_rotation``/``start_centre`` is the pose before the first event; row ``i`` of
-    ``states`` (see `engine.descent.state`) and ``floats`` (motion, pose after, wrap shift; see
-    `engine.descent.settle`) describe event ``i``.
-    """
-
-    particle: Particle
-    start_rotation: np.ndarray
-    start_centre: np.ndarray
-    states: np.ndarray
-    floats: np.ndarray
-    settled: Settled
-
-
 class RunStopped(Exception):
     """`Deposition.request_stop` was called while a particle descended: it was not placed (the
     stream is as before it), so the run holds whole particles and can go on."""
@@ -202,10 +180,8 @@ class Deposition:
 
     def __init__(self, config: Config) -> None:
         self.config = config
-        # set by request_stop (any thread, e.g. a signal handler); read by the run loop between
-        # kernel calls and by the kernels themselves, which then return mid-particle
-        self.stop_flag = np.zeros(1, np.int64)
-        self.tolerances = tolerance_array(config.tolerances)
+        self.rules = make_rules(config.tolerances, config.dphi)
+        self.stop_flag = np.zeros(1, np.int64)  # non-zero: the kernels return within ~1000 events
         self.pile = Pile(config.cell.box, config.rmax)
         if config.boundary is not None and len(config.boundary[1]):
             self.pile.add(config.boundary[0], config.boundary[1], particle=-1)
@@ -227,6 +203,8 @@ class Deposition:
         self._contacts = np.zeros(config.count, dtype=np.int64)
         self._final_centre = np.zeros((config.count, 3))
         self._final_rotation = np.zeros((config.count, 3, 3))
+        self._particles = Particles(self._offsets, self._radii, self._rotations, self._centres)
+        self._outcomes = Outcomes(self._events, self._status, self._contacts, self._final_centre, self._final_rotation)
         # stream state before particle i = that of the last mark at or before i (it changes only
         # when a descent draws: degenerate nudges, redrops)
         self._stream_marks: list[tuple[int, np.ndarray]] = [(0, self.stream.get_state())]
@@ -239,8 +217,10 @@ class Deposition:
         return self.settled >= self.config.count
 
     def request_stop(self) -> None:
-        """Ask a running `run` to stop soon (safe from any thread or a signal handler): it
-        returns the particles settled so far; a particle still descending is not placed."""
+        """Make the running kernel call return within ~1000 events (safe from any thread or a
+        signal handler: one array write): `run` returns the particles settled so far, the one in
+        flight is not placed, so the run can be written out and continued identically. Nothing
+        more settles until ``stop_flag[0]`` is 0 again."""
         self.stop_flag[0] = 1
 
     @property
@@ -253,24 +233,19 @@ class Deposition:
 
     def run(self, count: int | None = None) -> list[Settled]:
         """Settle the next ``count`` particles (all remaining by default), many per kernel call;
-        the same result as as many `step` calls. After `request_stop` it returns early with the
-        particles settled so far."""
+        the same result as as many `step` calls."""
         stop = self.config.count if count is None else min(self.config.count, self.settled + count)
         done: list[Settled] = []
         spheres = len(self._radii[0])
-        while self.settled < stop and not self.stop_flag[0]:
+        while self.settled < stop and not self.stop_requested:
             self._mark_stream()
             self.pile.reserve(self.pile.count + (stop - self.settled) * spheres)
             pile_size = np.array([self.pile.count, self.pile.top], dtype=np.float64)
             first, base = self.settled, self.pile.count
-            centres, radii, particle, next_in_cell, head, column_top, gf, gi = self.pile.kernel_arrays()
             upto, reason = settle_many(
-                self._offsets, self._radii, self._rotations, self._centres, first, stop,
-                self._single, self.config.redrop, self.config.shape.extent,
-                centres, radii, particle, next_in_cell, head, column_top, gf, gi, pile_size,
-                self.tolerances, self.config.tolerances.slow_events, self.config.dphi,
-                DROP_CLEARANCE, self.stream.state,
-                self._events, self._status, self._contacts, self._final_centre, self._final_rotation,
+                self._particles, first, stop, self._single, self.config.redrop, self.config.shape.extent,
+                DROP_CLEARANCE, self.pile.kernel_arrays(), pile_size, self.rules, self.stream.state,
+                self.stop_flag, self._outcomes,
             )
             self.pile.count = int(pile_size[0])
             self.pile.top = float(pile_size[1])
@@ -285,6 +260,8 @@ class Deposition:
                     done.append(self.step())
                 except RunStopped:
                     break
+            elif reason == STOP:
+                break
         return done
 
     def _mark_stream(self) -> None:
@@ -315,10 +292,15 @@ class Deposition:
         return settled
 
     def simulate_next(self) -> Settled:
-        """Settle the next particle on the pile without adding it (the stream moves on)."""
+        """Settle the next particle on the pile without adding it (the stream moves on);
+        `RunStopped`, with the stream as before, after `request_stop`."""
         if self.done:
             raise IndexError(f"all {self.config.count} particles are deposited")
-        settled, _ = self._settle(self.particles[self.settled], self.settled, trace_rows=0)
+        before = self.stream.get_state()
+        settled, _ = self._settle(self.particles[self.settled], self.settled, 0, self.stop_flag)
+        if settled is None:
+            self.stream.set_state(before)
+            raise RunStopped(f"stopped before particle {self.settled} settled")
         return settled
 
     def place_next(self, centres: np.ndarray, radii: np.ndarray | None = None) -> None:
@@ -352,7 +334,7 @@ class Deposition:
             raise IndexError(f"all {self.config.count} particles are deposited")
         saved = self.stream.get_state()
         try:
-            settled, trace = self._settle(self.particles[self.settled], self.settled, max_events)
+            settled, trace = self._settle(self.particles[self.settled], self.settled, max_events, np.zeros(1, np.int64))
         finally:
             self.stream.set_state(saved)
         return trace
@@ -371,43 +353,39 @@ class Deposition:
         mark = bisect.bisect_right([i for i, _ in self._stream_marks], index) - 1
         replay.stream.set_state(self._stream_marks[mark][1])
         replay.source = ParticleSource(self.config.shape, self.config.cell.box, replay.stream, self.config.drop_position)
-        _, trace = replay._settle(self.particles[index], index, max_events)
+        _, trace = replay._settle(self.particles[index], index, max_events, np.zeros(1, np.int64))
         return trace
 
     def packing(self) -> Packing:
         return self.pile.packing()
 
     # -- internals --
-    def _settle(self, particle: Particle, index: int, trace_rows: int):
+    def _settle(self, particle: Particle, index: int, trace_rows: int, stop_flag: np.ndarray):
+        """Settle ``particle`` (redropped as needed) without adding it: ``(Settled, Trace or
+        None)``, or ``(None, None)`` when ``stop_flag`` was raised."""
         redrops = 0
         events = 0
-        before = self.stream.get_state()
+        states = np.zeros(1, dtype=STATE)
         while True:
-            if self.stop_flag[0] and not trace_rows:
-                self.stream.set_state(before)
-                raise RunStopped(f"stopped before particle {index} settled")
             rotation = particle.rotation.copy()
             centre = particle.centre.copy()
             centre[2] = start_height(particle.offsets, particle.radii, rotation, centre, self.pile.top, DROP_CLEARANCE)
             start_rotation, start_centre = rotation.copy(), centre.copy()
-            state = new_state()
-            states = np.zeros((trace_rows, STATE_SIZE), dtype=np.int64)
-            floats = np.zeros((trace_rows, TRACE_FLOATS))
-            centres, radii, _, next_in_cell, head, column_top, gf, gi = self.pile.kernel_arrays()
+            trace_events = np.zeros(trace_rows, dtype=TRACE_EVENT)
             count = settle(
-                particle.offsets, particle.radii, rotation, centre, self._single,
-                centres, radii, next_in_cell, head, column_top, gf, gi,
-                self.tolerances, self.config.tolerances.slow_events, self.config.dphi,
-                self.stream.state, state, states, floats,
+                particle.offsets, particle.radii, rotation, centre, self._single, self.pile.kernel_arrays(),
+                self.rules, self.stream.state, states, trace_events, stop_flag,
             )
             events += count
-            collapsed = state[STATUS] in (COLLAPSED, STALLED)
-            if not (collapsed and self.config.redrop):
+            status = int(states[0]["status"])
+            if status == STOPPED:
+                return None, None
+            if not (status in (COLLAPSED, STALLED) and self.config.redrop) or redrops == REDROP_LIMIT:
                 break
             redrops += 1
             particle = self.source.redrop(self.particles[index])
         world = np.empty((len(particle.radii), 3))
-        wrapped_positions(particle.offsets, rotation, centre, self.pile.grid_floats, world)
+        wrapped_positions(particle.offsets, rotation, centre, self.pile.grid, world)
         settled = Settled(
             index=index,
             centres=world,
@@ -415,12 +393,11 @@ class Deposition:
             centre_of_mass=centre,
             rotation=rotation,
             events=events,
-            status=int(state[STATUS]),
-            contacts=int(state[CONTACTS]),
+            status=status,
+            contacts=int(states[0]["contacts"]),
             redrops=redrops,
         )
         trace = None
         if trace_rows:
-            rows = min(count, trace_rows)
-            trace = Trace(particle, start_rotation, start_centre, states[:rows], floats[:rows], settled)
+            trace = Trace(particle, start_rotation, start_centre, trace_events[: min(count, trace_rows)], count, settled)
         return settled, trace

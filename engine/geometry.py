@@ -1,20 +1,48 @@
-"""Geometry kernels shared by every event (spec §2): rotations, circles, the sinusoid solver.
+"""Geometry kernels shared by every event (spec §2): vectors, rotations, circles, the sinusoid solver.
 
 Every event of the model reduces to a point moving on a circle about an axis, reaching either a
 distance from a fixed point (E-dist) or a height (E-height); both are one equation
 ``alpha cos(phi) + beta sin(phi) = gamma`` solved with ``atan2``/``arccos`` (no division by an axis
-component, guarded normalisations). All kernels are scalar numba functions on float64.
+component, guarded normalisations).
+
+Vectors are tuples ``(x, y, z)`` of float64: numba keeps them in registers, so the event kernels
+allocate nothing. Read a row of an array as a vector with `row`.
 """
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
 #: Below this length a vector is treated as zero when normalising.
 TINY = 1e-300
+
+ZERO = (0.0, 0.0, 0.0)
+
+
+@njit(cache=True)
+def row(array, k):
+    """Row ``k`` of an (M, 3) array as a vector."""
+    return (array[k, 0], array[k, 1], array[k, 2])
+
+
+@njit(cache=True)
+def add(a, b):
+    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
+
+
+@njit(cache=True)
+def sub(a, b):
+    return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
+
+
+@njit(cache=True)
+def scale(s, a):
+    """``s * a`` for a scalar ``s``."""
+    return (s * a[0], s * a[1], s * a[2])
 
 
 @njit(cache=True)
@@ -24,9 +52,7 @@ def dot(a, b):
 
 @njit(cache=True)
 def cross(a, b):
-    return np.array(
-        (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
-    )
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
 @njit(cache=True)
@@ -39,14 +65,14 @@ def unit(a):
     """``a/|a|``, or the zero vector when ``|a|`` vanishes (callers test for that)."""
     length = norm(a)
     if length < TINY:
-        return np.zeros(3)
-    return a / length
+        return ZERO
+    return (a[0] / length, a[1] / length, a[2] / length)
 
 
 @njit(cache=True)
 def horizontal_axis(c, p):
     """Unit axis ``e_z x (c - p)`` of the one-contact rotation (spec §3.2); zero if c is above p."""
-    return unit(np.array((-(c[1] - p[1]), c[0] - p[0], 0.0)))
+    return unit((-(c[1] - p[1]), c[0] - p[0], 0.0))
 
 
 @njit(cache=True)
@@ -60,49 +86,86 @@ def wrap_angle(phi):
 
 
 @njit(cache=True)
-def rotation_matrix(n, phi):
-    """Matrix of the right-handed rotation by ``phi`` about the unit direction ``n`` (Rodrigues)."""
+def turn_pose(n, phi, a, rotation, c):
+    """Rotate a pose in place by ``phi`` about the axis through ``a`` with unit direction ``n``
+    (Rodrigues): ``rotation <- Rot rotation`` (3, 3), ``c <- a + Rot (c - a)`` (3,).
+
+    Written out (no BLAS, which numba would take from scipy); the settle loop and
+    `engine.trace.Trace.pose` share it, so a replayed pose is the engine's to the last bit.
+    """
     cp = math.cos(phi)
     sp = math.sin(phi)
     t = 1.0 - cp
     x, y, z = n[0], n[1], n[2]
-    return np.array(
-        (
-            (t * x * x + cp, t * x * y - sp * z, t * x * z + sp * y),
-            (t * x * y + sp * z, t * y * y + cp, t * y * z - sp * x),
-            (t * x * z - sp * y, t * y * z + sp * x, t * z * z + cp),
-        )
-    )
+    m00, m01, m02 = t * x * x + cp, t * x * y - sp * z, t * x * z + sp * y
+    m10, m11, m12 = t * x * y + sp * z, t * y * y + cp, t * y * z - sp * x
+    m20, m21, m22 = t * x * z - sp * y, t * y * z + sp * x, t * z * z + cp
+    for j in range(3):
+        r0, r1, r2 = rotation[0, j], rotation[1, j], rotation[2, j]
+        rotation[0, j] = m00 * r0 + m01 * r1 + m02 * r2
+        rotation[1, j] = m10 * r0 + m11 * r1 + m12 * r2
+        rotation[2, j] = m20 * r0 + m21 * r1 + m22 * r2
+    d0, d1, d2 = c[0] - a[0], c[1] - a[1], c[2] - a[2]
+    c[0] = a[0] + m00 * d0 + m01 * d1 + m02 * d2
+    c[1] = a[1] + m10 * d0 + m11 * d1 + m12 * d2
+    c[2] = a[2] + m20 * d0 + m21 * d1 + m22 * d2
+
+
+def rotation_matrix(n, phi) -> np.ndarray:
+    """(3, 3) matrix of the right-handed rotation by ``phi`` about the unit direction ``n``."""
+    matrix = np.eye(3)
+    turn_pose((float(n[0]), float(n[1]), float(n[2])), float(phi), ZERO, matrix, np.zeros(3))
+    return matrix
 
 
 @njit(cache=True)
 def rotate_point(x, a, n, phi):
     """Rotate point ``x`` by ``phi`` about the axis through ``a`` with unit direction ``n``."""
-    r = x - a
+    r = sub(x, a)
     cp = math.cos(phi)
     sp = math.sin(phi)
-    return a + (1.0 - cp) * dot(n, r) * n + cp * r + sp * cross(n, r)
+    along = (1.0 - cp) * dot(n, r)
+    across = cross(n, r)
+    return (
+        a[0] + along * n[0] + cp * r[0] + sp * across[0],
+        a[1] + along * n[1] + cp * r[1] + sp * across[1],
+        a[2] + along * n[2] + cp * r[2] + sp * across[2],
+    )
+
+
+class Circle(NamedTuple):
+    """The circle of a point about an axis: ``x(phi) = foot + rho (cos(phi) u + sin(phi) w)``."""
+
+    foot: tuple
+    rho: float
+    u: tuple
+    w: tuple
 
 
 @njit(cache=True)
 def circle_frame(x, a, n):
-    """Circle of point ``x`` about axis ``(a, n)``: foot ``O``, radius ``rho``, in-plane ``u``, ``w``.
-
-    ``x(phi) = O + rho (cos(phi) u + sin(phi) w)``. For a point on the axis ``rho`` is 0 and
-    ``u = w = 0``.
-    """
-    foot = a + dot(x - a, n) * n
-    radial = x - foot
+    """`Circle` of point ``x`` about the axis ``(a, n)``; for a point on the axis ``rho`` is 0 and
+    ``u = w = 0``."""
+    along = dot(sub(x, a), n)
+    foot = (a[0] + along * n[0], a[1] + along * n[1], a[2] + along * n[2])
+    radial = sub(x, foot)
     rho = norm(radial)
     if rho < TINY:
-        return foot, 0.0, np.zeros(3), np.zeros(3)
-    u = radial / rho
-    return foot, rho, u, cross(n, u)
+        return Circle(foot, 0.0, ZERO, ZERO)
+    u = (radial[0] / rho, radial[1] / rho, radial[2] / rho)
+    return Circle(foot, rho, u, cross(n, u))
 
 
 @njit(cache=True)
-def point_on_circle(foot, rho, u, w, phi):
-    return foot + rho * (math.cos(phi) * u + math.sin(phi) * w)
+def point_on_circle(circle, phi):
+    cp = math.cos(phi)
+    sp = math.sin(phi)
+    foot, rho, u, w = circle
+    return (
+        foot[0] + rho * (cp * u[0] + sp * w[0]),
+        foot[1] + rho * (cp * u[1] + sp * w[1]),
+        foot[2] + rho * (cp * u[2] + sp * w[2]),
+    )
 
 
 @njit(cache=True)
@@ -127,15 +190,16 @@ def solve_sinusoid(alpha, beta, gamma, strict, min_amplitude):
 
 
 @njit(cache=True)
-def distance_roots(foot, rho, u, w, q, reach, eps):
+def distance_roots(circle, q, reach, eps):
     """(E-dist): angles at which the circle point is at distance ``reach`` from ``q``.
 
     No root for a point on the axis, a fixed centre on the axis (constant distance, ``A < eps``) or
     a tangent graze.
     """
+    foot, rho, u, w = circle
     if rho < TINY:
         return 0, 0.0, 0.0
-    d = q - foot
+    d = sub(q, foot)
     alpha = dot(u, d)
     beta = dot(w, d)
     gamma = (dot(d, d) + rho * rho - reach * reach) / (2.0 * rho)
@@ -143,8 +207,9 @@ def distance_roots(foot, rho, u, w, q, reach, eps):
 
 
 @njit(cache=True)
-def height_roots(foot, rho, u, w, height):
+def height_roots(circle, height):
     """(E-height): angles at which the circle point reaches ``height``."""
+    foot, rho, u, w = circle
     return solve_sinusoid(rho * u[2], rho * w[2], height - foot[2], False, 0.0)
 
 

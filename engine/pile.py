@@ -11,6 +11,7 @@ the image shift of a sphere follows from the unwrapped cell it was found in.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -18,10 +19,35 @@ from numba import njit
 from .errors import ConfigError
 from .packing import Packing
 
-#: Indices into the float parameter array of the grid (``Pile.grid_floats``).
-CELL_X, CELL_Y, CELL_Z, Z_LOW, PERIOD_X, PERIOD_Y, RMAX = range(7)
-#: Indices into the integer parameter array of the grid (``Pile.grid_ints``).
-CELLS_X, CELLS_Y, CELLS_Z = range(3)
+
+class Grid(NamedTuple):
+    """The search grid's shape: cell sizes, the floor of the lowest layer, the periods, the
+    search margin ``rmax`` (largest fixed radius) and the cells per period. The number of layers
+    is ``head.shape[2]``."""
+
+    cell_x: float
+    cell_y: float
+    cell_z: float
+    z_low: float
+    period_x: float
+    period_y: float
+    rmax: float
+    cells_x: int
+    cells_y: int
+
+
+class PileArrays(NamedTuple):
+    """What the kernels read and fill: fixed sphere centres (M, 3), radii (M,), particle of each
+    (M,), the next sphere of the same cell (M,), the first sphere of each cell (X, Y, Z), the top
+    occupied layer of each column (X, Y), all at full capacity, and the `Grid`."""
+
+    centres: np.ndarray
+    radii: np.ndarray
+    particle: np.ndarray
+    next_in_cell: np.ndarray
+    head: np.ndarray
+    column_top: np.ndarray
+    grid: Grid
 
 
 @njit(cache=True)
@@ -36,23 +62,25 @@ def wrap_coordinate(x, period):
 
 
 @njit(cache=True)
-def _wrap_all(centres, gf):
+def _wrap_all(centres, period_x, period_y):
     for i in range(len(centres)):
-        centres[i, 0] = wrap_coordinate(centres[i, 0], gf[PERIOD_X])
-        centres[i, 1] = wrap_coordinate(centres[i, 1], gf[PERIOD_Y])
+        centres[i, 0] = wrap_coordinate(centres[i, 0], period_x)
+        centres[i, 1] = wrap_coordinate(centres[i, 1], period_y)
 
 
 @njit(cache=True)
-def insert_spheres(centres, next_in_cell, head, column_top, gf, gi, start, stop):
-    """Register spheres ``start .. stop-1`` in their cells (linked lists) and column tops."""
+def insert_spheres(pile, start, stop):
+    """Register fixed spheres ``start .. stop-1`` of `PileArrays` ``pile`` in their cells (linked
+    lists) and column tops."""
+    grid = pile.grid
     for j in range(start, stop):
-        ix = min(int(centres[j, 0] / gf[CELL_X]), gi[CELLS_X] - 1)
-        iy = min(int(centres[j, 1] / gf[CELL_Y]), gi[CELLS_Y] - 1)
-        iz = int((centres[j, 2] - gf[Z_LOW]) / gf[CELL_Z])
-        next_in_cell[j] = head[ix, iy, iz]
-        head[ix, iy, iz] = j
-        if iz > column_top[ix, iy]:
-            column_top[ix, iy] = iz
+        ix = min(int(pile.centres[j, 0] / grid.cell_x), grid.cells_x - 1)
+        iy = min(int(pile.centres[j, 1] / grid.cell_y), grid.cells_y - 1)
+        iz = int((pile.centres[j, 2] - grid.z_low) / grid.cell_z)
+        pile.next_in_cell[j] = pile.head[ix, iy, iz]
+        pile.head[ix, iy, iz] = j
+        if iz > pile.column_top[ix, iy]:
+            pile.column_top[ix, iy] = iz
 
 
 class Pile:
@@ -74,10 +102,7 @@ class Pile:
         cells_x = max(1, int(lx // target))
         cells_y = max(1, int(ly // target))
         cell_z = max(lx / cells_x, ly / cells_y)
-        self.grid_floats = np.array(
-            [lx / cells_x, ly / cells_y, cell_z, -cell_z, lx, ly, self.rmax], dtype=np.float64
-        )
-        self.grid_ints = np.array([cells_x, cells_y, 8], dtype=np.int64)
+        self.grid = Grid(lx / cells_x, ly / cells_y, cell_z, -cell_z, lx, ly, self.rmax, cells_x, cells_y)
         self.head = np.full((cells_x, cells_y, 8), -1, dtype=np.int64)
         self.column_top = np.full((cells_x, cells_y), -1, dtype=np.int64)
         self._centres = np.zeros((1024, 3))
@@ -99,19 +124,9 @@ class Pile:
     def particle(self) -> np.ndarray:
         return self._particle[: self.count]
 
-    def kernel_arrays(self):
-        """The buffers the kernels read and fill (full capacity; ``count`` spheres are in use):
-        centres, radii, particle, next_in_cell, head, column_top, grid floats, grid ints."""
-        return (
-            self._centres,
-            self._radii,
-            self._particle,
-            self._next,
-            self.head,
-            self.column_top,
-            self.grid_floats,
-            self.grid_ints,
-        )
+    def kernel_arrays(self) -> PileArrays:
+        """The buffers the kernels read and fill (full capacity; ``count`` spheres are in use)."""
+        return PileArrays(self._centres, self._radii, self._particle, self._next, self.head, self.column_top, self.grid)
 
     def add(self, centres: np.ndarray, radii: np.ndarray, particle) -> None:
         """Append spheres (any x, y; they are wrapped into the cell) as fixed, of ``particle``
@@ -122,26 +137,17 @@ class Pile:
             return
         if np.any(radii > self.rmax):
             raise ConfigError("radius", float(radii.max()), f"radii up to rmax = {self.rmax}")
-        if np.any(centres[:, 2] - self.grid_floats[Z_LOW] < 0):
+        if np.any(centres[:, 2] - self.grid.z_low < 0):
             raise ConfigError("z", float(centres[:, 2].min()), "fixed spheres above the floor")
-        _wrap_all(centres, self.grid_floats)
+        _wrap_all(centres, self.grid.period_x, self.grid.period_y)
         start, stop = self.count, self.count + len(radii)
         self.reserve(stop)
-        top_cell = int((centres[:, 2].max() - self.grid_floats[Z_LOW]) / self.grid_floats[CELL_Z])
+        top_cell = int((centres[:, 2].max() - self.grid.z_low) / self.grid.cell_z)
         self._reserve_height(top_cell + 1)
         self._centres[start:stop] = centres
         self._radii[start:stop] = radii
         self._particle[start:stop] = particle
-        insert_spheres(
-            self._centres,
-            self._next,
-            self.head,
-            self.column_top,
-            self.grid_floats,
-            self.grid_ints,
-            start,
-            stop,
-        )
+        insert_spheres(self.kernel_arrays(), start, stop)
         self.count = stop
         self.top = max(self.top, float(np.max(centres[:, 2] + radii)))
 
@@ -151,7 +157,7 @@ class Pile:
 
     def reserve_height(self, z: float) -> None:
         """Grid cells up to height ``z``."""
-        self._reserve_height(int((z - self.grid_floats[Z_LOW]) / self.grid_floats[CELL_Z]) + 2)
+        self._reserve_height(int((z - self.grid.z_low) / self.grid.cell_z) + 2)
 
     def reserve(self, size: int) -> None:
         """Room for ``size`` spheres in all (the batch kernel appends without growing)."""
@@ -170,4 +176,3 @@ class Pile:
         new = np.full(self.head.shape[:2] + (max(cells_z, 2 * self.head.shape[2]),), -1, np.int64)
         new[:, :, : self.head.shape[2]] = self.head
         self.head = new
-        self.grid_ints[CELLS_Z] = new.shape[2]

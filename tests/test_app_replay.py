@@ -13,8 +13,7 @@ from scipy.spatial.transform import Rotation
 
 from app.replay import Replay
 from engine.deposition import Config, Deposition
-from engine.descent.settle import TRACE_CM, TRACE_ROTATION, TRACE_WRAP
-from engine.descent.state import EVENT, EVENT_NAMES
+from engine.descent.state import EVENT_NAMES
 from engine.shapes import Shape
 
 BOX = (3000.0, 3000.0)
@@ -40,7 +39,7 @@ def wrapped():
     deposition = Deposition(Config(shape=Shape.spiky(3), count=20, seed=3, drop_position=lambda s, b: (5.0, 1500.0)))
     deposition.run(10)
     trace = deposition.trace_next()
-    assert np.any(trace.floats[:, TRACE_WRAP:TRACE_WRAP + 2] != 0), "fixture must exercise a wrap"
+    assert np.any(trace.events["wrap"] != 0), "fixture must exercise a wrap"
     return trace
 
 
@@ -51,14 +50,15 @@ def _all(traces, wrapped):
 def test_boundaries_equal_trace_rows(traces, wrapped):
     for trace in _all(traces, wrapped):
         replay = Replay(trace, BOX)
-        assert replay.n_events == len(trace.states)
+        assert replay.n_events == len(trace.events)
         assert np.allclose(replay.boundary(0).rotation, trace.start_rotation, atol=TOL, rtol=0)
         assert np.allclose(replay.boundary(0).centre, trace.start_centre, atol=TOL, rtol=0)
         for i in range(replay.n_events):
-            row = trace.floats[i]
+            row = trace.events[i]
             pose = replay.pose(i, 1.0)  # moved along event i from the pose after event i - 1
-            assert np.allclose(pose.rotation, row[TRACE_ROTATION:TRACE_ROTATION + 9].reshape(3, 3), atol=TOL, rtol=0)
-            assert np.allclose(pose.centre, row[TRACE_CM:TRACE_CM + 3], atol=TOL, rtol=0)
+            # the engine's own motion rule: the recorded pose to the last bit
+            assert np.array_equal(pose.rotation, row["rotation"])
+            assert np.array_equal(pose.centre, row["centre"])
             start = replay.pose(i, 0.0)
             assert np.allclose(start.centre, replay.boundary(i).centre, atol=TOL, rtol=0)
 
@@ -152,7 +152,7 @@ def test_descriptions_in_words(traces):
     assert any("rolling on 2 contacts (sphere" in w for w in words)
     assert any("→ collision with sphere" in w for w in words)
     for i, text in enumerate(words):
-        assert EVENT_NAMES[int(replay.states[i, EVENT])].split(" → ")[0] in text
+        assert EVENT_NAMES[int(replay.events[i]["event"])].split(" → ")[0] in text
     assert "stops:" in words[-1]
     contacts = replay.contacts_before(replay.n_events - 1)
     assert contacts and all(isinstance(p, int) for _, p in contacts)

@@ -7,22 +7,7 @@ import pytest
 
 from engine.config import TOLERANCES, Cell
 from engine.deposition import Config, Deposition
-from engine.descent.settle import TRACE_CM, TRACE_MOTION, TRACE_ROTATION
-from engine.descent.state import (
-    ANGLE,
-    AXIS_DIRECTION,
-    COLLAPSED,
-    CONTACTS,
-    D1,
-    D2,
-    GROUND,
-    HANGING_ONE,
-    HANGING_TWO,
-    P1,
-    P2,
-    STALLED,
-    STATUS,
-)
+from engine.descent.state import COLLAPSED, GROUND, HANGING_ONE, HANGING_TWO, STALLED
 from engine.shapes import Shape
 from engine.source import random_rotation
 
@@ -135,25 +120,26 @@ def test_events_keep_contacts_descend_and_miss_no_collision(pile):
         pile_c, pile_r = packing.centres[earlier], packing.radii[earlier]
         offsets, radii = trace.particle.offsets, trace.particle.radii
         cm_before = trace.start_centre
-        for row, state in zip(trace.floats, trace.states):
-            rotation = row[TRACE_ROTATION : TRACE_ROTATION + 9].reshape(3, 3)
-            cm = row[TRACE_CM : TRACE_CM + 3]
+        for row in trace.events:
+            rotation = row["rotation"]
+            cm = row["centre"]
             spheres = cm + offsets @ rotation.T
             assert cm[2] <= cm_before[2] + TOLERANCES.eps_z
             assert 0.0 <= cm[0] <= CELL.lx and 0.0 <= cm[1] <= CELL.ly
-            if row[TRACE_MOTION + AXIS_DIRECTION : TRACE_MOTION + AXIS_DIRECTION + 3].any():
-                assert row[TRACE_MOTION + ANGLE] > -1e-6
+            if row["axis_direction"].any():
+                assert row["angle"] > -1e-6
             if len(pile_r):
                 for k in range(len(radii)):
                     delta = minimum_image(pile_c - spheres[k], CELL.box)
                     gap = np.linalg.norm(delta, axis=1) - (pile_r + radii[k])
                     assert gap.min() >= -TOLERANCES.overlap
-            live = state[STATUS] not in (COLLAPSED, STALLED, HANGING_ONE, HANGING_TWO)
-            for d, p in ((D1, P1), (D2, P2))[: state[CONTACTS]] if live else ():
-                if state[p] == GROUND or state[p] < 0:
+            live = row["status"] not in (COLLAPSED, STALLED, HANGING_ONE, HANGING_TWO)
+            for i in range(min(row["contacts"], 2) if live else 0):
+                d, p = row["contact_sphere"][i], row["fixed_sphere"][i]
+                if p == GROUND or p < 0:
                     continue
-                delta = minimum_image(packing.centres[state[p]] - spheres[state[d]], CELL.box)
-                residual = np.linalg.norm(delta) - (packing.radii[state[p]] + radii[state[d]])
+                delta = minimum_image(packing.centres[p] - spheres[d], CELL.box)
+                residual = np.linalg.norm(delta) - (packing.radii[p] + radii[d])
                 assert abs(residual) < 1e-8
             cm_before = cm
 

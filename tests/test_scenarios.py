@@ -6,8 +6,7 @@ import numpy as np
 import pytest
 
 from engine.deposition import Config, Deposition
-from engine.descent.settle import TRACE_CM
-from engine.descent.state import EVENT, FALL_ON_SPHERE, LOCKED, ON_GROUND
+from engine.descent.state import FALL_ON_SPHERE, LOCKED, ON_GROUND
 from engine.shapes import Shape
 
 MID = 1500.0  # centre of the default 3000 x 3000 cell
@@ -31,11 +30,11 @@ def drop_one(fixed, x, y):
 @pytest.mark.parametrize("b", [5.0, 23.7, 41.0, 59.0])
 def test_sphere_rolls_off_a_sphere_on_the_floor(b):
     settled, trace = drop_one([(MID, MID, 30.0)], MID + b, MID)
-    assert trace.states[0, EVENT] == FALL_ON_SPHERE
-    first_contact_height = trace.floats[0, TRACE_CM + 2]
+    assert trace.events[0]["event"] == FALL_ON_SPHERE
+    first_contact_height = trace.events[0]["centre"][2]
     assert first_contact_height == pytest.approx(30 + np.sqrt(3600 - b * b), abs=1e-9)
     # rolls in the xz plane, away from the fixed sphere, down to the floor beside it
-    assert np.allclose(trace.floats[:, TRACE_CM + 1], MID, atol=1e-9)
+    assert np.allclose(trace.events["centre"][:, 1], MID, atol=1e-9)
     assert settled.status == ON_GROUND
     assert np.allclose(settled.centres[0], (MID + 60.0, MID, 30.0), atol=1e-9)
 

@@ -2,78 +2,127 @@
 Python in between (the per-call overhead would otherwise dominate for single spheres).
 
 The kernel stops early, and says why, whenever Python has to act: a particle collapsed and must
-be redropped (Python redoes it on the one-particle path), the grid must grow upwards, or a
-particle drew from the random stream (Python records the stream state for replays).
+be redropped (Python redoes it on the one-particle path), the grid must grow upwards, a particle
+drew from the random stream (Python records the stream state for replays), or a stop was
+requested.
 """
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit
 
-from ..pile import CELL_Z, RMAX, Z_LOW, insert_spheres
-from .settle import TRACE_FLOATS, settle, start_height, wrapped_positions
-from .state import COLLAPSED, CONTACTS, STALLED, STATE_SIZE, STATUS, reset_state
+from ..pile import insert_spheres
+from .settle import descend, make_scratch, start_height, wrapped_positions
+from .state import COLLAPSED, STALLED, STATE, STOPPED, TRACE_EVENT
 
-DONE, REDROP, GROW, DREW = range(4)
+DONE, REDROP, GROW, DREW, STOP = range(5)
+
+
+class Particles(NamedTuple):
+    """The drawn particles, stacked: body offsets (N, K, 3), radii (N, K), rotations (N, 3, 3),
+    drop centres (N, 3) (x, y of the centre of mass; z is set at the drop)."""
+
+    offsets: np.ndarray
+    radii: np.ndarray
+    rotations: np.ndarray
+    centres: np.ndarray
+
+
+class Outcomes(NamedTuple):
+    """What the batch kernel records per particle (N rows each): events, final status, contacts,
+    centre of mass (N, 3) and rotation (N, 3, 3)."""
+
+    events: np.ndarray
+    status: np.ndarray
+    contacts: np.ndarray
+    centre: np.ndarray
+    rotation: np.ndarray
 
 
 @njit(cache=True, nogil=True)
-def settle_many(
-    offsets, radii, rotations, centres, first, last, single, redrop, reach,
-    pile_centres, pile_radii, pile_particle, next_in_cell, head, column_top, gf, gi, pile_size,
-    tol, slow_events, dphi, clearance, rng,
-    out_events, out_status, out_contacts, out_centre, out_rotation,
-):
-    """Settle particles ``first .. last-1`` (arrays stacked by particle) onto the pile in order.
+def settle_many(particles, first, last, single, redrop, reach, clearance, pile, pile_size, rules, rng, stop_flag, out):
+    """Settle particles ``first .. last-1`` onto the pile in order and add them to it.
 
-    ``pile_size`` is ``[spheres in the pile, pile top (highest z + R)]``, updated on return; the
-    pile arrays must have room for all the particles' spheres. ``reach`` bounds the distance of
-    any sphere surface from the cm. Returns ``(next particle, reason)`` with reason DONE, REDROP (particle ``next`` collapsed;
-    the stream is restored to before it), GROW (the grid is too low for particle ``next``) or
-    DREW (the particle before ``next`` drew from the stream).
+    Parameters
+    ----------
+    particles : Particles
+        All drawn particles (read only).
+    first, last : int
+        The range to settle.
+    single : bool
+        Single spheres (no contact re-detection).
+    redrop : bool
+        Stop with REDROP at a collapsed or stalled particle (else freeze it where it stopped).
+    reach : float
+        Bound of the distance of any sphere surface from the cm.
+    clearance : float
+        Drop height of the lowest sphere above the pile's top.
+    pile : PileArrays
+        The pile, with room for all the particles' spheres.
+    pile_size : (2,) float64
+        ``[spheres in the pile, pile top (highest z + R)]``, updated on return.
+    rules : Rules
+        Step, tolerances and limits.
+    rng : (625,) uint32
+        Random stream.
+    stop_flag : (1,) int64
+        When non-zero (looked at every `engine.descent.settle.STOP_CHECK` events), the kernel
+        returns STOP leaving the current particle unsettled and the stream as before it.
+    out : Outcomes
+        Receives rows ``first .. next-1``.
+
+    Returns
+    -------
+    ``(next particle, reason)`` with reason DONE, REDROP (particle ``next`` collapsed; the stream
+    is restored to before it), GROW (the grid is too low for particle ``next``), DREW (the
+    particle before ``next`` drew from the stream) or STOP.
     """
+    grid = pile.grid
+    spheres = particles.offsets.shape[1]
     count = int(pile_size[0])
     top = pile_size[1]
     before = rng.copy()
-    world = np.empty((offsets.shape[1], 3))
-    no_trace_i = np.zeros((0, STATE_SIZE), dtype=np.int64)
-    no_trace_f = np.zeros((0, TRACE_FLOATS))
-    state = np.empty(STATE_SIZE, dtype=np.int64)
+    world = np.empty((spheres, 3))
+    no_trace = np.zeros(0, dtype=TRACE_EVENT)
+    state = np.zeros(1, dtype=STATE)[0]
+    scratch = make_scratch(spheres)
+    rotation = np.empty((3, 3))
+    c = np.empty(3)
     for i in range(first, last):
-        highest = top + clearance + 2.0 * reach + gf[RMAX]
-        if int((highest - gf[Z_LOW]) / gf[CELL_Z]) >= head.shape[2]:
+        highest = top + clearance + 2.0 * reach + grid.rmax
+        if int((highest - grid.z_low) / grid.cell_z) >= pile.head.shape[2]:
             pile_size[0] = count
             pile_size[1] = top
             return i, GROW
         before[:] = rng
-        rotation = rotations[i].copy()
-        c = centres[i].copy()
-        c[2] = start_height(offsets[i], radii[i], rotation, c, top, clearance)
-        reset_state(state)
-        events = settle(
-            offsets[i], radii[i], rotation, c, single,
-            pile_centres, pile_radii, next_in_cell, head, column_top, gf, gi,
-            tol, slow_events, dphi, rng, state, no_trace_i, no_trace_f,
-        )
-        if redrop and (state[STATUS] == COLLAPSED or state[STATUS] == STALLED):
+        rotation[:] = particles.rotations[i]
+        c[:] = particles.centres[i]
+        offsets = particles.offsets[i]
+        radii = particles.radii[i]
+        c[2] = start_height(offsets, radii, rotation, c, top, clearance)
+        events = descend(offsets, radii, rotation, c, single, pile, rules, rng, state, no_trace, stop_flag, scratch)
+        if state.status == STOPPED or (redrop and (state.status == COLLAPSED or state.status == STALLED)):
             rng[:] = before
             pile_size[0] = count
             pile_size[1] = top
-            return i, REDROP
-        wrapped_positions(offsets[i], rotation, c, gf, world)
-        for k in range(offsets.shape[1]):
-            pile_centres[count + k] = world[k]
-            pile_radii[count + k] = radii[i, k]
-            pile_particle[count + k] = i
-            top = max(top, world[k, 2] + radii[i, k])
-        insert_spheres(pile_centres, next_in_cell, head, column_top, gf, gi, count, count + offsets.shape[1])
-        count += offsets.shape[1]
-        out_events[i] = events
-        out_status[i] = state[STATUS]
-        out_contacts[i] = state[CONTACTS]
-        out_centre[i] = c
-        out_rotation[i] = rotation
+            return i, STOP if state.status == STOPPED else REDROP
+        wrapped_positions(offsets, rotation, c, grid, world)
+        for k in range(spheres):
+            for x in range(3):
+                pile.centres[count + k, x] = world[k, x]
+            pile.radii[count + k] = radii[k]
+            pile.particle[count + k] = i
+            top = max(top, world[k, 2] + radii[k])
+        insert_spheres(pile, count, count + spheres)
+        count += spheres
+        out.events[i] = events
+        out.status[i] = state.status
+        out.contacts[i] = state.contacts
+        out.centre[i] = c
+        out.rotation[i] = rotation
         drew = False
         for w in range(len(rng)):
             if rng[w] != before[w]:

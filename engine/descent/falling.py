@@ -10,67 +10,62 @@ import math
 
 from numba import njit
 
-from ..pile import CELL_X, CELL_Y, CELL_Z, CELLS_X, CELLS_Y, PERIOD_X, PERIOD_Y, RMAX, Z_LOW
 from .neighbours import wrapped_cell
-from .state import (
-    CONTACTS,
-    D1,
-    DROP,
-    EVENT,
-    EVENT_D,
-    EVENT_P,
-    FALL_ON_GROUND,
-    FALL_ON_SPHERE,
-    GROUND,
-    NONE,
-    ON_GROUND,
-    P1,
-    STATUS,
-    TABU_D,
-    TABU_FLAG,
-    TABU_P,
-)
+from .state import FALL_ON_GROUND, FALL_ON_SPHERE, GROUND, ON_GROUND, clear_tabu, set_contact, set_event
 
 
 @njit(cache=True)
-def fall(r, radii, centres, fixed_radii, next_in_cell, head, column_top, gf, gi, state, motion, eps_z):
-    """Find the end of a free fall; write the new state and the drop distance into ``motion``."""
+def fall(world, radii, pile, state, eps_z):
+    """Find the end of a free fall; update ``state`` and return the drop distance.
+
+    Parameters
+    ----------
+    world : (K, 3) float64
+        Cluster sphere centres; ``radii`` (K,) their radii.
+    pile : PileArrays
+        The fixed spheres and their grid.
+    state : STATE record
+        Descent state, updated in place (its tabu contact is skipped, then cleared).
+    eps_z : float
+        Allowed rise (a hit up to ``eps_z`` above a sphere still counts).
+    """
+    grid = pile.grid
+    centres = pile.centres
+    head = pile.head
+    next_in_cell = pile.next_in_cell
     best = math.inf
     best_k = -1
     best_j = -1
-    tabu_d = state[TABU_D]
-    tabu_p = state[TABU_P]
+    tabu_sphere = state.tabu_sphere
+    tabu_fixed = state.tabu_fixed
     for k in range(len(radii)):
-        reach = radii[k] + gf[RMAX]
-        ix0 = int(math.floor((r[k, 0] - reach) / gf[CELL_X]))
-        ix1 = int(math.floor((r[k, 0] + reach) / gf[CELL_X]))
-        iy0 = int(math.floor((r[k, 1] - reach) / gf[CELL_Y]))
-        iy1 = int(math.floor((r[k, 1] + reach) / gf[CELL_Y]))
-        ix1 = min(ix1, ix0 + gi[CELLS_X] - 1)
-        iy1 = min(iy1, iy0 + gi[CELLS_Y] - 1)
+        x, y, z = world[k, 0], world[k, 1], world[k, 2]
+        reach = radii[k] + grid.rmax
+        ix0 = int(math.floor((x - reach) / grid.cell_x))
+        ix1 = int(math.floor((x + reach) / grid.cell_x))
+        iy0 = int(math.floor((y - reach) / grid.cell_y))
+        iy1 = int(math.floor((y + reach) / grid.cell_y))
+        ix1 = min(ix1, ix0 + grid.cells_x - 1)
+        iy1 = min(iy1, iy0 + grid.cells_y - 1)
         for ix in range(ix0, ix1 + 1):
-            wx, px = wrapped_cell(ix, gi[CELLS_X])
-            shift_x = px * gf[PERIOD_X]
+            wx, shift_x = wrapped_cell(ix, grid.cells_x, grid.period_x)
             for iy in range(iy0, iy1 + 1):
-                wy, py = wrapped_cell(iy, gi[CELLS_Y])
-                shift_y = py * gf[PERIOD_Y]
-                for iz in range(column_top[wx, wy], -1, -1):
+                wy, shift_y = wrapped_cell(iy, grid.cells_y, grid.period_y)
+                for iz in range(pile.column_top[wx, wy], -1, -1):
                     # highest contact height any sphere of this cell (or lower) could give
-                    cell_top = gf[Z_LOW] + (iz + 1) * gf[CELL_Z]
-                    if r[k, 2] - (cell_top + reach) > best:
+                    cell_top = grid.z_low + (iz + 1) * grid.cell_z
+                    if z - (cell_top + reach) > best:
                         break
                     j = head[wx, wy, iz]
                     while j >= 0:
-                        if not (k == tabu_d and j == tabu_p):
-                            dx = r[k, 0] - (centres[j, 0] + shift_x)
-                            dy = r[k, 1] - (centres[j, 1] + shift_y)
+                        if not (k == tabu_sphere and j == tabu_fixed):
+                            dx = x - (centres[j, 0] + shift_x)
+                            dy = y - (centres[j, 1] + shift_y)
                             sigma = math.sqrt(dx * dx + dy * dy)
-                            reach_kj = radii[k] + fixed_radii[j]
+                            reach_kj = radii[k] + pile.radii[j]
                             if sigma < reach_kj:
-                                contact_z = centres[j, 2] + math.sqrt(
-                                    (reach_kj - sigma) * (reach_kj + sigma)
-                                )
-                                drop = r[k, 2] - contact_z
+                                contact_z = centres[j, 2] + math.sqrt((reach_kj - sigma) * (reach_kj + sigma))
+                                drop = z - contact_z
                                 if drop > -eps_z and drop < best:
                                     best = drop
                                     best_k = k
@@ -78,26 +73,17 @@ def fall(r, radii, centres, fixed_radii, next_in_cell, head, column_top, gf, gi,
                         j = next_in_cell[j]
     ground_k = -1
     for k in range(len(radii)):
-        drop = r[k, 2] - radii[k]
+        drop = world[k, 2] - radii[k]
         if drop > -eps_z and drop < best:
             best = drop
             ground_k = k
-    motion[DROP] = best
-    state[TABU_D] = NONE
-    state[TABU_P] = NONE
-    state[TABU_FLAG] = 0
+    clear_tabu(state)
+    state.contacts = 1
     if ground_k >= 0:
-        state[STATUS] = ON_GROUND
-        state[CONTACTS] = 1
-        state[D1] = ground_k
-        state[P1] = GROUND
-        state[EVENT] = FALL_ON_GROUND
-        state[EVENT_D] = ground_k
-        state[EVENT_P] = GROUND
+        state.status = ON_GROUND
+        set_contact(state, 0, ground_k, GROUND)
+        set_event(state, FALL_ON_GROUND, ground_k, GROUND)
     else:
-        state[CONTACTS] = 1
-        state[D1] = best_k
-        state[P1] = best_j
-        state[EVENT] = FALL_ON_SPHERE
-        state[EVENT_D] = best_k
-        state[EVENT_P] = best_j
+        set_contact(state, 0, best_k, best_j)
+        set_event(state, FALL_ON_SPHERE, best_k, best_j)
+    return best

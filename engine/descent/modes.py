@@ -9,14 +9,46 @@ the first enumerated on ties.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
-from ..geometry import cross, dot, horizontal_axis, norm, unit
-from .state import CONTACTS, D1, D2, D3, LOCKED, P1, P2, P3, STATUS
+from ..geometry import cross, dot, horizontal_axis, norm, row, sub, unit
+from .state import LOCKED, set_contact
 
 FALL, SINGLE, PAIR, NO_MOTION = 0, 1, 2, 3
+
+
+class ContactList(NamedTuple):
+    """Scratch list of closed contacts for a mode selection: entry ``i`` is cluster sphere
+    ``contact_sphere[i]`` (centre ``moving[i]``) touching fixed sphere ``fixed_sphere[i]`` (the
+    image of its centre ``fixed[i]``). Made once per settle call, with room for ``len(...)``."""
+
+    contact_sphere: np.ndarray  # (capacity,) int64
+    fixed_sphere: np.ndarray  # (capacity,) int64
+    fixed: np.ndarray  # (capacity, 3)
+    moving: np.ndarray  # (capacity, 3)
+
+
+@njit(cache=True)
+def contact_list(capacity):
+    return ContactList(
+        np.empty(capacity, dtype=np.int64),
+        np.empty(capacity, dtype=np.int64),
+        np.empty((capacity, 3)),
+        np.empty((capacity, 3)),
+    )
+
+
+@njit(cache=True)
+def put_contact(contacts, i, sphere, fixed_sphere, fixed, moving):
+    """Entry ``i`` of a `ContactList`: vectors ``fixed`` and ``moving``."""
+    contacts.contact_sphere[i] = sphere
+    contacts.fixed_sphere[i] = fixed_sphere
+    for x in range(3):
+        contacts.fixed[i, x] = fixed[x]
+        contacts.moving[i, x] = moving[x]
 
 
 @njit(cache=True)
@@ -24,8 +56,8 @@ def opening_rate_one(p_axis, c, d, p):
     """g1: opening rate of contact (d, p) under rotation on the contact with fixed centre
     ``p_axis`` (spec §3.5); positive = the gap grows."""
     axis = horizontal_axis(c, p_axis)
-    lever = d - p_axis
-    normal = d - p
+    lever = sub(d, p_axis)
+    normal = sub(d, p)
     denominator = norm(lever) * norm(normal)
     if denominator == 0.0:
         return 0.0
@@ -35,9 +67,9 @@ def opening_rate_one(p_axis, c, d, p):
 @njit(cache=True)
 def pair_axis(p_a, p_b, c):
     """Direction of the two-contact rotation: along p_b - p_a, oriented so the cm descends."""
-    m = unit(p_b - p_a)
-    if cross(m, c - p_a)[2] > 0.0:
-        m = -m
+    m = unit(sub(p_b, p_a))
+    if cross(m, sub(c, p_a))[2] > 0.0:
+        m = (-m[0], -m[1], -m[2])
     return m
 
 
@@ -45,8 +77,8 @@ def pair_axis(p_a, p_b, c):
 def opening_rate_two(p_a, m, d, p):
     """g2: cosine between the velocity of ``d`` under rotation about (p_a, m) and the outward
     normal of contact (d, p)."""
-    velocity = unit(cross(m, d - p_a))
-    normal = d - p
+    velocity = unit(cross(m, sub(d, p_a)))
+    normal = sub(d, p)
     length = norm(normal)
     if length == 0.0:
         return 0.0
@@ -56,23 +88,25 @@ def opening_rate_two(p_a, m, d, p):
 @njit(cache=True)
 def steepness_one(c, p):
     """gamma_1 = -(horizontal distance of c from p) / |c - p|."""
-    r = c - p
+    r = sub(c, p)
     return -math.hypot(r[0], r[1]) / norm(r)
 
 
 @njit(cache=True)
 def steepness_two(p_a, m, c):
-    return unit(cross(m, c - p_a))[2]
+    return unit(cross(m, sub(c, p_a)))[2]
 
 
 @njit(cache=True)
-def select_mode(fixed, moving, count, c, eps_t):
-    """Steepest feasible motion on contacts ``i < count`` (fixed centre ``fixed[i]``, cluster
-    sphere centre ``moving[i]``).
+def select_mode(contacts, count, c, eps_t):
+    """Steepest feasible motion on the first ``count`` entries of the `ContactList` for the
+    centre of mass ``c``.
 
     Returns ``(mode, first, second)``: ``FALL``; ``SINGLE`` on contact ``first``; ``PAIR`` with
     ``first < second`` (the earlier list entry becomes contact 1); ``NO_MOTION`` (stable).
     """
+    fixed = contacts.fixed
+    moving = contacts.moving
     best_mode = NO_MOTION
     best_first = -1
     best_second = -1
@@ -85,57 +119,51 @@ def select_mode(fixed, moving, count, c, eps_t):
     if falls:
         return FALL, -1, -1
     for i in range(count):
+        p_i = row(fixed, i)
         feasible = True
         for j in range(count):
-            if j != i and not (
-                opening_rate_one(fixed[i], c, moving[j], fixed[j]) > eps_t
-            ):
+            if j != i and not (opening_rate_one(p_i, c, row(moving, j), row(fixed, j)) > eps_t):
                 feasible = False
                 break
         if feasible:
-            gamma = steepness_one(c, fixed[i])
+            gamma = steepness_one(c, p_i)
             if gamma < best_gamma:
                 best_mode, best_first, best_second, best_gamma = SINGLE, i, -1, gamma
     for i in range(1, count):
+        p_i = row(fixed, i)
         for j in range(i):
-            m = pair_axis(fixed[i], fixed[j], c)
+            m = pair_axis(p_i, row(fixed, j), c)
             feasible = True
             for k in range(count):
                 if k != i and k != j and not (
-                    opening_rate_two(fixed[i], m, moving[k], fixed[k]) > eps_t
+                    opening_rate_two(p_i, m, row(moving, k), row(fixed, k)) > eps_t
                 ):
                     feasible = False
                     break
             if feasible:
-                gamma = steepness_two(fixed[i], m, c)
+                gamma = steepness_two(p_i, m, c)
                 if gamma < best_gamma:
                     best_mode, best_first, best_second, best_gamma = PAIR, j, i, gamma
     return best_mode, best_first, best_second
 
 
 @njit(cache=True)
-def adopt_mode(state, mode, first, second, sphere_of, fixed_of):
-    """Set the motion state from a mode selection on the contact list (``sphere_of[i]``,
-    ``fixed_of[i]``): fall, one contact, a pair, or locked on all of them (stable)."""
+def adopt_mode(state, mode, first, second, contacts, count):
+    """Set the motion state from a mode selection on the first ``count`` entries of the
+    `ContactList`: fall, one contact, a pair, or locked on (up to three of) them (stable)."""
+    sphere = contacts.contact_sphere
+    fixed = contacts.fixed_sphere
     if mode == FALL:
-        state[CONTACTS] = 0
+        state.contacts = 0
     elif mode == SINGLE:
-        state[CONTACTS] = 1
-        state[D1] = sphere_of[first]
-        state[P1] = fixed_of[first]
+        state.contacts = 1
+        set_contact(state, 0, sphere[first], fixed[first])
     elif mode == PAIR:
-        state[CONTACTS] = 2
-        state[D1] = sphere_of[first]
-        state[P1] = fixed_of[first]
-        state[D2] = sphere_of[second]
-        state[P2] = fixed_of[second]
+        state.contacts = 2
+        set_contact(state, 0, sphere[first], fixed[first])
+        set_contact(state, 1, sphere[second], fixed[second])
     else:
-        state[STATUS] = LOCKED
-        state[CONTACTS] = min(len(sphere_of), 3)
-        state[D1] = sphere_of[0]
-        state[P1] = fixed_of[0]
-        state[D2] = sphere_of[1]
-        state[P2] = fixed_of[1]
-        if len(sphere_of) > 2:
-            state[D3] = sphere_of[2]
-            state[P3] = fixed_of[2]
+        state.status = LOCKED
+        state.contacts = min(count, 3)
+        for i in range(min(count, 3)):
+            set_contact(state, i, sphere[i], fixed[i])

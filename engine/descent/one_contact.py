@@ -10,41 +10,26 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 from numba import njit
 
-from ..geometry import cross, dot, horizontal_axis, signed_angle, unit
+from ..geometry import ZERO, cross, dot, horizontal_axis, row, signed_angle, sub, unit
 from ..random_stream import symmetric
-from .modes import adopt_mode, select_mode
+from .modes import adopt_mode, put_contact, select_mode
 from .neighbours import nearest_image
 from .rolling import (
-    PICK_ANGLE,
-    PICK_J,
-    PICK_K,
-    PICK_KIND,
-    PICK_QX,
     cm_at,
     earliest_collision,
     earliest_ground,
+    no_candidate,
     no_rise,
     offer,
     point_at,
-    reset_pick,
     right_side,
     rotation_frame,
     search_end,
     take_later,
 )
 from .state import (
-    ANGLE,
-    AXIS_DIRECTION,
-    AXIS_POINT,
-    CONTACTS,
-    D1,
-    D2,
-    EVENT,
-    EVENT_D,
-    EVENT_P,
     GROUND,
     HANGING_ONE,
     NONE,
@@ -54,91 +39,93 @@ from .state import (
     ONE_DPHI,
     ONE_GROUND,
     ONE_HORIZONTAL,
-    P1,
-    P2,
-    STATUS,
-    TABU_D,
-    TABU_FLAG,
-    TABU_P,
+    clear_tabu,
+    set_contact,
+    set_event,
 )
-from .state import EPS, EPS_T, EPS_Z, ON_TOP
 
 
 @njit(cache=True)
-def roll_on_one(
-    r, radii, c, centres, fixed_radii, next_in_cell, head, gf, gi, state, motion, tol, dphi, rng,
-    picks_i, picks_f,
-):
-    """Find the end of the rotation on contact (D1, P1); write the new state and the rotation.
+def roll_on_one(world, radii, c, pile, state, rules, rng, contacts):
+    """Find the end of the rotation on the contact of cluster sphere ``state.contact_sphere[0]``
+    with fixed sphere ``state.fixed_sphere[0]``; update ``state``.
 
-    ``picks_i``/``picks_f`` are scratch rows for the candidate records."""
-    d1 = state[D1]
-    p1 = state[P1]
-    p = nearest_image(centres[p1], c, gf)
-    if abs(c[0] - p[0]) < tol[ON_TOP] and abs(c[1] - p[1]) < tol[ON_TOP]:
+    Parameters
+    ----------
+    world : (K, 3) float64
+        Cluster sphere centres; ``radii`` (K,) their radii; ``c`` the centre of mass (a vector).
+    pile : PileArrays
+        The fixed spheres and their grid.
+    state : STATE record
+        Descent state, updated in place.
+    rules : Rules
+        Step and tolerances.
+    rng : (625,) uint32
+        Random stream, for the on-top nudge.
+    contacts : ContactList
+        Scratch for the mode selection.
+
+    Returns
+    -------
+    ``(axis_point, axis_direction, angle)`` of the rotation.
+    """
+    contact_sphere = state.contact_sphere[0]
+    fixed_sphere = state.fixed_sphere[0]
+    p = nearest_image(pile.centres, fixed_sphere, c, pile.grid)
+    if abs(c[0] - p[0]) < rules.on_top and abs(c[1] - p[1]) < rules.on_top:
         # undefined axis: nudge the fixed centre for this event only (spec §7.1)
-        p[0] += tol[EPS] * symmetric(rng)
-        p[1] += tol[EPS] * symmetric(rng)
+        nudge_x = p[0] + rules.eps * symmetric(rng)
+        nudge_y = p[1] + rules.eps * symmetric(rng)
+        p = (nudge_x, nudge_y, p[2])
     n = horizontal_axis(c, p)
     frame = rotation_frame(c, p, n)
-    down = np.array((0.0, 0.0, -1.0))
-    towards_cm = unit(c - p)
+    down = (0.0, 0.0, -1.0)
+    towards_cm = unit(sub(c, p))
     bottom = math.atan2(dot(n, cross(towards_cm, down)), dot(towards_cm, down))
-    pick_i, pick_f, later_i, later_f = picks_i[0], picks_f[0], picks_i[1], picks_f[1]
-    reset_pick(pick_i, pick_f)
-    reset_pick(later_i, later_f)
-    if r[d1, 2] < p[2] and right_side(frame, dphi):  # R1-a
-        if point_at(r[d1], frame, dphi)[2] < p[2]:
-            offer(pick_i, pick_f, frame, dphi, ONE_DPHI, d1, p1, 0)
-    lever = r[d1] - p  # R1-c
-    in_plane = lever - dot(lever, n) * n
-    horizontal = unit(cross(n, np.array((0.0, 0.0, 1.0))))
+    best = no_candidate()
+    later = no_candidate()
+    d = row(world, contact_sphere)
+    if d[2] < p[2] and right_side(frame, rules.dphi):  # R1-a
+        if point_at(d, frame, rules.dphi)[2] < p[2]:
+            best = offer(best, frame, rules.dphi, ONE_DPHI, contact_sphere, fixed_sphere, 0, -1, -1, ZERO)
+    lever = sub(d, p)  # R1-c
+    along = dot(lever, n)
+    in_plane = (lever[0] - along * n[0], lever[1] - along * n[1], lever[2] - along * n[2])
+    horizontal = unit(cross(n, (0.0, 0.0, 1.0)))
     phi = signed_angle(in_plane, horizontal, n)
-    if right_side(frame, phi) and no_rise(frame, phi, tol[EPS_Z]):
-        offer(later_i, later_f, frame, phi, ONE_HORIZONTAL, d1, p1, 0)
-    offer(later_i, later_f, frame, bottom, ONE_BOTTOM, d1, p1, 0)  # R1-d
-    earliest_ground(r, radii, frame, tol[EPS_Z], later_i, later_f, ONE_GROUND)  # R1-e
-    tabu_d = state[TABU_D] if state[TABU_FLAG] == 1 else NONE
-    tabu_p = state[TABU_P] if state[TABU_FLAG] == 1 else NONE
-    earliest_collision(  # R1-b, inserted after R1-a and before the others
-        r, radii, frame, search_end(search_end(bottom, pick_f), later_f), p1, NONE, tabu_d, tabu_p,
-        centres, fixed_radii, next_in_cell, head, gf, gi, tol[EPS], tol[EPS_Z],
-        pick_i, pick_f, ONE_COLLISION,
+    if right_side(frame, phi) and no_rise(frame, phi, rules.eps_z):
+        later = offer(later, frame, phi, ONE_HORIZONTAL, contact_sphere, fixed_sphere, 0, -1, -1, ZERO)
+    later = offer(later, frame, bottom, ONE_BOTTOM, contact_sphere, fixed_sphere, 0, -1, -1, ZERO)  # R1-d
+    later = earliest_ground(world, radii, frame, rules.eps_z, later, ONE_GROUND)  # R1-e
+    tabu_sphere = state.tabu_sphere if state.tabu_rolling == 1 else NONE
+    tabu_fixed = state.tabu_fixed if state.tabu_rolling == 1 else NONE
+    best = earliest_collision(  # R1-b, inserted after R1-a and before the others
+        world, radii, frame, search_end(search_end(bottom, best), later), fixed_sphere, NONE,
+        tabu_sphere, tabu_fixed, pile, rules.eps, rules.eps_z, best, ONE_COLLISION,
     )
-    take_later(pick_i, pick_f, later_i, later_f)
+    best = take_later(best, later)
 
-    phi = pick_f[PICK_ANGLE]
-    kind = pick_i[PICK_KIND]
-    motion[AXIS_POINT : AXIS_POINT + 3] = p
-    motion[AXIS_DIRECTION : AXIS_DIRECTION + 3] = n
-    motion[ANGLE] = phi
-    state[EVENT] = kind
-    state[EVENT_D] = pick_i[PICK_K]
-    state[EVENT_P] = pick_i[PICK_J]
-    state[TABU_D] = NONE
-    state[TABU_P] = NONE
-    state[TABU_FLAG] = 0
+    phi = best.angle
+    kind = best.kind
+    set_event(state, kind, best.sphere, best.fixed)
+    clear_tabu(state)
     if kind == ONE_DPHI:
-        state[CONTACTS] = 0
+        state.contacts = 0
     elif kind == ONE_COLLISION:
-        k = pick_i[PICK_K]
-        fixed = np.empty((2, 3))
-        moving = np.empty((2, 3))
-        fixed[0] = p
-        fixed[1] = pick_f[PICK_QX : PICK_QX + 3]
-        moving[0] = point_at(r[d1], frame, phi)
-        moving[1] = point_at(r[k], frame, phi)
-        mode, first, second = select_mode(fixed, moving, 2, cm_at(frame, phi), tol[EPS_T])
-        adopt_mode(state, mode, first, second, np.array((d1, k)), np.array((p1, pick_i[PICK_J])))
+        k = best.sphere
+        put_contact(contacts, 0, contact_sphere, fixed_sphere, p, point_at(d, frame, phi))
+        put_contact(contacts, 1, k, best.fixed, best.image, point_at(row(world, k), frame, phi))
+        mode, first, second = select_mode(contacts, 2, cm_at(frame, phi), rules.eps_t)
+        adopt_mode(state, mode, first, second, contacts, 2)
     elif kind == ONE_HORIZONTAL:
-        state[CONTACTS] = 0
-        state[TABU_D] = d1
-        state[TABU_P] = p1
+        state.contacts = 0
+        state.tabu_sphere = contact_sphere
+        state.tabu_fixed = fixed_sphere
     elif kind == ONE_BOTTOM:
-        state[STATUS] = HANGING_ONE
+        state.status = HANGING_ONE
     else:  # ONE_GROUND
-        state[STATUS] = ON_GROUND
-        state[CONTACTS] = 2
-        state[D2] = pick_i[PICK_K]
-        state[P2] = GROUND
-        state[EVENT_P] = GROUND
+        state.status = ON_GROUND
+        state.contacts = 2
+        set_contact(state, 1, best.sphere, GROUND)
+        state.event_fixed = GROUND
+    return p, n, phi

@@ -1,6 +1,6 @@
 """What rotations on one and on two contacts share: the axis frame, the validity window of an
-angle (spec §2), the earliest collision with a fixed sphere, the floor, and the record of the
-best candidate so far.
+angle (spec §2), the earliest collision with a fixed sphere, the floor, and the best candidate so
+far.
 
 A rotation is fixed by a point ``a`` on the axis and a unit direction ``n``. Along it the centre of
 mass descends from angle 0 to the bottom of its circle. Candidates are compared by the height of
@@ -11,171 +11,170 @@ when strictly higher, so ties go to the first inserted, as in the reference.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
-import numpy as np
 from numba import njit
 
-from ..geometry import circle_frame, cross, distance_roots, dot, height_roots, point_on_circle
-from ..pile import RMAX
-from .neighbours import arc_box, spheres_in_box
-
-# -- the frame array of one rotation --
-F_A, F_N, F_FOOT, F_U, F_W, F_RHO, F_SIDE0, F_CZ, F_H = 0, 3, 6, 9, 12, 15, 16, 17, 18
-FRAME_SIZE = 21
+from ..geometry import ZERO, Circle, circle_frame, cross, distance_roots, dot, height_roots, point_on_circle, row, sub
+from .neighbours import arc_box, box_cells, wrapped_cell
 
 #: Angle added to the arc searched for collisions beyond the earliest candidate known so far, so
 #: that a collision tying with it (which wins, being inserted first) is still found.
 ARC_SLACK = 1e-9
 
-# -- the pick: best candidate so far (ints and floats) --
-PICK_KIND, PICK_K, PICK_J, PICK_VARIANT, PICK_MODE, PICK_FIRST = range(6)
-PICK_CZ, PICK_ANGLE, PICK_QX, PICK_QY, PICK_QZ = range(5)
+
+class Frame(NamedTuple):
+    """One rotation about the axis through ``a`` along the unit ``n``: the circle of the centre of
+    mass (`Circle` ``cm``), the normal ``h = e_z x n`` of the vertical plane through the axis, the
+    cm's side of that plane at the start (``side0 = h . (c - a)``) and its start height ``cz``."""
+
+    a: tuple
+    n: tuple
+    cm: Circle
+    h: tuple
+    side0: float
+    cz: float
+
+
+class Candidate(NamedTuple):
+    """An event that may end the rotation: at ``angle``, with the cm at height ``cz``; of
+    ``kind`` (an event code) for cluster sphere ``sphere`` and fixed sphere ``fixed`` (at
+    ``image``, for collisions); ``variant``, ``mode`` and ``first`` say how the contacts change
+    (see the callers)."""
+
+    cz: float
+    angle: float
+    kind: int
+    sphere: int
+    fixed: int
+    variant: int
+    mode: int
+    first: int
+    image: tuple
+
+
+@njit(cache=True)
+def no_candidate():
+    return Candidate(-math.inf, 0.0, -1, -1, -1, -1, -1, -1, ZERO)
 
 
 @njit(cache=True)
 def rotation_frame(c, a, n):
-    """Frame of the rotation about (a, n) for the centre of mass ``c``."""
-    frame = np.empty(FRAME_SIZE)
-    frame[F_A : F_A + 3] = a
-    frame[F_N : F_N + 3] = n
-    foot, rho, u, w = circle_frame(c, a, n)
-    frame[F_FOOT : F_FOOT + 3] = foot
-    frame[F_U : F_U + 3] = u
-    frame[F_W : F_W + 3] = w
-    frame[F_RHO] = rho
-    h = np.array((-n[1], n[0], 0.0))  # e_z x n: normal of the vertical plane through the axis
-    frame[F_H : F_H + 3] = h
-    frame[F_SIDE0] = dot(h, c - a)
-    frame[F_CZ] = c[2]
-    return frame
+    """`Frame` of the rotation about (a, n) for the centre of mass ``c``."""
+    h = (-n[1], n[0], 0.0)  # e_z x n: normal of the vertical plane through the axis
+    return Frame(a, n, circle_frame(c, a, n), h, dot(h, sub(c, a)), c[2])
 
 
 @njit(cache=True)
 def cm_at(frame, phi):
     """Centre of mass after rotating by ``phi``."""
-    return point_on_circle(
-        frame[F_FOOT : F_FOOT + 3], frame[F_RHO], frame[F_U : F_U + 3], frame[F_W : F_W + 3], phi
-    )
+    return point_on_circle(frame.cm, phi)
 
 
 @njit(cache=True)
 def cm_height_at(frame, phi):
-    return frame[F_FOOT + 2] + frame[F_RHO] * (
-        math.cos(phi) * frame[F_U + 2] + math.sin(phi) * frame[F_W + 2]
-    )
+    foot, rho, u, w = frame.cm
+    return foot[2] + rho * (math.cos(phi) * u[2] + math.sin(phi) * w[2])
 
 
 @njit(cache=True)
 def right_side(frame, phi):
     """The cm stays on its side of the vertical plane through the axis (has not swung past the
     bottom)."""
-    c_phi = cm_at(frame, phi)
-    h = frame[F_H : F_H + 3]
-    return frame[F_SIDE0] * dot(h, c_phi - frame[F_A : F_A + 3]) >= 0.0
+    return frame.side0 * dot(frame.h, sub(cm_at(frame, phi), frame.a)) >= 0.0
 
 
 @njit(cache=True)
 def no_rise(frame, phi, eps_z):
-    return cm_height_at(frame, phi) < frame[F_CZ] + eps_z
+    return cm_height_at(frame, phi) < frame.cz + eps_z
 
 
 @njit(cache=True)
 def point_at(x, frame, phi):
     """Point ``x`` of the cluster after rotating by ``phi``."""
-    foot, rho, u, w = circle_frame(x, frame[F_A : F_A + 3], frame[F_N : F_N + 3])
-    return point_on_circle(foot, rho, u, w, phi)
+    return point_on_circle(circle_frame(x, frame.a, frame.n), phi)
 
 
 @njit(cache=True)
-def reset_pick(pick_i, pick_f):
-    pick_i[:] = -1
-    pick_f[:] = 0.0
-    pick_f[PICK_CZ] = -math.inf
-
-
-@njit(cache=True)
-def offer(pick_i, pick_f, frame, phi, kind, k, j, variant):
-    """Insert a candidate at angle ``phi``; it becomes the pick if its cm is strictly higher."""
+def offer(best, frame, phi, kind, sphere, fixed, variant, mode, first, image):
+    """``best``, or the candidate at angle ``phi`` if its cm is strictly higher."""
     cz = cm_height_at(frame, phi)
-    if cz > pick_f[PICK_CZ]:
-        pick_f[PICK_CZ] = cz
-        pick_f[PICK_ANGLE] = phi
-        pick_i[PICK_KIND] = kind
-        pick_i[PICK_K] = k
-        pick_i[PICK_J] = j
-        pick_i[PICK_VARIANT] = variant
-        return True
-    return False
+    if cz > best.cz:
+        return Candidate(cz, phi, kind, sphere, fixed, variant, mode, first, image)
+    return best
 
 
 @njit(cache=True)
-def search_end(end, pick_f):
-    """Largest angle worth searching for collisions: the bottom, or just past the pick."""
-    if pick_f[PICK_CZ] > -math.inf:
-        return min(end, pick_f[PICK_ANGLE] + ARC_SLACK)
+def search_end(end, best):
+    """Largest angle worth searching for collisions: the bottom, or just past the best."""
+    if best.cz > -math.inf:
+        return min(end, best.angle + ARC_SLACK)
     return end
 
 
 @njit(cache=True)
-def take_later(pick_i, pick_f, later_i, later_f):
+def take_later(best, later):
     """Merge candidates inserted after the collisions (but computed before them, to bound the
-    collision search): they replace the pick only when strictly higher."""
-    if later_f[PICK_CZ] > pick_f[PICK_CZ]:
-        pick_i[:] = later_i
-        pick_f[:] = later_f
+    collision search): they replace the best only when strictly higher."""
+    if later.cz > best.cz:
+        return later
+    return best
 
 
 @njit(cache=True)
-def earliest_collision(
-    r, radii, frame, end, skip_a, skip_b, tabu_d, tabu_p,
-    centres, fixed_radii, next_in_cell, head, gf, gi, eps, eps_z, pick_i, pick_f, kind,
-):
-    """Collisions of any cluster sphere with fixed spheres (not ``skip_a``/``skip_b``, not the
-    tabu pair) during the rotation by angles in [0, end] (spec §4.1 R1-b, §4.2 R2-a).
+def earliest_collision(world, radii, frame, end, skip_a, skip_b, tabu_sphere, tabu_fixed, pile, eps, eps_z, best, kind):
+    """The best of ``best`` and the collisions of any cluster sphere (centres ``world`` (K, 3),
+    ``radii`` (K,)) with the fixed spheres of `PileArrays` ``pile`` (not ``skip_a``/``skip_b``,
+    not the tabu pair) during the rotation by angles in [0, end] (spec §4.1 R1-b, §4.2 R2-a).
 
     Candidates are the fixed spheres in the cells around each sphere's swept arc; each pair is
     solved exactly (E-dist) and a root is accepted when the cm stays on its side, does not rise,
     and the sphere is entering the fixed one (moving into it). Along the rotation the cm only
     descends, so earlier angles win: once a candidate is known, later spheres sweep only up to it.
     """
-    a = frame[F_A : F_A + 3]
-    n = frame[F_N : F_N + 3]
-    found = np.empty(64, dtype=np.int64)
-    images = np.empty((64, 3))
+    a = frame.a
+    n = frame.n
+    grid = pile.grid
+    centres = pile.centres
+    next_in_cell = pile.next_in_cell
+    head = pile.head
     for k in range(len(radii)):
-        foot, rho, u, w = circle_frame(r[k], a, n)
-        lo, hi = arc_box(foot, rho, u, w, search_end(end, pick_f), radii[k] + gf[RMAX])
-        count, found, images = spheres_in_box(lo, hi, centres, next_in_cell, head, gf, gi, found, images)
-        for index in range(count):
-            j = found[index]
-            if j == skip_a or j == skip_b or (k == tabu_d and j == tabu_p):
-                continue
-            q = images[index]
-            roots, phi1, phi2 = distance_roots(foot, rho, u, w, q, radii[k] + fixed_radii[j], eps)
-            for root in range(roots):
-                phi = phi1 if root == 0 else phi2
-                cz = cm_height_at(frame, phi)
-                if not (cz > pick_f[PICK_CZ] and cz < frame[F_CZ] + eps_z):
-                    continue
-                if not right_side(frame, phi):
-                    continue
-                x = point_on_circle(foot, rho, u, w, phi)
-                if dot(cross(n, x - a), x - q) < 0.0:
-                    offer(pick_i, pick_f, frame, phi, kind, k, j, 0)
-                    pick_f[PICK_QX] = q[0]
-                    pick_f[PICK_QY] = q[1]
-                    pick_f[PICK_QZ] = q[2]
+        circle = circle_frame(row(world, k), a, n)
+        lo, hi = arc_box(circle, search_end(end, best), radii[k] + grid.rmax)
+        ix0, ix1, iy0, iy1, iz0, iz1 = box_cells(lo, hi, grid, head.shape[2])
+        for ix in range(ix0, ix1 + 1):
+            wx, shift_x = wrapped_cell(ix, grid.cells_x, grid.period_x)
+            for iy in range(iy0, iy1 + 1):
+                wy, shift_y = wrapped_cell(iy, grid.cells_y, grid.period_y)
+                for iz in range(iz0, iz1 + 1):
+                    j = head[wx, wy, iz]
+                    while j >= 0:
+                        if not (j == skip_a or j == skip_b or (k == tabu_sphere and j == tabu_fixed)):
+                            q = (centres[j, 0] + shift_x, centres[j, 1] + shift_y, centres[j, 2])
+                            roots, phi1, phi2 = distance_roots(circle, q, radii[k] + pile.radii[j], eps)
+                            for root in range(roots):
+                                phi = phi1 if root == 0 else phi2
+                                cz = cm_height_at(frame, phi)
+                                if not (cz > best.cz and cz < frame.cz + eps_z):
+                                    continue
+                                if not right_side(frame, phi):
+                                    continue
+                                x = point_on_circle(circle, phi)
+                                if dot(cross(n, sub(x, a)), sub(x, q)) < 0.0:
+                                    best = Candidate(cz, phi, kind, k, j, 0, -1, -1, q)
+                        j = next_in_cell[j]
+    return best
 
 
 @njit(cache=True)
-def earliest_ground(r, radii, frame, eps_z, pick_i, pick_f, kind):
-    """A cluster sphere reaches the floor (spec R1-e, R2-f): (E-height) with h = R_k."""
-    a = frame[F_A : F_A + 3]
-    n = frame[F_N : F_N + 3]
+def earliest_ground(world, radii, frame, eps_z, best, kind):
+    """The best of ``best`` and a cluster sphere reaching the floor (spec R1-e, R2-f):
+    (E-height) with h = R_k."""
     for k in range(len(radii)):
-        foot, rho, u, w = circle_frame(r[k], a, n)
-        count, phi1, phi2 = height_roots(foot, rho, u, w, radii[k])
+        circle = circle_frame(row(world, k), frame.a, frame.n)
+        count, phi1, phi2 = height_roots(circle, radii[k])
         for root in range(count):
             phi = phi1 if root == 0 else phi2
             if right_side(frame, phi) and no_rise(frame, phi, eps_z):
-                offer(pick_i, pick_f, frame, phi, kind, k, -1, 0)
+                best = offer(best, frame, phi, kind, k, -1, 0, -1, -1, ZERO)
+    return best

@@ -6,6 +6,7 @@ recomputed from the pose, so the cluster stays exactly rigid however many events
 
 Loop, per event::
 
+    every STOP_CHECK events: return if a stop was requested (status STOPPED)
     count the event; remember the cm
     dispatch on the number of contacts: fall / roll on one / roll on two
     apply the motion to the pose
@@ -13,57 +14,58 @@ Loop, per event::
         re-detect contacts by proximity; a fixed sphere touching two cluster spheres collapses
         the cluster, otherwise the mode selection on all contacts gives the new state
     every `slow_events` events: stop the cluster if its cm advanced less than `slow_distance`
+    after `max_events` events: stop the cluster (status EVENT_LIMIT)
     wrap the cm into the periodic cell
-    record the event in the trace (when tracing)
+    record the event in the trace (while it has rows left)
+
+Nothing is allocated per event: the scratch (`Scratch`) is made once per call (per batch in
+`engine.descent.batch`), vectors are tuples.
 """
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
-from ..geometry import rotation_matrix
-from ..pile import PERIOD_X, PERIOD_Y, RMAX, wrap_coordinate
+from ..geometry import turn_pose
+from ..pile import wrap_coordinate
 from .falling import fall
-from .modes import adopt_mode, select_mode
-from .neighbours import spheres_in_box
+from .modes import ContactList, adopt_mode, contact_list, put_contact, select_mode
+from .neighbours import box_cells, wrapped_cell
 from .one_contact import roll_on_one
 from .state import (
-    ANGLE,
-    AXIS_DIRECTION,
-    AXIS_POINT,
     COLLAPSED,
-    CONTACTS,
-    D1,
-    D2,
-    D3,
-    DROP,
-    EPS_COLLAPSE,
-    EPS_CONTACT,
-    EPS_T,
-    EPS_Z,
+    EVENT_LIMIT,
     GROUND,
-    MOTION_SIZE,
     MOVING,
     NONE,
     ON_GROUND,
-    P1,
-    P2,
-    P3,
-    SLOW_DISTANCE,
     STALLED,
-    STATE_SIZE,
-    STATUS,
-    TABU_D,
-    TABU_P,
+    STOPPED,
+    reset_state,
+    set_contact,
 )
 from .two_contacts import roll_on_two
 
-#: Columns of a trace row of floats: the motion, then the pose after the event.
-TRACE_MOTION, TRACE_ROTATION, TRACE_CM, TRACE_WRAP = 0, MOTION_SIZE, MOTION_SIZE + 9, MOTION_SIZE + 12
-TRACE_FLOATS = MOTION_SIZE + 14
+#: Events between two looks at the stop flag.
+STOP_CHECK = 1024
+
+
+class Scratch(NamedTuple):
+    """Buffers of one settle (or batch) call: the cluster's sphere centres and the contact list."""
+
+    world: np.ndarray  # (K, 3)
+    contacts: ContactList
+
+
+@njit(cache=True)
+def make_scratch(spheres):
+    """Scratch for clusters of ``spheres`` spheres (room for 12 contacts per sphere and more;
+    a larger contact set gets a bigger list for that one re-detection)."""
+    return Scratch(np.empty((spheres, 3)), contact_list(12 * spheres + 16))
 
 
 @njit(cache=True)
@@ -80,184 +82,214 @@ def world_positions(offsets, rotation, c, out):
 
 
 @njit(cache=True)
-def _turn_pose(turn, a, rotation, c):
-    """Rotate the pose by ``turn`` about the point ``a``: ``rotation <- turn rotation``,
-    ``c <- a + turn (c - a)``, written out (no BLAS, which numba would take from scipy)."""
-    for j in range(3):
-        r0, r1, r2 = rotation[0, j], rotation[1, j], rotation[2, j]
-        for i in range(3):
-            rotation[i, j] = turn[i, 0] * r0 + turn[i, 1] * r1 + turn[i, 2] * r2
-    d0, d1, d2 = c[0] - a[0], c[1] - a[1], c[2] - a[2]
-    for i in range(3):
-        c[i] = a[i] + turn[i, 0] * d0 + turn[i, 1] * d1 + turn[i, 2] * d2
-
-
-@njit(cache=True)
 def start_height(offsets, radii, rotation, c, top, clearance):
     """Height of the cm at which the lowest sphere is ``clearance`` above the pile's ``top``."""
-    world = np.empty((len(offsets), 3))
-    world_positions(offsets, rotation, c, world)
     lowest = np.inf
     for k in range(len(offsets)):
-        lowest = min(lowest, world[k, 2] - c[2] - radii[k])
+        z = c[2] + rotation[2, 0] * offsets[k, 0] + rotation[2, 1] * offsets[k, 1] + rotation[2, 2] * offsets[k, 2]
+        lowest = min(lowest, z - c[2] - radii[k])
     return top + clearance - lowest
 
 
 @njit(cache=True)
-def wrapped_positions(offsets, rotation, c, gf, out):
+def wrapped_positions(offsets, rotation, c, grid, out):
     """Sphere centres of the pose with x and y wrapped into the cell one by one (as stored)."""
     world_positions(offsets, rotation, c, out)
     for k in range(len(offsets)):
-        out[k, 0] = wrap_coordinate(out[k, 0], gf[PERIOD_X])
-        out[k, 1] = wrap_coordinate(out[k, 1], gf[PERIOD_Y])
+        out[k, 0] = wrap_coordinate(out[k, 0], grid.period_x)
+        out[k, 1] = wrap_coordinate(out[k, 1], grid.period_y)
 
 
 @njit(cache=True)
-def _redetect(r, radii, c, centres, fixed_radii, next_in_cell, head, gf, gi, state, tol):
+def _grown(contacts):
+    bigger = contact_list(2 * len(contacts.contact_sphere))
+    for i in range(len(contacts.contact_sphere)):
+        put_contact(
+            bigger, i, contacts.contact_sphere[i], contacts.fixed_sphere[i],
+            (contacts.fixed[i, 0], contacts.fixed[i, 1], contacts.fixed[i, 2]),
+            (contacts.moving[i, 0], contacts.moving[i, 1], contacts.moving[i, 2]),
+        )
+    return bigger
+
+
+@njit(cache=True)
+def redetect(world, radii, c, pile, state, rules, contacts):
     """Contacts by proximity (gap < eps_contact), then the mode selection on all of them.
 
-    Keeps the contact the last event released out (spec §11.12a); the floor counts (§11.10).
+    Keeps the contact the last event released out (spec §11.12a); the floor counts (§11.10). A
+    fixed sphere touching two cluster spheres collapses the cluster.
     """
+    grid = pile.grid
+    head = pile.head
     count = 0
-    sphere_of = np.empty(16, dtype=np.int64)
-    fixed_of = np.empty(16, dtype=np.int64)
-    fixed = np.empty((16, 3))
-    moving = np.empty((16, 3))
-    candidates = np.empty(64, dtype=np.int64)
-    images = np.empty((64, 3))
     for k in range(len(radii)):
-        if r[k, 2] - radii[k] < tol[EPS_CONTACT]:
-            state[STATUS] = ON_GROUND
-            state[CONTACTS] = 1
-            state[D1] = k
-            state[P1] = GROUND
+        x, y, z = world[k, 0], world[k, 1], world[k, 2]
+        if z - radii[k] < rules.eps_contact:
+            state.status = ON_GROUND
+            state.contacts = 1
+            set_contact(state, 0, k, GROUND)
             return
-        reach = radii[k] + gf[RMAX] + tol[EPS_CONTACT]
-        near, candidates, images = spheres_in_box(
-            r[k] - reach, r[k] + reach, centres, next_in_cell, head, gf, gi, candidates, images
+        reach = radii[k] + grid.rmax + rules.eps_contact
+        ix0, ix1, iy0, iy1, iz0, iz1 = box_cells(
+            (x - reach, y - reach, z - reach), (x + reach, y + reach, z + reach), grid, head.shape[2]
         )
-        for index in range(near):
-            j = candidates[index]
-            if k == state[TABU_D] and j == state[TABU_P]:
-                continue
-            q = images[index]
-            gap = math.sqrt((r[k, 0] - q[0]) ** 2 + (r[k, 1] - q[1]) ** 2 + (r[k, 2] - q[2]) ** 2) - (
-                radii[k] + fixed_radii[j]
-            )
-            if gap < tol[EPS_CONTACT]:
-                if count == len(sphere_of):
-                    sphere_of = np.concatenate((sphere_of, np.empty_like(sphere_of)))
-                    fixed_of = np.concatenate((fixed_of, np.empty_like(fixed_of)))
-                    fixed = np.concatenate((fixed, np.empty_like(fixed)))
-                    moving = np.concatenate((moving, np.empty_like(moving)))
-                sphere_of[count] = k
-                fixed_of[count] = j
-                fixed[count] = q
-                moving[count] = r[k]
-                count += 1
+        for ix in range(ix0, ix1 + 1):
+            wx, shift_x = wrapped_cell(ix, grid.cells_x, grid.period_x)
+            for iy in range(iy0, iy1 + 1):
+                wy, shift_y = wrapped_cell(iy, grid.cells_y, grid.period_y)
+                for iz in range(iz0, iz1 + 1):
+                    j = head[wx, wy, iz]
+                    while j >= 0:
+                        if not (k == state.tabu_sphere and j == state.tabu_fixed):
+                            q = (pile.centres[j, 0] + shift_x, pile.centres[j, 1] + shift_y, pile.centres[j, 2])
+                            gap = math.sqrt((x - q[0]) ** 2 + (y - q[1]) ** 2 + (z - q[2]) ** 2) - (
+                                radii[k] + pile.radii[j]
+                            )
+                            if gap < rules.eps_contact:
+                                if count == len(contacts.contact_sphere):
+                                    contacts = _grown(contacts)
+                                put_contact(contacts, count, k, j, q, (x, y, z))
+                                count += 1
+                        j = pile.next_in_cell[j]
     for a in range(count):
         for b in range(a):
-            if fixed_of[a] == fixed_of[b]:
-                state[STATUS] = COLLAPSED
+            if contacts.fixed_sphere[a] == contacts.fixed_sphere[b]:
+                state.status = COLLAPSED
                 return
-    mode, first, second = select_mode(fixed, moving, count, c, tol[EPS_T])
-    state[D1] = NONE
-    state[P1] = NONE
-    state[D2] = NONE
-    state[P2] = NONE
-    state[D3] = NONE
-    state[P3] = NONE
-    adopt_mode(state, mode, first, second, sphere_of[:count], fixed_of[:count])
+    mode, first, second = select_mode(contacts, count, (c[0], c[1], c[2]), rules.eps_t)
+    for i in range(3):
+        set_contact(state, i, NONE, NONE)
+    adopt_mode(state, mode, first, second, contacts, count)
 
 
-@njit(cache=True, nogil=True)
-def settle(
-    offsets, radii, rotation, c, single,
-    centres, fixed_radii, next_in_cell, head, column_top, gf, gi,
-    tol, slow_events, dphi, rng, state, trace_ints, trace_floats,
-):
-    """Let one cluster descend until it is stable; ``rotation`` and ``c`` are updated in place.
+@njit(cache=True)
+def _record(event, state, point, direction, angle, drop, rotation, c, shift_x, shift_y):
+    """Write one trace row (a TRACE_EVENT record)."""
+    event.status = state.status
+    event.contacts = state.contacts
+    for i in range(3):
+        event.contact_sphere[i] = state.contact_sphere[i]
+        event.fixed_sphere[i] = state.fixed_sphere[i]
+        event.axis_point[i] = point[i]
+        event.axis_direction[i] = direction[i]
+        event.centre[i] = c[i]
+        for j in range(3):
+            event.rotation[i, j] = rotation[i, j]
+    event.tabu_sphere = state.tabu_sphere
+    event.tabu_fixed = state.tabu_fixed
+    event.tabu_rolling = state.tabu_rolling
+    event.event = state.event
+    event.event_sphere = state.event_sphere
+    event.event_fixed = state.event_fixed
+    event.angle = angle
+    event.drop = drop
+    event.wrap[0] = shift_x
+    event.wrap[1] = shift_y
 
-    ``state`` (see `state`) comes in fresh and leaves with the final status and contacts.
-    ``trace_ints``/``trace_floats`` receive one row per event while rows are left (pass empty
-    arrays not to trace). Returns the number of events.
-    """
-    r = np.empty((len(radii), 3))
-    world_positions(offsets, rotation, c, r)
-    motion = np.zeros(MOTION_SIZE)
-    picks_i = np.empty((2, 6), dtype=np.int64)
-    picks_f = np.empty((2, 5))
-    window_start = c.copy()
-    unwrap = np.zeros(2)
+
+@njit(cache=True)
+def descend(offsets, radii, rotation, c, single, pile, rules, rng, state, trace, stop_flag, scratch):
+    """`settle` with the caller's `Scratch` (the batch kernel makes it once for all particles)."""
+    world = scratch.world
+    contacts = scratch.contacts
+    grid = pile.grid
+    reset_state(state)
+    world_positions(offsets, rotation, c, world)
+    window_x, window_y, window_z = c[0], c[1], c[2]
+    unwrap_x = 0.0
+    unwrap_y = 0.0
     events = 0
-    while state[STATUS] == MOVING:
+    while state.status == MOVING:
+        if events % STOP_CHECK == 0 and stop_flag[0] != 0:
+            state.status = STOPPED
+            break
         events += 1
-        previous = c.copy()
-        contacts = state[CONTACTS]
-        if contacts == 0:
-            fall(r, radii, centres, fixed_radii, next_in_cell, head, column_top, gf, gi, state, motion, tol[EPS_Z])
-            motion[AXIS_POINT : AXIS_POINT + 6] = 0.0
-            motion[ANGLE] = 0.0
-            c[2] -= motion[DROP]
+        previous_x, previous_y, previous_z = c[0], c[1], c[2]
+        cm = (c[0], c[1], c[2])
+        point = (0.0, 0.0, 0.0)
+        direction = (0.0, 0.0, 0.0)
+        angle = 0.0
+        drop = 0.0
+        if state.contacts == 0:
+            drop = fall(world, radii, pile, state, rules.eps_z)
+            c[2] -= drop
         else:
-            if contacts == 1:
-                roll_on_one(
-                    r, radii, c, centres, fixed_radii, next_in_cell, head, gf, gi, state,
-                    motion, tol, dphi, rng, picks_i, picks_f,
-                )
+            if state.contacts == 1:
+                point, direction, angle = roll_on_one(world, radii, cm, pile, state, rules, rng, contacts)
             else:
-                roll_on_two(
-                    r, radii, c, centres, fixed_radii, next_in_cell, head, gf, gi, state,
-                    motion, tol, dphi, rng, picks_i, picks_f,
-                )
-            motion[DROP] = 0.0
-            a = motion[AXIS_POINT : AXIS_POINT + 3].copy()
-            n = motion[AXIS_DIRECTION : AXIS_DIRECTION + 3].copy()
-            turn = rotation_matrix(n, motion[ANGLE])
-            _turn_pose(turn, a, rotation, c)
-        world_positions(offsets, rotation, c, r)
-        if not single and state[STATUS] == MOVING:
-            moved = math.sqrt(
-                (c[0] - previous[0]) ** 2 + (c[1] - previous[1]) ** 2 + (c[2] - previous[2]) ** 2
-            )
-            if moved < tol[EPS_COLLAPSE]:
-                _redetect(r, radii, c, centres, fixed_radii, next_in_cell, head, gf, gi, state, tol)
-        if events % slow_events == 0 and state[STATUS] == MOVING:
-            if events > slow_events:  # the first window always passes, as in the reference
+                point, direction, angle = roll_on_two(world, radii, cm, pile, state, rules, rng, contacts)
+            turn_pose(direction, angle, point, rotation, c)
+        world_positions(offsets, rotation, c, world)
+        if not single and state.status == MOVING:
+            moved = math.sqrt((c[0] - previous_x) ** 2 + (c[1] - previous_y) ** 2 + (c[2] - previous_z) ** 2)
+            if moved < rules.eps_collapse:
+                redetect(world, radii, c, pile, state, rules, contacts)
+        if events % rules.slow_events == 0 and state.status == MOVING:
+            if events > rules.slow_events:  # the first window always passes, as in the reference
                 progress = math.sqrt(
-                    (c[0] + unwrap[0] - window_start[0]) ** 2
-                    + (c[1] + unwrap[1] - window_start[1]) ** 2
-                    + (c[2] - window_start[2]) ** 2
+                    (c[0] + unwrap_x - window_x) ** 2 + (c[1] + unwrap_y - window_y) ** 2 + (c[2] - window_z) ** 2
                 )
-                if progress < tol[SLOW_DISTANCE]:
-                    state[STATUS] = STALLED
-            window_start[0] = c[0] + unwrap[0]
-            window_start[1] = c[1] + unwrap[1]
-            window_start[2] = c[2]
+                if progress < rules.slow_distance:
+                    state.status = STALLED
+            window_x, window_y, window_z = c[0] + unwrap_x, c[1] + unwrap_y, c[2]
+        if events >= rules.max_events and state.status == MOVING:
+            state.status = EVENT_LIMIT
         shift_x = 0.0
         shift_y = 0.0
         if c[0] < 0.0:
-            shift_x = gf[PERIOD_X]
-        elif c[0] > gf[PERIOD_X]:
-            shift_x = -gf[PERIOD_X]
+            shift_x = grid.period_x
+        elif c[0] > grid.period_x:
+            shift_x = -grid.period_x
         if c[1] < 0.0:
-            shift_y = gf[PERIOD_Y]
-        elif c[1] > gf[PERIOD_Y]:
-            shift_y = -gf[PERIOD_Y]
+            shift_y = grid.period_y
+        elif c[1] > grid.period_y:
+            shift_y = -grid.period_y
         if shift_x != 0.0 or shift_y != 0.0:
             c[0] += shift_x
             c[1] += shift_y
-            unwrap[0] -= shift_x
-            unwrap[1] -= shift_y
-            world_positions(offsets, rotation, c, r)
-        row = events - 1
-        if row < len(trace_ints):
-            trace_ints[row, :STATE_SIZE] = state
-            trace_floats[row, TRACE_MOTION : TRACE_MOTION + MOTION_SIZE] = motion
-            for i in range(3):
-                for j in range(3):
-                    trace_floats[row, TRACE_ROTATION + 3 * i + j] = rotation[i, j]
-            trace_floats[row, TRACE_CM : TRACE_CM + 3] = c
-            trace_floats[row, TRACE_WRAP] = shift_x
-            trace_floats[row, TRACE_WRAP + 1] = shift_y
+            unwrap_x -= shift_x
+            unwrap_y -= shift_y
+            world_positions(offsets, rotation, c, world)
+        if events <= len(trace):
+            _record(trace[events - 1], state, point, direction, angle, drop, rotation, c, shift_x, shift_y)
     return events
+
+
+@njit(cache=True, nogil=True)
+def settle(offsets, radii, rotation, centre, single, pile, rules, rng, states, trace, stop_flag):
+    """Let one cluster descend until it is stable, from a fall; the pose is updated in place.
+
+    Parameters
+    ----------
+    offsets : (K, 3) float64
+        Body-frame sphere centres relative to the centre of mass.
+    radii : (K,) float64
+        Sphere radii.
+    rotation : (3, 3) float64
+        Orientation (columns: body axes in the world); updated.
+    centre : (3,) float64
+        Centre of mass; updated (x, y kept in the cell).
+    single : bool
+        A single sphere (no contact re-detection: it cannot collapse).
+    pile : PileArrays
+        The fixed spheres and their grid.
+    rules : Rules
+        Step, tolerances and limits.
+    rng : (625,) uint32
+        Random stream (degeneracy nudges draw from it).
+    states : (1,) STATE
+        Receives the final status and contacts.
+    trace : (E,) TRACE_EVENT
+        Receives the first E events (pass an empty array not to trace).
+    stop_flag : (1,) int64
+        Looked at every `STOP_CHECK` events: when non-zero the descent returns with status
+        STOPPED (the caller then discards the particle).
+
+    Returns
+    -------
+    The number of events.
+    """
+    return descend(
+        offsets, radii, rotation, centre, single, pile, rules, rng, states[0], trace, stop_flag,
+        make_scratch(len(radii)),
+    )

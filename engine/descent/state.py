@@ -1,22 +1,22 @@
-"""Layout of the descent state shared by the kernels, and the codes of statuses and events.
+"""The descent state shared by the kernels, the rules they follow, and the codes of statuses and
+events.
 
-The kernels keep the moving cluster's bookkeeping in one small int64 array (``state``) and the
-last motion in one float64 array (``motion``), so an event can be recorded in a trace by copying
-two rows. Contacts pair a cluster sphere index with a fixed sphere index; ``GROUND`` stands for
-the floor and ``NONE`` for no contact.
+The moving cluster's bookkeeping is one record of the structured dtype `STATE` (numba reads and
+writes its fields by name, at no cost): its status, its contacts (``contact_sphere[i]``, a
+sphere of the cluster, touching ``fixed_sphere[i]``, a sphere of the pile or `GROUND`), the
+contact it must not re-detect (tabu), and the event that ended the last motion. A trace row
+(`TRACE_EVENT`) holds the same fields after the event, the motion and the pose.
 """
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit
 
-# -- state: int64 array --
-CONTACTS, D1, P1, D2, P2, D3, P3, TABU_D, TABU_P, TABU_FLAG, STATUS, EVENT, EVENT_D, EVENT_P = range(14)
-STATE_SIZE = 14
-
-NONE = -1
-GROUND = -2
+NONE = -1  # no sphere
+GROUND = -2  # the floor, as a fixed sphere
 
 # -- statuses --
 MOVING = 0
@@ -26,6 +26,8 @@ HANGING_ONE = 3  # centre of mass reached the bottom of a one-contact rotation
 HANGING_TWO = 4  # centre of mass reached the bottom of a two-contact rotation
 COLLAPSED = 5  # one fixed sphere touches two cluster spheres: motion undefined
 STALLED = 6  # slow-progress guard
+STOPPED = 7  # a stop was requested (the particle is left unsettled)
+EVENT_LIMIT = 8  # `Rules.max_events` events without settling: frozen where it is
 STATUS_NAMES = (
     "moving",
     "on the floor",
@@ -34,6 +36,8 @@ STATUS_NAMES = (
     "hanging on two contacts",
     "collapsed (duplicate contact)",
     "stalled (slow progress)",
+    "stopped on request",
+    "event limit reached",
 )
 
 # -- events (what ended the motion segment) --
@@ -66,41 +70,93 @@ EVENT_NAMES = {
     TWO_GROUND: "rolling on 2 contacts → floor",
 }
 
-# -- motion: float64 array: axis point, axis direction, angle (rotation) or distance (fall) --
-AXIS_POINT, AXIS_DIRECTION, ANGLE, DROP = 0, 3, 6, 7
-MOTION_SIZE = 8
+_STATE_FIELDS = [
+    ("status", np.int64),
+    ("contacts", np.int64),  # closed contacts the motion uses: 0 fall, 1, 2; up to 3 when stable
+    ("contact_sphere", np.int64, 3),  # cluster sphere of contact i
+    ("fixed_sphere", np.int64, 3),  # pile sphere (or GROUND) of contact i
+    ("tabu_sphere", np.int64),  # a contact released by the last event: not a collision ...
+    ("tabu_fixed", np.int64),
+    ("tabu_rolling", np.int64),  # ... also while rolling on one contact (1), or only in a fall (0)
+    ("event", np.int64),  # what ended the last motion (an event code)
+    ("event_sphere", np.int64),  # the cluster sphere and the fixed sphere of that event
+    ("event_fixed", np.int64),
+]
+#: One cluster's descent state.
+STATE = np.dtype(_STATE_FIELDS)
+#: One event of a trace: the state after it, its motion (a fall by ``drop``, or a rotation by
+#: ``angle`` about the axis through ``axis_point`` along ``axis_direction``), the pose after it
+#: (with the periodic ``wrap`` of the centre of mass applied).
+TRACE_EVENT = np.dtype(
+    _STATE_FIELDS
+    + [
+        ("axis_point", np.float64, 3),
+        ("axis_direction", np.float64, 3),
+        ("angle", np.float64),
+        ("drop", np.float64),
+        ("rotation", np.float64, (3, 3)),
+        ("centre", np.float64, 3),
+        ("wrap", np.float64, 2),
+    ]
+)
+
+
+class Rules(NamedTuple):
+    """The step, the tolerances (`engine.config.Tolerances`, spec §7.5) and the limits of a
+    descent, as the kernels read them."""
+
+    dphi: float
+    eps: float
+    eps_z: float
+    eps_t: float
+    eps_collapse: float
+    eps_contact: float
+    on_top: float
+    in_plane: float
+    slow_distance: float
+    slow_events: int
+    max_events: int
+
+
+def make_rules(tolerances, dphi: float) -> Rules:
+    t = tolerances
+    return Rules(
+        float(dphi), t.eps, t.eps_z, t.eps_t, t.eps_collapse, t.eps_contact, t.on_top,
+        t.in_plane, t.slow_distance, int(t.slow_events), int(t.max_events),
+    )
 
 
 @njit(cache=True)
 def reset_state(state):
     """A cluster about to fall: no contacts, no tabu, moving."""
-    state[:] = NONE
-    state[CONTACTS] = 0
-    state[TABU_FLAG] = 0
-    state[STATUS] = MOVING
+    state.status = MOVING
+    state.contacts = 0
+    for i in range(3):
+        state.contact_sphere[i] = NONE
+        state.fixed_sphere[i] = NONE
+    state.tabu_sphere = NONE
+    state.tabu_fixed = NONE
+    state.tabu_rolling = 0
+    state.event = NONE
+    state.event_sphere = NONE
+    state.event_fixed = NONE
 
 
-def new_state() -> np.ndarray:
-    state = np.empty(STATE_SIZE, dtype=np.int64)
-    reset_state(state)
-    return state
-
-# -- tolerances: float64 array built from `engine.config.Tolerances` --
-EPS, EPS_Z, EPS_T, EPS_COLLAPSE, EPS_CONTACT, ON_TOP, IN_PLANE, SLOW_DISTANCE = range(8)
+@njit(cache=True)
+def set_event(state, event, sphere, fixed):
+    state.event = event
+    state.event_sphere = sphere
+    state.event_fixed = fixed
 
 
-def tolerance_array(tol) -> np.ndarray:
-    """The kernels' view of a `Tolerances` object."""
-    return np.array(
-        [
-            tol.eps,
-            tol.eps_z,
-            tol.eps_t,
-            tol.eps_collapse,
-            tol.eps_contact,
-            tol.on_top,
-            tol.in_plane,
-            tol.slow_distance,
-        ],
-        dtype=np.float64,
-    )
+@njit(cache=True)
+def set_contact(state, i, sphere, fixed):
+    state.contact_sphere[i] = sphere
+    state.fixed_sphere[i] = fixed
+
+
+@njit(cache=True)
+def clear_tabu(state):
+    state.tabu_sphere = NONE
+    state.tabu_fixed = NONE
+    state.tabu_rolling = 0
