@@ -84,7 +84,7 @@ def settle_many(particles, first, last, single, redrop, reach, clearance, pile, 
     spheres = particles.offsets.shape[1]
     count = int(pile_size[0])
     top = pile_size[1]
-    before = rng.copy()
+    before = rng.copy()  # the stream before particle i: no earlier particle of this call drew
     world = np.empty((spheres, 3))
     no_trace = np.zeros(0, dtype=TRACE_EVENT)
     state = np.zeros(1, dtype=STATE)[0]
@@ -97,7 +97,6 @@ def settle_many(particles, first, last, single, redrop, reach, clearance, pile, 
             pile_size[0] = count
             pile_size[1] = top
             return i, GROW
-        before[:] = rng
         rotation[:] = particles.rotations[i]
         c[:] = particles.centres[i]
         offsets = particles.offsets[i]
@@ -123,12 +122,7 @@ def settle_many(particles, first, last, single, redrop, reach, clearance, pile, 
         out.contacts[i] = state.contacts
         out.centre[i] = c
         out.rotation[i] = rotation
-        drew = False
-        for w in range(len(rng)):
-            if rng[w] != before[w]:
-                drew = True
-                break
-        if drew:
+        if state.draws > 0:
             pile_size[0] = count
             pile_size[1] = top
             return i + 1, DREW

@@ -77,6 +77,7 @@ def roll_on_one(world, radii, c, pile, state, rules, rng, contacts):
         nudge_x = p[0] + rules.eps * symmetric(rng)
         nudge_y = p[1] + rules.eps * symmetric(rng)
         p = (nudge_x, nudge_y, p[2])
+        state.draws += 2
     n = horizontal_axis(c, p)
     frame = rotation_frame(c, p, n)
     down = (0.0, 0.0, -1.0)

@@ -127,7 +127,8 @@ def earliest_collision(world, radii, frame, end, skip_a, skip_b, tabu_sphere, ta
     ``radii`` (K,)) with the fixed spheres of `PileArrays` ``pile`` (not ``skip_a``/``skip_b``,
     not the tabu pair) during the rotation by angles in [0, end] (spec §4.1 R1-b, §4.2 R2-a).
 
-    Candidates are the fixed spheres in the cells around each sphere's swept arc; each pair is
+    Candidates are the fixed spheres whose centre lies in the box of each sphere's swept arc
+    inflated by the sphere's radius and the search margin (cells first, then the box); each pair is
     solved exactly (E-dist) and a root is accepted when the cm stays on its side, does not rise,
     and the sphere is entering the fixed one (moving into it). Along the rotation the cm only
     descends, so earlier angles win: once a candidate is known, later spheres sweep only up to it.
@@ -149,8 +150,11 @@ def earliest_collision(world, radii, frame, end, skip_a, skip_b, tabu_sphere, ta
                 for iz in range(iz0, iz1 + 1):
                     j = head[wx, wy, iz]
                     while j >= 0:
-                        if not (j == skip_a or j == skip_b or (k == tabu_sphere and j == tabu_fixed)):
-                            q = (centres[j, 0] + shift_x, centres[j, 1] + shift_y, centres[j, 2])
+                        q = (centres[j, 0] + shift_x, centres[j, 1] + shift_y, centres[j, 2])
+                        if (
+                            lo[0] <= q[0] <= hi[0] and lo[1] <= q[1] <= hi[1] and lo[2] <= q[2] <= hi[2]
+                            and not (j == skip_a or j == skip_b or (k == tabu_sphere and j == tabu_fixed))
+                        ):
                             roots, phi1, phi2 = distance_roots(circle, q, radii[k] + pile.radii[j], eps)
                             for root in range(roots):
                                 phi = phi1 if root == 0 else phi2

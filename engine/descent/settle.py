@@ -181,6 +181,7 @@ def _record(event, state, point, direction, angle, drop, rotation, c, shift_x, s
     event.event = state.event
     event.event_sphere = state.event_sphere
     event.event_fixed = state.event_fixed
+    event.draws = state.draws
     event.angle = angle
     event.drop = drop
     event.wrap[0] = shift_x

@@ -81,6 +81,7 @@ _STATE_FIELDS = [
     ("event", np.int64),  # what ended the last motion (an event code)
     ("event_sphere", np.int64),  # the cluster sphere and the fixed sphere of that event
     ("event_fixed", np.int64),
+    ("draws", np.int64),  # draws from the random stream during this descent (degeneracy nudges)
 ]
 #: One cluster's descent state.
 STATE = np.dtype(_STATE_FIELDS)
@@ -140,6 +141,7 @@ def reset_state(state):
     state.event = NONE
     state.event_sphere = NONE
     state.event_fixed = NONE
+    state.draws = 0
 
 
 @njit(cache=True)

@@ -137,8 +137,10 @@ def roll_on_two(world, radii, c, pile, state, rules, rng, contacts):
     if abs(tilt[2]) < rules.in_plane:
         # cm in the vertical plane of the axis: direction undefined, nudge p1 (spec §7.1)
         xi = symmetric(rng)
+        state.draws += 1
         while abs(xi) < 0.5:
             xi = symmetric(rng)
+            state.draws += 1
         size = rules.in_plane * xi
         q1 = (q1[0] + size * tilt[0], q1[1] + size * tilt[1], q1[2] + size * tilt[2])
     m = pair_axis(q1, q2, c)
