@@ -2,8 +2,10 @@
 
     python benchmarks/jit.py [--repeats 3]
 
-Reports the wall time of ``import engine`` + one particle settled, with an empty
-``NUMBA_CACHE_DIR`` (compiles everything) and again with the filled cache (loads it).
+Reports the CPU time (user + system; on a shared machine the wall time mostly measures the other
+processes) and the wall time of ``import engine`` + two particles settled by the batch kernel + one
+traced on the one-particle path, with an empty ``NUMBA_CACHE_DIR`` (compiles everything) and again
+with the filled cache (loads it).
 """
 
 from __future__ import annotations
@@ -19,19 +21,23 @@ from _common import spread
 
 PROBE = """
 import time
-start = time.perf_counter()
+start, cpu = time.perf_counter(), time.process_time()
 from engine.deposition import Config, Deposition
 from engine.shapes import Shape
-Deposition(Config(shape=Shape.spiky(3), count=2)).run()
-print(time.perf_counter() - start)
+run = Deposition(Config(shape=Shape.spiky(3), count=3))
+run.run(2)
+run.trace_next()
+print(time.process_time() - cpu, time.perf_counter() - start)
 """
 
 
-def timed(cache: str) -> float:
+def timed(cache: str) -> tuple[float, float]:
+    """(CPU, wall) seconds of the probe in a fresh process."""
     env = dict(os.environ, NUMBA_CACHE_DIR=cache)
     root = Path(__file__).resolve().parent.parent
     out = subprocess.run([sys.executable, "-c", PROBE], env=env, cwd=root, capture_output=True, text=True, check=True)
-    return float(out.stdout.strip().splitlines()[-1])
+    cpu, wall = out.stdout.strip().splitlines()[-1].split()
+    return float(cpu), float(wall)
 
 
 def main() -> None:
@@ -43,8 +49,8 @@ def main() -> None:
         with tempfile.TemporaryDirectory() as cache:
             cold.append(timed(cache))
             cached.append(timed(cache))
-    print(f"cold start (compile every kernel), s: {spread(cold)}")
-    print(f"cached start (load compiled kernels), s: {spread(cached)}")
+    for name, runs in (("cold start (compile every kernel)", cold), ("cached start (load compiled kernels)", cached)):
+        print(f"{name}: CPU s {spread([c for c, _ in runs])}; wall s {spread([w for _, w in runs])}")
 
 
 if __name__ == "__main__":

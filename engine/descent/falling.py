@@ -11,7 +11,7 @@ import math
 from numba import njit
 
 from .neighbours import wrapped_cell
-from .state import FALL_ON_GROUND, FALL_ON_SPHERE, GROUND, ON_GROUND, clear_tabu, set_contact, set_event
+from .state import FALL_ON_GROUND, FALL_ON_SPHERE, FIRST, GROUND, ON_GROUND, clear_tabu, set_contact, set_event
 
 
 @njit(cache=True)
@@ -81,9 +81,9 @@ def fall(world, radii, pile, state, eps_z):
     state.contacts = 1
     if ground_k >= 0:
         state.status = ON_GROUND
-        set_contact(state, 0, ground_k, GROUND)
+        set_contact(state, FIRST, ground_k, GROUND)
         set_event(state, FALL_ON_GROUND, ground_k, GROUND)
     else:
-        set_contact(state, 0, best_k, best_j)
+        set_contact(state, FIRST, best_k, best_j)
         set_event(state, FALL_ON_SPHERE, best_k, best_j)
     return best

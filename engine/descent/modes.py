@@ -15,9 +15,9 @@ import numpy as np
 from numba import njit
 
 from ..geometry import cross, dot, horizontal_axis, norm, row, sub, unit
-from .state import LOCKED, set_contact
+from .state import FIRST, LOCKED, SECOND, set_contact
 
-FALL, SINGLE, PAIR, NO_MOTION = 0, 1, 2, 3
+FALL, SINGLE, PAIR, NO_MOTION = (np.int64(mode) for mode in range(4))
 
 
 class ContactList(NamedTuple):
@@ -157,11 +157,11 @@ def adopt_mode(state, mode, first, second, contacts, count):
         state.contacts = 0
     elif mode == SINGLE:
         state.contacts = 1
-        set_contact(state, 0, sphere[first], fixed[first])
+        set_contact(state, FIRST, sphere[first], fixed[first])
     elif mode == PAIR:
         state.contacts = 2
-        set_contact(state, 0, sphere[first], fixed[first])
-        set_contact(state, 1, sphere[second], fixed[second])
+        set_contact(state, FIRST, sphere[first], fixed[first])
+        set_contact(state, SECOND, sphere[second], fixed[second])
     else:
         state.status = LOCKED
         state.contacts = min(count, 3)

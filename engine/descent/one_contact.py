@@ -17,6 +17,7 @@ from ..random_stream import symmetric
 from .modes import adopt_mode, put_contact, select_mode
 from .neighbours import nearest_image
 from .rolling import (
+    NO_VARIANT,
     cm_at,
     earliest_collision,
     earliest_ground,
@@ -30,6 +31,7 @@ from .rolling import (
     take_later,
 )
 from .state import (
+    FIRST,
     GROUND,
     HANGING_ONE,
     NONE,
@@ -39,6 +41,8 @@ from .state import (
     ONE_DPHI,
     ONE_GROUND,
     ONE_HORIZONTAL,
+    SECOND,
+    TWO_CONTACTS,
     clear_tabu,
     set_contact,
     set_event,
@@ -88,15 +92,15 @@ def roll_on_one(world, radii, c, pile, state, rules, rng, contacts):
     d = row(world, contact_sphere)
     if d[2] < p[2] and right_side(frame, rules.dphi):  # R1-a
         if point_at(d, frame, rules.dphi)[2] < p[2]:
-            best = offer(best, frame, rules.dphi, ONE_DPHI, contact_sphere, fixed_sphere, 0, -1, -1, ZERO)
+            best = offer(best, frame, rules.dphi, ONE_DPHI, contact_sphere, fixed_sphere, NO_VARIANT, NONE, NONE, ZERO)
     lever = sub(d, p)  # R1-c
     along = dot(lever, n)
     in_plane = (lever[0] - along * n[0], lever[1] - along * n[1], lever[2] - along * n[2])
     horizontal = unit(cross(n, (0.0, 0.0, 1.0)))
     phi = signed_angle(in_plane, horizontal, n)
     if right_side(frame, phi) and no_rise(frame, phi, rules.eps_z):
-        later = offer(later, frame, phi, ONE_HORIZONTAL, contact_sphere, fixed_sphere, 0, -1, -1, ZERO)
-    later = offer(later, frame, bottom, ONE_BOTTOM, contact_sphere, fixed_sphere, 0, -1, -1, ZERO)  # R1-d
+        later = offer(later, frame, phi, ONE_HORIZONTAL, contact_sphere, fixed_sphere, NO_VARIANT, NONE, NONE, ZERO)
+    later = offer(later, frame, bottom, ONE_BOTTOM, contact_sphere, fixed_sphere, NO_VARIANT, NONE, NONE, ZERO)  # R1-d
     later = earliest_ground(world, radii, frame, rules.eps_z, later, ONE_GROUND)  # R1-e
     tabu_sphere = state.tabu_sphere if state.tabu_rolling == 1 else NONE
     tabu_fixed = state.tabu_fixed if state.tabu_rolling == 1 else NONE
@@ -114,10 +118,10 @@ def roll_on_one(world, radii, c, pile, state, rules, rng, contacts):
         state.contacts = 0
     elif kind == ONE_COLLISION:
         k = best.sphere
-        put_contact(contacts, 0, contact_sphere, fixed_sphere, p, point_at(d, frame, phi))
-        put_contact(contacts, 1, k, best.fixed, best.image, point_at(row(world, k), frame, phi))
-        mode, first, second = select_mode(contacts, 2, cm_at(frame, phi), rules.eps_t)
-        adopt_mode(state, mode, first, second, contacts, 2)
+        put_contact(contacts, FIRST, contact_sphere, fixed_sphere, p, point_at(d, frame, phi))
+        put_contact(contacts, SECOND, k, best.fixed, best.image, point_at(row(world, k), frame, phi))
+        mode, first, second = select_mode(contacts, TWO_CONTACTS, cm_at(frame, phi), rules.eps_t)
+        adopt_mode(state, mode, first, second, contacts, TWO_CONTACTS)
     elif kind == ONE_HORIZONTAL:
         state.contacts = 0
         state.tabu_sphere = contact_sphere
@@ -127,6 +131,6 @@ def roll_on_one(world, radii, c, pile, state, rules, rng, contacts):
     else:  # ONE_GROUND
         state.status = ON_GROUND
         state.contacts = 2
-        set_contact(state, 1, best.sphere, GROUND)
+        set_contact(state, SECOND, best.sphere, GROUND)
         state.event_fixed = GROUND
     return p, n, phi

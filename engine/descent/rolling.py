@@ -13,14 +13,18 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+import numpy as np
 from numba import njit
 
 from ..geometry import ZERO, Circle, circle_frame, cross, distance_roots, dot, height_roots, point_on_circle, row, sub
 from .neighbours import arc_box, box_cells, wrapped_cell
+from .state import NONE
 
 #: Angle added to the arc searched for collisions beyond the earliest candidate known so far, so
 #: that a collision tying with it (which wins, being inserted first) is still found.
 ARC_SLACK = 1e-9
+#: Variant of a candidate whose kind says everything.
+NO_VARIANT = np.int64(0)
 
 
 class Frame(NamedTuple):
@@ -165,7 +169,7 @@ def earliest_collision(world, radii, frame, end, skip_a, skip_b, tabu_sphere, ta
                                     continue
                                 x = point_on_circle(circle, phi)
                                 if dot(cross(n, sub(x, a)), sub(x, q)) < 0.0:
-                                    best = Candidate(cz, phi, kind, k, j, 0, -1, -1, q)
+                                    best = Candidate(cz, phi, kind, k, j, NO_VARIANT, NONE, NONE, q)
                         j = next_in_cell[j]
     return best
 
@@ -180,5 +184,5 @@ def earliest_ground(world, radii, frame, eps_z, best, kind):
         for root in range(count):
             phi = phi1 if root == 0 else phi2
             if right_side(frame, phi) and no_rise(frame, phi, eps_z):
-                best = offer(best, frame, phi, kind, k, -1, 0, -1, -1, ZERO)
+                best = offer(best, frame, phi, kind, k, NONE, NO_VARIANT, NONE, NONE, ZERO)
     return best

@@ -39,6 +39,7 @@ from .one_contact import roll_on_one
 from .state import (
     COLLAPSED,
     EVENT_LIMIT,
+    FIRST,
     GROUND,
     MOVING,
     NONE,
@@ -127,7 +128,7 @@ def redetect(world, radii, c, pile, state, rules, contacts):
         if z - radii[k] < rules.eps_contact:
             state.status = ON_GROUND
             state.contacts = 1
-            set_contact(state, 0, k, GROUND)
+            set_contact(state, FIRST, k, GROUND)
             return
         reach = radii[k] + grid.rmax + rules.eps_contact
         ix0, ix1, iy0, iy1, iz0, iz1 = box_cells(

@@ -15,19 +15,21 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-NONE = -1  # no sphere
-GROUND = -2  # the floor, as a fixed sphere
+# Codes are numpy int64 scalars, not Python ints: numba compiles a function once per distinct
+# literal int argument, but once for all int64 values.
+NONE = np.int64(-1)  # no sphere
+GROUND = np.int64(-2)  # the floor, as a fixed sphere
 
 # -- statuses --
-MOVING = 0
-ON_GROUND = 1  # touched the sticky floor
-LOCKED = 2  # three or more contacts, no feasible motion
-HANGING_ONE = 3  # centre of mass reached the bottom of a one-contact rotation
-HANGING_TWO = 4  # centre of mass reached the bottom of a two-contact rotation
-COLLAPSED = 5  # one fixed sphere touches two cluster spheres: motion undefined
-STALLED = 6  # slow-progress guard
-STOPPED = 7  # a stop was requested (the particle is left unsettled)
-EVENT_LIMIT = 8  # `Rules.max_events` events without settling: frozen where it is
+MOVING = np.int64(0)
+ON_GROUND = np.int64(1)  # touched the sticky floor
+LOCKED = np.int64(2)  # three or more contacts, no feasible motion
+HANGING_ONE = np.int64(3)  # centre of mass reached the bottom of a one-contact rotation
+HANGING_TWO = np.int64(4)  # centre of mass reached the bottom of a two-contact rotation
+COLLAPSED = np.int64(5)  # one fixed sphere touches two cluster spheres: motion undefined
+STALLED = np.int64(6)  # slow-progress guard
+STOPPED = np.int64(7)  # a stop was requested (the particle is left unsettled)
+EVENT_LIMIT = np.int64(8)  # `Rules.max_events` events without settling: frozen where it is
 STATUS_NAMES = (
     "moving",
     "on the floor",
@@ -41,19 +43,19 @@ STATUS_NAMES = (
 )
 
 # -- events (what ended the motion segment) --
-FALL_ON_SPHERE = 0
-FALL_ON_GROUND = 1
-ONE_DPHI = 10
-ONE_COLLISION = 11
-ONE_HORIZONTAL = 12
-ONE_BOTTOM = 13
-ONE_GROUND = 14
-TWO_COLLISION = 20
-TWO_DISCONNECT = 21
-TWO_DPHI = 22
-TWO_HORIZONTAL = 23
-TWO_BOTTOM = 24
-TWO_GROUND = 25
+FALL_ON_SPHERE = np.int64(0)
+FALL_ON_GROUND = np.int64(1)
+ONE_DPHI = np.int64(10)
+ONE_COLLISION = np.int64(11)
+ONE_HORIZONTAL = np.int64(12)
+ONE_BOTTOM = np.int64(13)
+ONE_GROUND = np.int64(14)
+TWO_COLLISION = np.int64(20)
+TWO_DISCONNECT = np.int64(21)
+TWO_DPHI = np.int64(22)
+TWO_HORIZONTAL = np.int64(23)
+TWO_BOTTOM = np.int64(24)
+TWO_GROUND = np.int64(25)
 EVENT_NAMES = {
     FALL_ON_SPHERE: "fall → collision",
     FALL_ON_GROUND: "fall → floor",
@@ -125,6 +127,12 @@ def make_rules(tolerances, dphi: float) -> Rules:
         float(dphi), t.eps, t.eps_z, t.eps_t, t.eps_collapse, t.eps_contact, t.on_top,
         t.in_plane, t.slow_distance, int(t.slow_events), int(t.max_events),
     )
+
+
+#: Slots of the contact arrays (``contact_sphere``, ``fixed_sphere``, a `ContactList`).
+FIRST, SECOND, THIRD = np.int64(0), np.int64(1), np.int64(2)
+#: Sizes of the contact sets of a collision while rolling on one and on two contacts.
+TWO_CONTACTS, THREE_CONTACTS = np.int64(2), np.int64(3)
 
 
 @njit(cache=True)

@@ -9,6 +9,7 @@ cm reaching the bottom (R2-e, hanging), a sphere reaching the floor (R2-f).
 
 from __future__ import annotations
 
+import numpy as np
 from numba import njit
 
 from ..geometry import ZERO, circle_frame, cross, dot, height_roots, norm, row, signed_angle, solve_sinusoid, sub, unit
@@ -16,6 +17,7 @@ from ..random_stream import symmetric
 from .modes import PAIR, adopt_mode, opening_rate_one, pair_axis, put_contact, select_mode
 from .neighbours import nearest_image
 from .rolling import (
+    NO_VARIANT,
     cm_at,
     earliest_collision,
     earliest_ground,
@@ -29,15 +31,20 @@ from .rolling import (
     take_later,
 )
 from .state import (
+    FIRST,
     GROUND,
     HANGING_TWO,
     NONE,
     ON_GROUND,
+    SECOND,
+    THIRD,
+    THREE_CONTACTS,
     TWO_BOTTOM,
     TWO_COLLISION,
     TWO_DISCONNECT,
     TWO_DPHI,
     TWO_GROUND,
+    TWO_CONTACTS,
     TWO_HORIZONTAL,
     clear_tabu,
     set_contact,
@@ -45,7 +52,9 @@ from .state import (
 )
 
 # variants of a disconnect candidate: which contact stays, and whether the release is clean
-KEEP_FIRST_CLEAN, KEEP_FIRST_DELAYED, KEEP_SECOND_CLEAN, KEEP_SECOND_DELAYED = range(4)
+KEEP_FIRST_CLEAN, KEEP_FIRST_DELAYED, KEEP_SECOND_CLEAN, KEEP_SECOND_DELAYED = (np.int64(v) for v in range(4))
+# variants of a horizontal candidate: which contact sphere reaches its level
+FIRST_LEVEL, SECOND_LEVEL = np.int64(0), np.int64(1)
 
 
 @njit(cache=True)
@@ -92,14 +101,14 @@ def _offer_disconnect(frame, c, m, p_keep, p_lose, d_lose, rules, best, variant)
         )
         if norm(sub(d_half_turn, p_lose)) > norm(sub(d_root, p_lose)):
             if no_rise(frame, phi, rules.eps_z):  # clean release, tabu the grazing contact
-                best = offer(best, frame, phi, TWO_DISCONNECT, -1, -1, variant, -1, -1, ZERO)
+                best = offer(best, frame, phi, TWO_DISCONNECT, NONE, NONE, variant, NONE, NONE, ZERO)
         else:  # condition (31): delay the release by one Δφ
             delayed = phi + rules.dphi
             if right_side(frame, delayed) and no_rise(frame, delayed, rules.eps_z):
                 c_later = cm_at(frame, delayed)
                 d_later = point_at(d_lose, frame, delayed)
                 if opening_rate_one(p_keep, c_later, d_later, p_lose) > rules.eps_t:
-                    best = offer(best, frame, delayed, TWO_DISCONNECT, -1, -1, variant + 1, -1, -1, ZERO)
+                    best = offer(best, frame, delayed, TWO_DISCONNECT, NONE, NONE, variant + 1, NONE, NONE, ZERO)
     return best
 
 
@@ -113,7 +122,7 @@ def _offer_horizontal(frame, d_up, p_up, d_other, p_other, eps_z, best, variant)
         phi = phi1 if root == 0 else phi2
         if right_side(frame, phi) and point_at(d_other, frame, phi)[2] < p_other[2]:
             if no_rise(frame, phi, eps_z):
-                best = offer(best, frame, phi, TWO_HORIZONTAL, -1, -1, variant, -1, -1, ZERO)
+                best = offer(best, frame, phi, TWO_HORIZONTAL, NONE, NONE, variant, NONE, NONE, ZERO)
     return best
 
 
@@ -153,18 +162,18 @@ def roll_on_two(world, radii, c, pile, state, rules, rng, contacts):
     later = no_candidate()
     later = _offer_disconnect(frame, c, m, q1, q2, d2, rules, later, KEEP_FIRST_CLEAN)  # R2-b:
     later = _offer_disconnect(frame, c, m, q2, q1, d1, rules, later, KEEP_SECOND_CLEAN)  # lose 2, then 1
-    put_contact(contacts, 0, sphere_1, fixed_1, q1, d1)  # R2-c
-    put_contact(contacts, 1, sphere_2, fixed_2, q2, d2)
-    mode, first, second = select_mode(contacts, 2, c, rules.eps_t)
+    put_contact(contacts, FIRST, sphere_1, fixed_1, q1, d1)  # R2-c
+    put_contact(contacts, SECOND, sphere_2, fixed_2, q2, d2)
+    mode, first, second = select_mode(contacts, TWO_CONTACTS, c, rules.eps_t)
     if mode != PAIR and right_side(frame, rules.dphi):
-        put_contact(contacts, 0, sphere_1, fixed_1, q1, point_at(d1, frame, rules.dphi))
-        put_contact(contacts, 1, sphere_2, fixed_2, q2, point_at(d2, frame, rules.dphi))
-        mode, first, second = select_mode(contacts, 2, cm_at(frame, rules.dphi), rules.eps_t)
+        put_contact(contacts, FIRST, sphere_1, fixed_1, q1, point_at(d1, frame, rules.dphi))
+        put_contact(contacts, SECOND, sphere_2, fixed_2, q2, point_at(d2, frame, rules.dphi))
+        mode, first, second = select_mode(contacts, TWO_CONTACTS, cm_at(frame, rules.dphi), rules.eps_t)
         if mode != PAIR:
-            later = offer(later, frame, rules.dphi, TWO_DPHI, -1, -1, 0, mode, first, ZERO)
-    later = _offer_horizontal(frame, d1, q1, d2, q2, rules.eps_z, later, 0)  # R2-d
-    later = _offer_horizontal(frame, d2, q2, d1, q1, rules.eps_z, later, 1)
-    later = offer(later, frame, bottom, TWO_BOTTOM, -1, -1, 0, -1, -1, ZERO)  # R2-e
+            later = offer(later, frame, rules.dphi, TWO_DPHI, NONE, NONE, NO_VARIANT, mode, first, ZERO)
+    later = _offer_horizontal(frame, d1, q1, d2, q2, rules.eps_z, later, FIRST_LEVEL)  # R2-d
+    later = _offer_horizontal(frame, d2, q2, d1, q1, rules.eps_z, later, SECOND_LEVEL)
+    later = offer(later, frame, bottom, TWO_BOTTOM, NONE, NONE, NO_VARIANT, NONE, NONE, ZERO)  # R2-e
     later = earliest_ground(world, radii, frame, rules.eps_z, later, TWO_GROUND)  # R2-f
     best = earliest_collision(  # R2-a, inserted before all the others
         world, radii, frame, search_end(bottom, later), fixed_1, fixed_2, NONE, NONE,
@@ -179,16 +188,16 @@ def roll_on_two(world, radii, c, pile, state, rules, rng, contacts):
     clear_tabu(state)
     if kind == TWO_COLLISION:
         k = best.sphere
-        put_contact(contacts, 0, sphere_1, fixed_1, q1, point_at(d1, frame, phi))
-        put_contact(contacts, 1, sphere_2, fixed_2, q2, point_at(d2, frame, phi))
-        put_contact(contacts, 2, k, best.fixed, best.image, point_at(row(world, k), frame, phi))
-        mode, first, second = select_mode(contacts, 3, cm_at(frame, phi), rules.eps_t)
-        adopt_mode(state, mode, first, second, contacts, 3)
+        put_contact(contacts, FIRST, sphere_1, fixed_1, q1, point_at(d1, frame, phi))
+        put_contact(contacts, SECOND, sphere_2, fixed_2, q2, point_at(d2, frame, phi))
+        put_contact(contacts, THIRD, k, best.fixed, best.image, point_at(row(world, k), frame, phi))
+        mode, first, second = select_mode(contacts, THREE_CONTACTS, cm_at(frame, phi), rules.eps_t)
+        adopt_mode(state, mode, first, second, contacts, THREE_CONTACTS)
     elif kind == TWO_DISCONNECT:
         keep_first = variant == KEEP_FIRST_CLEAN or variant == KEEP_FIRST_DELAYED
         state.contacts = 1
         if not keep_first:
-            set_contact(state, 0, sphere_2, fixed_2)
+            set_contact(state, FIRST, sphere_2, fixed_2)
         state.event_sphere = sphere_2 if keep_first else sphere_1
         state.event_fixed = fixed_2 if keep_first else fixed_1
         if variant == KEEP_FIRST_CLEAN or variant == KEEP_SECOND_CLEAN:
@@ -196,11 +205,11 @@ def roll_on_two(world, radii, c, pile, state, rules, rng, contacts):
             state.tabu_fixed = state.event_fixed
             state.tabu_rolling = 1
     elif kind == TWO_DPHI:
-        adopt_mode(state, best.mode, best.first, -1, contacts, 2)
+        adopt_mode(state, best.mode, best.first, NONE, contacts, TWO_CONTACTS)
     elif kind == TWO_HORIZONTAL:
         state.contacts = 0
-        state.tabu_sphere = sphere_1 if variant == 0 else sphere_2
-        state.tabu_fixed = fixed_1 if variant == 0 else fixed_2
+        state.tabu_sphere = sphere_1 if variant == FIRST_LEVEL else sphere_2
+        state.tabu_fixed = fixed_1 if variant == FIRST_LEVEL else fixed_2
         state.event_sphere = state.tabu_sphere
         state.event_fixed = state.tabu_fixed
     elif kind == TWO_BOTTOM:
@@ -208,6 +217,6 @@ def roll_on_two(world, radii, c, pile, state, rules, rng, contacts):
     else:  # TWO_GROUND
         state.status = ON_GROUND
         state.contacts = 3
-        set_contact(state, 2, best.sphere, GROUND)
+        set_contact(state, THIRD, best.sphere, GROUND)
         state.event_fixed = GROUND
     return q1, m, phi
