@@ -2,19 +2,38 @@
 
 Test modules get the helpers through the ``tools`` fixture (a namespace of the functions and
 paths below) and a warm numba cache through ``warm_numba``.
+
+numba's cache is keyed here on the engine's sources: ``NUMBA_CACHE_DIR`` is set, before anything
+imports numba, to a folder named by a hash of every ``engine/**/*.py``, and subprocesses inherit
+it. numba itself checks only the time stamp of a kernel's own file, so a kernel compiled against
+an older version of a helper in another file could otherwise be loaded and pass a test.
 """
 
 from __future__ import annotations
 
 import gzip
+import hashlib
+import os
 import shutil
 import subprocess
 import sys
+import tempfile
 import types
 from pathlib import Path
 
-import numpy as np
-import pytest
+
+def _engine_digest() -> str:
+    engine = Path(__file__).resolve().parent.parent / "engine"
+    digest = hashlib.sha256()
+    for path in sorted(engine.rglob("*.py")):
+        digest.update(path.relative_to(engine).as_posix().encode() + b"\0" + path.read_bytes() + b"\0")
+    return digest.hexdigest()[:16]
+
+
+os.environ["NUMBA_CACHE_DIR"] = str(Path(tempfile.gettempdir()) / "sdbd-numba-cache" / _engine_digest())
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
 
 DATA = Path(__file__).parent / "data"
 REFERENCE_INPUT = DATA / "reference_input"

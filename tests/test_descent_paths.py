@@ -211,3 +211,20 @@ def test_request_stop_mid_run_then_continue_identically():
     whole.run()
     same_run(whole, run)
 
+
+
+def test_numba_cache_is_keyed_on_the_engine_sources():
+    """tests/conftest.py points numba's cache at a folder named by a hash of engine/**/*.py."""
+    import hashlib
+    import os
+    from pathlib import Path
+
+    import numba
+
+    engine = Path(__file__).resolve().parent.parent / "engine"
+    digest = hashlib.sha256()
+    for path in sorted(engine.rglob("*.py")):
+        digest.update(path.relative_to(engine).as_posix().encode() + b"\0" + path.read_bytes() + b"\0")
+    folder = Path(os.environ["NUMBA_CACHE_DIR"])
+    assert folder.name == digest.hexdigest()[:16]
+    assert Path(numba.config.CACHE_DIR) == folder

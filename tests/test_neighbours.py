@@ -1,0 +1,121 @@
+"""The grid searches against naive twins that try every fixed sphere in every periodic image:
+the collision search along an arc (dense sampling of the rotation, then bisection) and the
+free fall, on small cells so that arcs and columns cross the periodic boundary."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+from engine.config import TOLERANCES
+from engine.descent.falling import fall
+from engine.descent.rolling import earliest_collision, no_candidate, rotation_frame
+from engine.descent.state import NONE, ONE_COLLISION, STATE
+from engine.geometry import horizontal_axis
+from engine.pile import Pile
+
+from . import naive
+
+BOX = 400.0
+RNG = np.random.default_rng(88)
+IMAGES = [np.array((BOX * i, BOX * j, 0.0)) for i, j in itertools.product((-1, 0, 1), repeat=2)]
+
+
+def v(a):
+    return tuple(float(x) for x in a)
+
+
+def random_pile(count, cluster, cluster_radii, radius=30.0):
+    """Fixed spheres at random, none touching the cluster in any image, and the grid of them."""
+    centres = []
+    while len(centres) < count:
+        q = np.array((RNG.uniform(0, BOX), RNG.uniform(0, BOX), RNG.uniform(60.0, 320.0)))
+        if all(np.linalg.norm(x - (q + s)) > r + radius + 1e-3 for x, r in zip(cluster, cluster_radii) for s in IMAGES):
+            centres.append(q)
+    pile = Pile((BOX, BOX), radius)
+    pile.add(np.array(centres), np.full(count, radius), particle=-1)
+    pile.reserve_height(1000.0)
+    return pile
+
+
+def first_entry(k_path, q, reach, end):
+    """First angle in [0, end] at which the sampled path comes within ``reach`` of ``q``."""
+    grid = np.linspace(0.0, end, 4001)
+    gap = np.linalg.norm(k_path(grid) - q, axis=1) - reach
+    inside = np.flatnonzero(gap < 0)
+    if not len(inside):
+        return None
+    i = inside[0]
+    return brentq(lambda t: float(np.linalg.norm(k_path(np.array([t]))[0] - q) - reach), grid[i - 1], grid[i], xtol=1e-14)
+
+
+def test_collision_search_along_an_arc_matches_every_image_sampled():
+    across = hits = 0
+    for case in range(40):
+        c = np.array((RNG.uniform(-30, 30) % BOX, RNG.uniform(-30, 30) % BOX, 200.0))
+        offsets = RNG.uniform(-60, 60, (3, 3))
+        world = c + offsets
+        radii = np.full(3, 30.0)
+        pile = random_pile(120, world, radii)
+        p = c + np.array((RNG.uniform(-50, 50), RNG.uniform(-50, 50), RNG.uniform(-60, -10)))
+        n = horizontal_axis(v(c), v(p))
+        frame = rotation_frame(v(c), v(p), n)
+        towards = (c - p) / np.linalg.norm(c - p)
+        bottom = np.arctan2(np.dot(n, np.cross(towards, (0, 0, -1.0))), np.dot(towards, (0, 0, -1.0)))
+        best = earliest_collision(
+            world, radii, frame, bottom, NONE, NONE, NONE, NONE, pile.kernel_arrays(),
+            TOLERANCES.eps, TOLERANCES.eps_z, no_candidate(), ONE_COLLISION,
+        )
+        expected = None
+        axis = np.asarray(n)
+        for k in range(3):
+            def path(t, k=k):
+                return naive.rotate(world[k], p, n, t)
+            foot = p + np.dot(world[k] - p, axis) * axis
+            rho = np.linalg.norm(world[k] - foot)
+            for j in range(pile.count):
+                for shift in IMAGES:
+                    q = pile.centres[j] + shift
+                    h = np.dot(q - foot, axis)
+                    if np.hypot(h, np.linalg.norm(q - foot - h * axis) - rho) > 61.0:
+                        continue  # farther than reach from every point of the circle
+                    phi = first_entry(path, q, 60.0, bottom)
+                    if phi is not None and (expected is None or phi < expected[0]):
+                        expected = (phi, k, j, shift)
+        if expected is None:
+            assert best.kind == -1, f"case {case}: a collision the sampling does not see"
+            continue
+        hits += 1
+        across += bool(np.any(expected[3]))
+        assert best.kind == ONE_COLLISION, f"case {case}: missed {expected}"
+        assert best.angle == pytest.approx(expected[0], abs=1e-8)
+        assert (best.sphere, best.fixed) == expected[1:3]
+        assert np.allclose(best.image, pile.centres[expected[2]] + expected[3])
+    assert hits >= 10 and across >= 2  # collisions found, some through a periodic image
+
+
+def test_fall_matches_every_image_tried():
+    across = 0
+    for case in range(60):
+        c = np.array((RNG.uniform(-40, 40) % BOX, RNG.uniform(-40, 40) % BOX, 420.0))
+        world = c + RNG.uniform(-70, 70, (4, 3))
+        radii = RNG.uniform(20.0, 30.0, 4)
+        pile = random_pile(150, world, radii)
+        state = np.zeros(1, STATE)
+        state["tabu_sphere"] = state["tabu_fixed"] = NONE
+        drop = fall(world, radii, pile.kernel_arrays(), state[0], TOLERANCES.eps_z)
+        expected, via = min(world[k, 2] - radii[k] for k in range(4)), None  # the floor
+        for k, j, shift in itertools.product(range(4), range(pile.count), IMAGES):
+            q = pile.centres[j] + shift
+            sigma = np.hypot(*(world[k, :2] - q[:2]))
+            reach = radii[k] + 30.0
+            if sigma < reach:
+                d = world[k, 2] - (q[2] + np.sqrt(reach**2 - sigma**2))
+                if 0 <= d < expected:
+                    expected, via = d, shift
+        across += via is not None and bool(np.any(via))
+        assert drop == pytest.approx(expected, abs=1e-9), f"case {case}"
+    assert across >= 3
