@@ -127,15 +127,42 @@ def take_later(best, later):
 
 @njit(cache=True)
 def earliest_collision(world, radii, frame, end, skip_a, skip_b, tabu_sphere, tabu_fixed, pile, eps, eps_z, best, kind):
-    """The best of ``best`` and the collisions of any cluster sphere (centres ``world`` (K, 3),
-    ``radii`` (K,)) with the fixed spheres of `PileArrays` ``pile`` (not ``skip_a``/``skip_b``,
-    not the tabu pair) during the rotation by angles in [0, end] (spec §4.1 R1-b, §4.2 R2-a).
+    """The earlier of ``best`` and the first collision of a cluster sphere with a fixed sphere
+    during the rotation by angles in [0, end] (spec §4.1 R1-b, §4.2 R2-a).
 
     Candidates are the fixed spheres whose centre lies in the box of each sphere's swept arc
     inflated by the sphere's radius and the search margin (cells first, then the box); each pair is
     solved exactly (E-dist) and a root is accepted when the cm stays on its side, does not rise,
     and the sphere is entering the fixed one (moving into it). Along the rotation the cm only
     descends, so earlier angles win: once a candidate is known, later spheres sweep only up to it.
+
+    Parameters
+    ----------
+    world : (K, 3) float64
+        Cluster sphere centres at the start of the rotation.
+    radii : (K,) float64
+        Their radii.
+    frame : Frame
+        The rotation.
+    end : float
+        Largest angle searched.
+    skip_a, skip_b : int
+        Fixed spheres not to collide with (the contacts the rotation is on), or NONE.
+    tabu_sphere, tabu_fixed : int
+        A contact (cluster sphere, fixed sphere) not to collide again, or NONE.
+    pile : PileArrays
+        The fixed spheres and their grid.
+    eps, eps_z : float
+        Tolerances of the distance roots and of the cm's rise.
+    best : Candidate
+        The best candidate so far (`no_candidate()` for none).
+    kind : int
+        Event code of a collision.
+
+    Returns
+    -------
+    Candidate
+        ``best``, or the collision (with the ``image`` of the fixed centre hit).
     """
     a = frame.a
     n = frame.n
