@@ -12,7 +12,7 @@ from .errors import ConfigError
 
 # imported when first used: numpy and numba take a second, and ``sdbd`` (which imports this
 # package first) must already handle Ctrl-C by then
-_LAZY = {"Config": "deposition", "Deposition": "deposition", "Settled": "deposition", "Trace": "deposition",
+_LAZY = {"Config": "deposition", "Deposition": "deposition", "Settled": "deposition", "Trace": "trace",
          "Packing": "packing", "Shape": "shapes"}
 
 

@@ -228,3 +228,20 @@ def test_numba_cache_is_keyed_on_the_engine_sources():
     folder = Path(os.environ["NUMBA_CACHE_DIR"])
     assert folder.name == digest.hexdigest()[:16]
     assert Path(numba.config.CACHE_DIR) == folder
+
+
+def test_redrops_are_limited(monkeypatch):
+    """A particle that stalls wherever it lands is redropped REDROP_LIMIT times, then left: spheres
+    on a floor of touching spheres (they never fall to the ground in one event) with a window of
+    one event and a progress no descent makes."""
+    import engine.deposition
+
+    monkeypatch.setattr(engine.deposition, "REDROP_LIMIT", 5)
+    slow = dataclasses.replace(TOLERANCES, slow_events=1, slow_distance=1e6)
+    ticks = np.arange(30.0, 3000.0, 60.0)
+    x, y = np.meshgrid(ticks, ticks)
+    floor = np.column_stack([x.ravel(), y.ravel(), np.full(x.size, 30.0)])
+    run = Deposition(Config(shape=Shape.sphere(), count=3, tolerances=slow, boundary=(floor, np.full(len(floor), 30.0))))
+    settled = run.run()
+    assert [s.status for s in settled] == [STALLED] * 3
+    assert [s.redrops for s in settled] == [5] * 3
