@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from engine.descent.state import EVENT_NAMES, FALL_ON_GROUND, GROUND, MOVING, NONE, STATUS_NAMES
+from engine.trace import EVENT_NAMES, FALL_ON_GROUND, GROUND, MOVING, NONE, STATUS_NAMES
 
 
 @dataclass(frozen=True)

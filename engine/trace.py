@@ -19,8 +19,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .descent.state import TRACE_EVENT
+from .descent.state import EVENT_NAMES, FALL_ON_GROUND, GROUND, MOVING, NONE, STATUS_NAMES, TRACE_EVENT
 from .geometry import turn_pose
+
+# the vocabulary of a trace row: event and status codes and names, the floor and "no sphere"
+__all__ = ["EVENT_NAMES", "FALL_ON_GROUND", "GROUND", "MOVING", "NONE", "STATUS_NAMES", "TRACE_EVENT", "Trace"]
 
 if TYPE_CHECKING:
     from .deposition import Settled

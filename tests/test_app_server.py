@@ -33,7 +33,7 @@ def small(count: int = 40, **kwargs) -> Config:
 
 
 @pytest.fixture
-def app():
+def app(warm_numba):  # compiled kernels first: the cache is keyed on the engine's sources
     app = App(small(), port=0, quiet=True, tick=0.05, analysis_interval=0.3)
     yield app
     app.close()

@@ -22,7 +22,6 @@ from engine.descent.state import (
     COLLAPSED,
     EVENT_LIMIT,
     HANGING_ONE,
-    MOVING,
     ON_GROUND,
     STALLED,
     STATE,
