@@ -87,7 +87,8 @@ def settle_many(particles, first, last, single, redrop, reach, clearance, pile, 
     before = rng.copy()  # the stream before particle i: no earlier particle of this call drew
     world = np.empty((spheres, 3))
     no_trace = np.zeros(0, dtype=TRACE_EVENT)
-    state = np.zeros(1, dtype=STATE)[0]
+    states = np.zeros(1, dtype=STATE)
+    state = states[0]
     scratch = make_scratch(spheres)
     rotation = np.empty((3, 3))
     c = np.empty(3)
@@ -102,7 +103,7 @@ def settle_many(particles, first, last, single, redrop, reach, clearance, pile, 
         offsets = particles.offsets[i]
         radii = particles.radii[i]
         c[2] = start_height(offsets, radii, rotation, c, top, clearance)
-        events = descend(offsets, radii, rotation, c, single, pile, rules, rng, state, no_trace, stop_flag, scratch)
+        events = descend(offsets, radii, rotation, c, single, pile, rules, rng, states, no_trace, stop_flag, scratch)
         if state.status == STOPPED or (redrop and (state.status == COLLAPSED or state.status == STALLED)):
             rng[:] = before
             pile_size[0] = count

@@ -189,9 +189,10 @@ def _record(event, state, point, direction, angle, drop, rotation, c, shift_x, s
     event.wrap[1] = shift_y
 
 
-@njit(cache=True)
-def descend(offsets, radii, rotation, c, single, pile, rules, rng, state, trace, stop_flag, scratch):
+@njit(cache=True, nogil=True)
+def descend(offsets, radii, rotation, c, single, pile, rules, rng, states, trace, stop_flag, scratch):
     """`settle` with the caller's `Scratch` (the batch kernel makes it once for all particles)."""
+    state = states[0]
     world = scratch.world
     contacts = scratch.contacts
     grid = pile.grid
@@ -257,7 +258,6 @@ def descend(offsets, radii, rotation, c, single, pile, rules, rng, state, trace,
     return events
 
 
-@njit(cache=True, nogil=True)
 def settle(offsets, radii, rotation, centre, single, pile, rules, rng, states, trace, stop_flag):
     """Let one cluster descend until it is stable, from a fall; the pose is updated in place.
 
@@ -290,8 +290,10 @@ def settle(offsets, radii, rotation, centre, single, pile, rules, rng, states, t
     Returns
     -------
     The number of events.
+
+    A Python function: `descend` is the kernel (compiled once, for this path and the batch's).
     """
     return descend(
-        offsets, radii, rotation, centre, single, pile, rules, rng, states[0], trace, stop_flag,
+        offsets, radii, rotation, centre, single, pile, rules, rng, states, trace, stop_flag,
         make_scratch(len(radii)),
     )
