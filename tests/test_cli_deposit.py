@@ -394,7 +394,9 @@ def test_failing_run_keeps_the_earlier_output(tmp_path, monkeypatch, capsys, cas
 
 @pytest.mark.slow
 def test_ctrl_c_writes_the_particles_settled_so_far(tmp_path, warm_numba, tools):
-    process = tools.popen(["deposit", "0.01", "1", "3", "1", "20000", "1", "c", "--checkpoint", "ck.npz"], tmp_path)
+    # long enough to be running a second after the first checkpoint (the kernels settle 20 000 of
+    # these in under 2 s)
+    process = tools.popen(["deposit", "0.01", "1", "3", "1", "100000", "1", "c", "--checkpoint", "ck.npz"], tmp_path)
     try:
         deadline = time.monotonic() + 120  # the first checkpoint (100 particles): the run has begun
         while not (tmp_path / "ck.npz").exists() and process.poll() is None and time.monotonic() < deadline:
@@ -412,7 +414,7 @@ def test_ctrl_c_writes_the_particles_settled_so_far(tmp_path, warm_numba, tools)
     text = (tmp_path / "positions" / "positionsc").read_text()
     lines = text.splitlines()
     assert len(lines) > 0 and len(lines) % 13 == 0
-    assert len(lines) < 20000 * 13
+    assert len(lines) < 100000 * 13
     for number, line in enumerate(lines, start=1):
         fields = line.split()
         assert len(fields) == 4, f"line {number}: {line!r}"
