@@ -1,6 +1,10 @@
 """sdbd's browser app: a live pile streamed to viser, controls, figures, descent replays, exports.
 
-Modules: `server` (start-up and wiring), `gui` (panels), `scene` (chunked sphere streaming, colour
-maps), `worker` (the engine thread), `replay` (event stepping, no viser), `export` (headless
-screenshot, offline HTML), `cli` (``sdbd serve``, ``sdbd screenshot``).
+Modules: `server` (start-up, wiring, publisher and analyst threads), `run` (run control and the
+status panel), `figures` (the live figures and their words, pure), `camera` (presets, framing,
+following the top), `replay_control` (the replay in the app), `replay` (event stepping, no
+viser), `selection` (click a sphere to select its particle), `gui` (panels; owns the handles),
+`scene` (chunked sphere streaming, colour maps, legends, replay nodes), `worker` (the engine
+thread), `export` (headless screenshot, offline HTML, the app's downloads), `cli` (the ``sdbd``
+command).
 """

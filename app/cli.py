@@ -1,8 +1,12 @@
-"""``sdbd serve`` and ``sdbd screenshot``: the browser app and its headless export.
+"""The ``sdbd`` command: the engine's sub-commands (``engine.cli``) plus the browser app's
+``serve`` and ``screenshot``.
 
-``engine/cli`` imports this module only for these two commands; each ``add_*_parser`` adds its
-sub-command and sets ``func``, whose run function returns the exit code. A `ConfigError` raised
-here is turned into a one-line message and exit code 2 by the dispatcher.
+This is the console script's entry point (``[project.scripts] sdbd = "app.cli:main"``): the
+command is assembled here, where both packages are visible, so the engine never imports the app.
+Nothing here imports viser: ``sdbd deposit`` stays light, and ``serve``/``screenshot`` import
+the server and the exporter only when they run. Each ``add_*_parser`` adds its sub-command and
+sets ``func``, whose run function returns the exit code; a `ConfigError` becomes a one-line
+message and exit code 2 (``engine.cli.dispatch``).
 """
 
 from __future__ import annotations
@@ -13,12 +17,13 @@ import time
 from typing import TYPE_CHECKING
 
 from engine.config import Cell, parse_number
-from engine.deposition import Config
 from engine.errors import ConfigError
-from engine.packing_files import read_packing
-from engine.shapes import Shape
 
+# numpy and numba (engine.deposition, engine.shapes, engine.packing_files) are imported where
+# used: ``sdbd`` handles Ctrl-C from its first line on (engine.cli.dispatch)
 if TYPE_CHECKING:  # pragma: no cover
+    from engine.deposition import Config
+
     from .server import OpenedPile
 
 
@@ -56,6 +61,9 @@ def config_from_args(args: argparse.Namespace) -> Config:
     """The validated `Config` of the pile options (a new pile deposits in a square cell of side
     LX)."""
     box = cell_from_args(args)
+    from engine.deposition import Config
+    from engine.shapes import Shape
+
     if box is not None and box[0] != box[1] and not args.load:
         raise ConfigError("cell", box, "one side: a pile is deposited in a square cell (LX LY only with --load)")
     if args.custom:
@@ -76,6 +84,8 @@ def pile_from_args(args: argparse.Namespace) -> OpenedPile | None:
     """The pile file of ``--load`` read as ``sdbd analyze`` reads it, or None without ``--load``."""
     if not args.load:
         return None
+    from engine.packing_files import read_packing
+
     from .server import OpenedPile
 
     return OpenedPile(args.load, read_packing(args.load, args.per_particle, cell_from_args(args)))
@@ -145,6 +155,8 @@ def run_screenshot(args: argparse.Namespace) -> int:
             raise ConfigError(name, value, "16 to 8192 pixels")
     t0 = time.monotonic()
     if args.load:
+        from engine.packing_files import read_packing
+
         packing = read_packing(args.load, args.per_particle, cell_from_args(args))
         what = f"{args.load}: {packing.n_particles} particles"
     else:
@@ -176,15 +188,15 @@ def run_screenshot(args: argparse.Namespace) -> int:
     return 0
 
 
+def build_parser() -> argparse.ArgumentParser:
+    """The full ``sdbd`` parser: the engine's sub-commands, then ``serve`` and ``screenshot``."""
+    from engine import cli as engine_cli
+
+    return engine_cli.build_parser(extra=(add_serve_parser, add_screenshot_parser))
+
+
 def main(argv: list[str] | None = None) -> int:
-    """``python -m app.cli serve|screenshot ...`` without the engine's dispatcher."""
-    parser = argparse.ArgumentParser(prog="sdbd")
-    commands = parser.add_subparsers(dest="command", required=True)
-    add_serve_parser(commands)
-    add_screenshot_parser(commands)
-    args = parser.parse_args(argv)
-    try:
-        return args.func(args)
-    except ConfigError as error:
-        print(f"sdbd {args.command}: error: {error}", file=sys.stderr)
-        return 2
+    """Run one ``sdbd`` sub-command; return its exit code."""
+    from engine import cli as engine_cli
+
+    return engine_cli.dispatch(build_parser, argv)

@@ -132,6 +132,16 @@ def set_camera_range(target, view: CameraView, extent: float) -> None:
     target.far = max(1000.0, 4.0 * (distance + extent))
 
 
+def composite(rgba: np.ndarray, background=BACKGROUND) -> np.ndarray:
+    """(H, W, 3) uint8 of an RGB or RGBA render, composited on ``background``."""
+    rgba = np.asarray(rgba)
+    if rgba.shape[-1] == 3:
+        return rgba.astype(np.uint8)
+    alpha = rgba[..., 3:4].astype(np.float64) / 255.0
+    out = rgba[..., :3] * alpha + np.array(background, dtype=np.float64) * (1.0 - alpha)
+    return np.round(out).astype(np.uint8)
+
+
 def render(client, view: CameraView, width: int, height: int, background=BACKGROUND,
            timeout: float = 600.0) -> np.ndarray:
     """(H, W, 3) uint8 render of ``client``'s scene from ``view``, composited on ``background``."""
@@ -139,12 +149,7 @@ def render(client, view: CameraView, width: int, height: int, background=BACKGRO
         height, width, wxyz=view.wxyz, position=view.position, fov=view.fov,
         transport_format="png", timeout=timeout,
     )
-    rgba = np.asarray(rgba)
-    if rgba.shape[-1] == 3:
-        return rgba.astype(np.uint8)
-    alpha = rgba[..., 3:4].astype(np.float64) / 255.0
-    out = rgba[..., :3] * alpha + np.array(background, dtype=np.float64) * (1.0 - alpha)
-    return np.round(out).astype(np.uint8)
+    return composite(rgba, background)
 
 
 def wait_until_drawn(client, view: CameraView, tries: int = 8, size: tuple[int, int] = (96, 72),
@@ -366,34 +371,142 @@ def pile_html(centres, radii, particle, box, *, colour: str = "particle", contac
     return brand_page(page, title, caption)
 
 
-def replay_html(replay, pile_centres, pile_radii, pile_particle, pile_colours, box, *,
-                frames_per_event: int = 6, fps: float = 24.0, max_frames: int = 3000,
-                caption: str = "", title: str = "sdbd descent replay") -> str:
-    """A self-contained HTML animation of a traced descent on its (dimmed) pile."""
-    from .scene import DIM_TOWARDS, ReplayScene
+def replay_html(replay, pile_centres, pile_radii, box, *, frames_per_event: int = 6,
+                fps: float = 24.0, max_frames: int = 3000, caption: str = "",
+                title: str = "sdbd descent replay") -> str:
+    """A self-contained HTML animation of a traced descent, drawn as the app draws it: the pile
+    near the path ghosted, the touched spheres highlighted and labelled, the rotation axis, the
+    centre-of-mass path, and the event text beside the particle; the camera frames the path."""
+    from .replay_control import moment
+    from .scene import ReplayScene, frame_points
 
     server = _private_server()
     try:
-        top = float(np.max(replay.spheres_at(0)[:, 2] + replay.radii))
-        if len(pile_radii):
-            top = max(top, float(np.max(pile_centres[:, 2] + pile_radii)))
-        _place_camera(server, box, top)
-        streamer = SphereStreamer(server, "/pile", lod="off")
-        streamer.append(pile_centres, pile_radii, pile_particle)
-        streamer.set_colours(np.round(np.asarray(pile_colours) * 0.45 + DIM_TOWARDS * 0.55).astype(np.uint8))
-        streamer.flush()
-        CellOutline(server, box, top)
-        view = ReplayScene(server, replay, pile_centres, pile_radii)
+        scene = ReplayScene(server, replay, pile_centres, pile_radii, near=True)
+        end = replay.spheres_at(replay.n_events)
+        start = replay.spheres_at(0)
+        points = np.concatenate([end, start if start[:, 2].min() - end[:, 2].max() < 1500 else end + [0, 0, 1500]])
+        size = float(np.ptp(points, axis=0).max()) + 2 * float(replay.radii.max())
+        view = frame_points(points, distance=max(2.5 * size, 600.0))
+        set_camera_range(server.initial_camera, view, size * UNIT)
+        server.initial_camera.position = view.position
+        server.initial_camera.look_at = view.look_at
+        server.initial_camera.up = (0.0, 0.0, 1.0)
+        server.initial_camera.fov = view.fov
         events = replay.n_events
         per_event = max(1, min(frames_per_event, max_frames // max(events, 1)))
         serializer = server.get_scene_serializer()
         for k in range(events):
             for s in range(per_event):
-                view.show(k + s / per_event)
-                serializer.insert_sleep(1.0 / fps)
-        view.show(float(events))
-        serializer.insert_sleep(2.0)
+                position = k + s / per_event
+                scene.show(position, moment(replay, position)[1])
+                serializer.insert_sleep(0.6 if s == 0 else 1.0 / fps)  # linger after each event
+        scene.show(float(events), moment(replay, float(events))[1])
+        serializer.insert_sleep(3.0)
         page = serializer.as_html()
     finally:
         _stop(server)
     return brand_page(page, title, caption)
+
+
+# --------------------------------------------------------------------------- the app's downloads
+
+
+class Exports:
+    """The app's one-click downloads: the 3D view as PNG, the pile as offline HTML or as an sdbd
+    pile file, the replay shown as offline HTML. Each file is sent to the browser that asked and
+    saved at once (no toast with a link); a failure shows one toast in that browser."""
+
+    def __init__(self, app) -> None:
+        self.app = app
+
+    def _send(self, client, name: str, data: bytes) -> None:
+        if client is not None:
+            client.send_file_download(name, data, save_immediately=True)
+
+    def _failed(self, client, title: str, error: Exception) -> None:
+        log.exception(title)
+        self.app.gui.show_message(f"{title}: {type(error).__name__}: {error}", "error")
+        self.app.gui.notify(client, title, str(error), "error")
+
+    def save_view_png(self, client, width: int | None = None, height: int | None = None) -> bytes | None:
+        """Render ``client``'s current view of the 3D scene and download it as PNG: the part of
+        the canvas the control panel does not cover (the views the app sets put the pile in its
+        middle), composited on the background."""
+        from .camera import PANEL_OFFSET
+
+        if client is None:
+            return None
+        try:
+            width = width or int(client.camera.image_width or 1280)
+            height = height or int(client.camera.image_height or 960)
+            self.app.gui.notify(client, "Saving the view", "rendering the PNG…")
+            rgba = np.asarray(client.get_render(height, width, transport_format="png", timeout=300))
+            keep = max(1, int(round(width * (1.0 - PANEL_OFFSET))))
+            image = composite(rgba[:, :keep])
+            data = png_bytes(image)
+            self._send(client, "sdbd-view.png", data)
+            self.app.gui.notify(client, "Saved the view", f"sdbd-view.png, {keep} x {height} pixels")
+            return data
+        except Exception as error:
+            self._failed(client, "Saving the view failed", error)
+            return None
+
+    def pile_html(self, client) -> str | None:
+        app = self.app
+        try:
+            centres, radii, particle, colours = app.streamer.arrays()
+            if app.replays.state is not None:  # the pile's own colours, not the replay's dimming
+                colours = app.streamer.colouring.colours(centres, radii, particle)
+            if app.opened is not None:
+                caption = f"{app.opened.name}; {app.opened.packing.n_particles:,} particles"
+            else:
+                from .gui import describe_config
+
+                settled = int(particle.max()) + 1 if len(particle) else 0
+                caption = describe_config(app.config) + f"; {settled:,} settled"
+            page = pile_html(centres, radii, particle, app.box, colours=colours, caption=caption)
+            self._send(client, "sdbd-pile.html", page.encode("utf-8"))
+            return page
+        except Exception as error:
+            self._failed(client, "HTML export failed", error)
+            return None
+
+    def pile_file(self, client) -> bytes | None:
+        from engine.packing_files import save_pile
+
+        app = self.app
+        try:
+            if app.opened is not None:
+                packing = app.opened.packing
+                metadata = {"source": app.opened.name, "settled": packing.n_particles}
+            else:
+                packing = app.worker.with_deposition(lambda d: d.packing())
+                config = app.config
+                metadata = {"shape": config.shape.name, "spheres_per_particle": len(config.shape.radii),
+                            "count": config.count, "dphi": config.dphi, "seed": config.seed,
+                            "settled": packing.n_particles}
+            with tempfile.TemporaryDirectory(prefix="sdbd-") as folder:
+                path = Path(folder) / "pile.npz"
+                save_pile(path, packing, metadata)
+                data = path.read_bytes()
+            self._send(client, "sdbd-pile.npz", data)
+            return data
+        except Exception as error:
+            self._failed(client, "Pile download failed", error)
+            return None
+
+    def replay_html(self, client) -> str | None:
+        app = self.app
+        state = app.replays.state
+        if state is None:
+            return None
+        try:
+            fps, per_event = app.gui.replay_timing()
+            page = replay_html(state.replay, state.pile_centres, state.pile_radii, app.config.cell.box,
+                               frames_per_event=per_event, fps=fps, caption=state.replay.summary())
+            self._send(client, f"sdbd-replay-{state.replay.trace.settled.index}.html", page.encode("utf-8"))
+            return page
+        except Exception as error:
+            self._failed(client, "Replay export failed", error)
+            return None

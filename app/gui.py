@@ -1,10 +1,11 @@
 """The GUI panels: deposition settings and controls, opening a pile file, live figures, view and
-export, replay, help.
+camera, exports, the selected particle, the descent replay, help.
 
-Handles are named ``gui_*`` and grouped in folders; every callback delegates to the `App`
-(``app/server.py``), which owns the state. Callbacks run on viser's thread pool, so the `App`
-guards its state with a lock; nothing here keeps state besides the handles and the uploaded
-cluster file.
+`Gui` owns every handle: the rest of the app reads the settings and shows its results through
+the methods below (``read_config``, ``show_status``, ``show_replay_position``, ...) and never
+touches a handle. Each callback delegates to one of the app's controllers (``app.run``,
+``app.camera``, ``app.exports``, ``app.replays``, ``app.selection``). Callbacks run on viser's
+thread pool; a value the app sets here never calls the app back (`_quietly`).
 """
 
 from __future__ import annotations
@@ -12,9 +13,9 @@ from __future__ import annotations
 import contextlib
 import json
 import logging
-import math
 import re
 import tempfile
+import threading
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -40,6 +41,14 @@ log = logging.getLogger("sdbd.app")
 SHAPES = ("sphere", "spiky", "cube", "custom")
 PAPER_URL = "https://doi.org/10.1016/j.jcp.2015.12.031"
 _COLOUR_BY_LABEL = {label: mode for mode, label in COLOUR_LABELS.items()}
+CAMERA_PRESETS = ("Top", "Side", "Isometric", "Follow")
+#: How the pile is shown during a replay (labels of the dropdown, in order).
+REPLAY_PILE = {
+    "near": "ghosted, only near the particle",
+    "ghost": "ghosted, whole pile",
+    "solid": "solid, dimmed (may hide the particle)",
+}
+_REPLAY_PILE_BY_LABEL = {label: mode for mode, label in REPLAY_PILE.items()}
 
 
 def _number(value):
@@ -123,17 +132,19 @@ def packing_from_upload(name: str, content: bytes, per_particle: object) -> Pack
 def describe_config(config: Config) -> str:
     shape = config.shape
     spheres = len(shape.radii)
-    return (f"{shape.name} ({spheres} sphere{'s' if spheres != 1 else ''}), {config.count} particles, "
+    return (f"{shape.name} ({spheres} sphere{'s' if spheres != 1 else ''}), {config.count:,} particles, "
             f"cell {config.cell.lx:g} x {config.cell.ly:g}, Δφ {config.dphi:g}, seed {config.seed}")
 
 
 class Gui:
-    """All panels of the app; ``app`` receives the actions."""
+    """All panels of the app; ``app``'s controllers receive the actions."""
 
     def __init__(self, app: App, config: Config) -> None:
         self.app = app
         self.server = server = app.server
         self.custom_shape: Shape | None = config.shape if config.shape.name not in SHAPES[:3] else None
+        self._quiet = threading.local()  # set while the app changes a value (no callback then)
+        self._toasts: dict[int, object] = {}  # one notification per client, replaced
         self._configure_theme()
 
         # ---- deposition ----
@@ -160,7 +171,7 @@ class Gui:
                                                    hint="0: as fast as the engine goes")
 
         # ---- a finished pile from a file ----
-        with server.gui.add_folder("Open a pile"):
+        with server.gui.add_folder("Open a pile", expand_by_default=False):
             self.gui_per_particle = server.gui.add_number(
                 "Spheres per particle", 1, min=1, step=1,
                 hint="of a positions file: consecutive spheres that make one particle (13 for spiky n = 3)")
@@ -184,16 +195,26 @@ class Gui:
                 aspect=1.6,
             )
 
-        # ---- view and export ----
+        # ---- view, camera and export ----
         with server.gui.add_folder("View and export"):
             self.gui_colour = server.gui.add_dropdown(
                 "Colour", tuple(COLOUR_LABELS[m] for m in COLOUR_MODES), initial_value=COLOUR_LABELS["particle"])
-            self.gui_frame = server.gui.add_button("Frame the pile", hint="move your camera to see the whole pile")
-            self.gui_save_png = server.gui.add_button("Save view as PNG")
+            self.gui_legend = server.gui.add_html("")
+            self.gui_camera = server.gui.add_button_group("Camera", CAMERA_PRESETS)
+            self.gui_frame = server.gui.add_button(
+                "Frame the pile", hint="move your camera to see the whole pile (and follow its top again)")
+            self.gui_save_png = server.gui.add_button(
+                "Save view as PNG", hint="the 3D view alone, downloaded at once (software rendering: a few seconds)")
             self.gui_save_html = server.gui.add_button("Export pile as offline HTML",
                                                        hint="one self-contained file that opens from disk")
             self.gui_save_pile = server.gui.add_button("Download pile (.npz)",
                                                        hint="sdbd pile file: centres, radii, particles, cell")
+
+        # ---- the particle clicked in the view ----
+        with server.gui.add_folder("Selected particle"):
+            self.gui_selection = server.gui.add_markdown("Click a sphere in the view to select its particle.")
+            self.gui_replay_selected = server.gui.add_button("Replay this particle", disabled=True,
+                                                             hint="re-simulate its descent on the pile it found")
 
         # ---- replay ----
         with server.gui.add_folder("Descent replay", expand_by_default=False):
@@ -202,16 +223,21 @@ class Gui:
             self.gui_trace_particle = server.gui.add_button("Trace this particle",
                                                             hint="re-simulate an earlier particle on the pile it found")
             self.gui_replay_info = server.gui.add_markdown("No replay: trace a particle.")
-            self.gui_event = server.gui.add_slider("Event", 0, 1, 1, 0, disabled=True)
+            self.gui_event = server.gui.add_slider("After event", 0, 1, 1, 0, disabled=True,
+                                                   hint="k: the particle as it is after its k-th event (0: dropped)")
             self.gui_previous = server.gui.add_button("Previous event", disabled=True, icon="player-track-prev")
             self.gui_next = server.gui.add_button("Next event", disabled=True, icon="player-track-next")
             self.gui_playing = server.gui.add_checkbox("Play", False, disabled=True)
+            self.gui_replay_pile = server.gui.add_dropdown(
+                "Pile", tuple(REPLAY_PILE.values()), initial_value=REPLAY_PILE["near"],
+                hint="how the pile is drawn around the replayed particle")
+            self.gui_follow = server.gui.add_checkbox("Camera follows the particle", True)
             self.gui_fps = server.gui.add_slider("Frames per second", 1, 60, 1, 30)
             self.gui_frames_per_event = server.gui.add_slider("Frames per event", 1, 60, 1, 12)
             self.gui_height_plot = server.gui.add_uplot(
                 (np.zeros(2), np.zeros(2)),
                 ({"label": "event"}, {"label": "cm height", "stroke": "#de2626", "width": 1.5}),
-                title="centre-of-mass height against event",
+                title="centre-of-mass height after each event",
                 scales={"x": {"time": False}, "y": {"auto": True}},
                 axes=({"label": "event"}, {"label": "z"}),
                 aspect=1.6,
@@ -243,87 +269,59 @@ class Gui:
             show_share_button=False, brand_color=(38, 92, 214),
         )
         set_page_title_and_icon(self.server, "sdbd", assets.data_uri("favicon.svg"))
+        run_javascript(self.server, assets.read_text("inputs.js"))
 
     # ---- callbacks ------------------------------------------------------------------------------
 
     def _wire(self) -> None:
         app = self.app
 
-        @self.gui_start.on_click
-        def _(_) -> None:
-            app.start_from_gui()
+        def on(handle, action, kind: str = "on_update"):
+            """Call ``action(event)`` when the user acts on ``handle`` (not when the app sets
+            it); an exception is shown in the GUI, not raised into viser."""
+            def callback(event) -> None:
+                if not getattr(self._quiet, "on", False):
+                    app.guarded(handle.label or "action", action, event)
 
-        @self.gui_controls.on_click
-        def _(event) -> None:
-            {"Pause": app.pause, "Resume": app.resume, "Reset": app.reset}[event.target.value]()
+            getattr(handle, kind)(callback)
 
-        @self.gui_speed.on_update
-        def _(_) -> None:
-            app.set_speed_limit(self.gui_speed.value)
+        on(self.gui_start, lambda e: app.run.start_from_gui(), "on_click")
+        on(self.gui_controls, lambda e: {"Pause": app.run.pause, "Resume": app.run.resume,
+                                         "Reset": app.run.reset}[e.target.value](), "on_click")
+        on(self.gui_speed, lambda e: app.run.set_speed_limit(self.gui_speed.value))
+        on(self.gui_upload, lambda e: app.run.load_custom_shape(self.gui_upload.value.name, self.gui_upload.value.content), "on_upload")
+        on(self.gui_open, lambda e: app.run.open_upload(self.gui_open.value.name, self.gui_open.value.content,
+                                                         self.gui_per_particle.value), "on_upload")
+        on(self.gui_colour, lambda e: app.run.set_colour_mode(_COLOUR_BY_LABEL[self.gui_colour.value]))
+        on(self.gui_camera, lambda e: app.camera.preset(e.client, e.target.value.lower()), "on_click")
+        on(self.gui_frame, lambda e: app.camera.frame(e.client), "on_click")
+        on(self.gui_save_png, lambda e: app.exports.save_view_png(e.client), "on_click")
+        on(self.gui_save_html, lambda e: app.exports.pile_html(e.client), "on_click")
+        on(self.gui_save_pile, lambda e: app.exports.pile_file(e.client), "on_click")
+        on(self.gui_replay_selected, lambda e: app.selection.replay(e.client), "on_click")
+        on(self.gui_trace_next, lambda e: app.replays.trace_next(e.client), "on_click")
+        on(self.gui_trace_particle, lambda e: app.replays.trace_particle(self.gui_particle.value, e.client), "on_click")
+        on(self.gui_event, lambda e: app.replays.seek(self.gui_event.value))
+        on(self.gui_previous, lambda e: app.replays.step(-1), "on_click")
+        on(self.gui_next, lambda e: app.replays.step(1), "on_click")
+        on(self.gui_playing, lambda e: app.replays.play(self.gui_playing.value))
+        on(self.gui_replay_pile, lambda e: app.replays.set_pile_mode(self.pile_mode()))
+        on(self.gui_follow, lambda e: app.replays.refresh())
+        on(self.gui_replay_html, lambda e: app.exports.replay_html(e.client), "on_click")
+        on(self.gui_close_replay, lambda e: app.replays.close(), "on_click")
 
-        @self.gui_upload.on_upload
-        def _(_) -> None:
-            upload = self.gui_upload.value
-            app.load_custom_shape(upload.name, upload.content)
+    @contextlib.contextmanager
+    def _quietly(self):
+        """Change handles without calling the app back (viser runs callbacks of server-side
+        assignments too)."""
+        previous = getattr(self._quiet, "on", False)
+        self._quiet.on = True
+        try:
+            yield
+        finally:
+            self._quiet.on = previous
 
-        @self.gui_open.on_upload
-        def _(_) -> None:
-            upload = self.gui_open.value
-            app.open_upload(upload.name, upload.content, self.gui_per_particle.value)
-
-        @self.gui_colour.on_update
-        def _(_) -> None:
-            app.set_colour_mode(_COLOUR_BY_LABEL[self.gui_colour.value])
-
-        @self.gui_frame.on_click
-        def _(event) -> None:
-            app.frame_camera(event.client)
-
-        @self.gui_save_png.on_click
-        def _(event) -> None:
-            app.save_view_png(event.client)
-
-        @self.gui_save_html.on_click
-        def _(event) -> None:
-            app.export_pile_html(event.client)
-
-        @self.gui_save_pile.on_click
-        def _(event) -> None:
-            app.download_pile(event.client)
-
-        @self.gui_trace_next.on_click
-        def _(_) -> None:
-            app.trace_next()
-
-        @self.gui_trace_particle.on_click
-        def _(_) -> None:
-            app.trace_particle(self.gui_particle.value)
-
-        @self.gui_event.on_update
-        def _(_) -> None:
-            app.replay_seek(self.gui_event.value)
-
-        @self.gui_previous.on_click
-        def _(_) -> None:
-            app.replay_step(-1)
-
-        @self.gui_next.on_click
-        def _(_) -> None:
-            app.replay_step(1)
-
-        @self.gui_playing.on_update
-        def _(_) -> None:
-            app.replay_play(self.gui_playing.value)
-
-        @self.gui_replay_html.on_click
-        def _(event) -> None:
-            app.export_replay_html(event.client)
-
-        @self.gui_close_replay.on_click
-        def _(_) -> None:
-            app.close_replay()
-
-    # ---- reading and showing ------------------------------------------------------------------
+    # ---- reading --------------------------------------------------------------------------------
 
     def settings(self) -> Settings:
         return Settings(
@@ -335,21 +333,103 @@ class Gui:
     def read_config(self) -> Config:
         return config_from_settings(self.settings(), self.custom_shape)
 
+    def replay_timing(self) -> tuple[float, int]:
+        """Frames per second and frames per event of replay playback."""
+        return max(1.0, float(self.gui_fps.value)), max(1, int(self.gui_frames_per_event.value))
+
+    def pile_mode(self) -> str:
+        return _REPLAY_PILE_BY_LABEL[self.gui_replay_pile.value]
+
+    def follow_particle(self) -> bool:
+        return bool(self.gui_follow.value)
+
+    # ---- showing --------------------------------------------------------------------------------
+
     def show_message(self, text: str, kind: str = "info") -> None:
         """A message at the top of the deposition folder (``kind``: info, error)."""
-        if not text:
-            self.gui_message.content = ""
-            return
-        prefix = "⚠️ " if kind == "error" else ""
+        prefix = "⚠️ " if kind == "error" and text else ""
         self.gui_message.content = f"{prefix}{text}"
 
-    def set_replay_controls(self, active: bool, n_events: int = 1) -> None:
-        for handle in (self.gui_event, self.gui_previous, self.gui_next, self.gui_playing,
-                       self.gui_replay_html, self.gui_close_replay):
-            handle.disabled = not active
-        self.gui_height_plot.visible = active
-        if active:
+    def notify(self, client, title: str, body: str, kind: str = "info") -> None:
+        """A toast in ``client``'s window; it replaces this client's previous toast (they do not
+        pile up over the view)."""
+        if client is None:
+            return
+        try:
+            old = self._toasts.pop(client.client_id, None)
+            if old is not None:
+                with contextlib.suppress(Exception):
+                    old.remove()
+            self._toasts[client.client_id] = client.add_notification(
+                title, body, color="red" if kind == "error" else "blue",
+                auto_close_seconds=12 if kind == "error" else 6)
+        except Exception:  # a client that just left
+            log.debug("notification to a leaving client dropped", exc_info=True)
+
+    def show_status(self, markdown: str, progress: float, animated: bool) -> None:
+        self.gui_figures.content = markdown
+        self.gui_progress.value = float(min(100.0, max(0.0, progress)))
+        self.gui_progress.animated = animated
+
+    def show_profile(self, z: np.ndarray, phi: np.ndarray, particles: int) -> None:
+        """The φ(z) plot, titled with the particle count it belongs to."""
+        self.gui_phi_plot.data = (np.asarray(z, dtype=np.float64), np.asarray(phi, dtype=np.float64))
+        self.gui_phi_plot.title = f"packing fraction against height, at {particles:,} particles"
+
+    def show_legend(self, html: str) -> None:
+        self.gui_legend.content = html
+
+    def set_colour_mode(self, mode: str) -> None:
+        with self._quietly():
+            self.gui_colour.value = COLOUR_LABELS[mode]
+
+    def set_custom_shape(self, shape: Shape) -> None:
+        self.custom_shape = shape
+        with self._quietly():
+            self.gui_shape.value = "custom"
+
+    def show_selection(self, markdown: str, replayable: bool) -> None:
+        self.gui_selection.content = markdown
+        self.gui_replay_selected.disabled = not replayable
+
+    def show_replay_text(self, markdown: str) -> None:
+        self.gui_replay_info.content = markdown
+
+    def show_replay_started(self, n_events: int, heights: np.ndarray) -> None:
+        """Enable the replay controls for ``n_events`` events; plot the cm heights."""
+        with self._quietly():
+            for handle in (self.gui_event, self.gui_previous, self.gui_next, self.gui_playing,
+                           self.gui_replay_html, self.gui_close_replay):
+                handle.disabled = False
             self.gui_event.max = max(1, n_events)
+            self.gui_event.value = 0
+            self.gui_playing.value = False
+        self.gui_height_plot.data = (np.arange(len(heights), dtype=np.float64), np.asarray(heights, dtype=np.float64))
+        self.gui_height_plot.visible = True
+
+    def show_replay_position(self, after_events: int) -> None:
+        with self._quietly():
+            self.gui_event.value = int(after_events)
+
+    def show_replay_stopped(self) -> None:
+        """Playback reached its end or was stopped."""
+        with self._quietly():
+            self.gui_playing.value = False
+
+    def show_replay_closed(self, text: str) -> None:
+        with self._quietly():
+            for handle in (self.gui_event, self.gui_previous, self.gui_next, self.gui_playing,
+                           self.gui_replay_html, self.gui_close_replay):
+                handle.disabled = True
+            self.gui_playing.value = False
+        self.gui_height_plot.visible = False
+        self.gui_replay_info.content = text
+
+    def expand_replay(self, particle: int | None = None) -> None:
+        """Put ``particle`` into the *Particle #* field (a click in the view chose it)."""
+        if particle is not None:
+            with self._quietly():
+                self.gui_particle.value = int(particle)
 
 
 def _infer_n(shape: Shape) -> int:
@@ -364,24 +444,22 @@ def _infer_n(shape: Shape) -> int:
     return 3
 
 
-def set_page_title_and_icon(server, title: str, icon_uri: str) -> None:
-    """Set the browser tab's title and favicon.
+def run_javascript(server, source: str) -> None:
+    """Run ``source`` in every browser, now and in those that connect later.
 
     viser has no public call for this; it sends the same `RunJavascriptMessage` that
     ``add_plotly`` uses to load plotly.js (replayed to every client that connects later).
     """
     from viser import _messages
 
-    script = (
+    server.gui._websock_interface.queue_message(_messages.RunJavascriptMessage(source=source))
+
+
+def set_page_title_and_icon(server, title: str, icon_uri: str) -> None:
+    """Set the browser tab's title and favicon."""
+    run_javascript(server, (
         f"(function(){{document.title={json.dumps(title)};"
         "var l=document.querySelector(\"link[rel~='icon']\");"
         "if(!l){l=document.createElement('link');l.rel='icon';document.head.appendChild(l);}"
         f"l.href={json.dumps(icon_uri)};}})();"
-    )
-    server.gui._websock_interface.queue_message(_messages.RunJavascriptMessage(source=script))
-
-
-def fmt(value: float | None, digits: int = 4) -> str:
-    if value is None or (isinstance(value, float) and not math.isfinite(value)):
-        return "–"
-    return f"{value:.{digits}g}"
+    ))

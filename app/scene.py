@@ -13,6 +13,7 @@ order (particle index over the run's particle count).
 
 from __future__ import annotations
 
+import contextlib
 import math
 import threading
 from dataclasses import dataclass, field
@@ -59,6 +60,26 @@ def cell_segments(box: tuple[float, float], height: float) -> np.ndarray:
     for a in corners:
         segments.append([[a[0], a[1], 0.0], [a[0], a[1], height]])
     return np.array(segments, dtype=np.float32)
+
+
+def first_hit(centres: np.ndarray, radii: np.ndarray, origin, direction) -> int | None:
+    """Index of the first sphere (centres (N, 3), radii (N,)) the ray ``origin + s direction``,
+    s > 0, meets; None when it meets none."""
+    if not len(radii):
+        return None
+    origin = np.asarray(origin, dtype=np.float64)
+    direction = np.asarray(direction, dtype=np.float64)
+    direction = direction / np.linalg.norm(direction)
+    relative = centres - origin
+    along = relative @ direction
+    miss2 = np.einsum("ij,ij->i", relative, relative) - along * along
+    inside = radii * radii - miss2
+    entry = along - np.sqrt(np.maximum(inside, 0.0))
+    hit = (inside >= 0) & (along + np.sqrt(np.maximum(inside, 0.0)) > 0)
+    if not hit.any():
+        return None
+    entry = np.where(hit, np.maximum(entry, 0.0), np.inf)
+    return int(np.argmin(entry))
 
 
 def look_at_wxyz(position: np.ndarray, target: np.ndarray, up=(0.0, 0.0, 1.0)) -> np.ndarray:
@@ -251,6 +272,48 @@ class Colouring:
         raise ValueError(f"colour mode {self.mode!r} is not one of {', '.join(COLOUR_MODES)}")
 
 
+def _hex(rgb) -> str:
+    return "#%02x%02x%02x" % tuple(int(c) for c in rgb)
+
+
+def _bar(name: str, lo: float, hi: float, what: str, integer: bool = False) -> str:
+    from .figures import plain
+
+    stops = ", ".join(_hex(c) for c in colour_map(np.linspace(lo, hi, 9), lo, hi, name))
+    ticks = np.linspace(lo, hi, 5)
+    labels = "".join(
+        f'<span>{int(round(t)):,}</span>' if integer else f"<span>{plain(t, 3)}</span>" for t in ticks)
+    return (
+        '<div style="font-size:0.78em;line-height:1.3;margin:2px 0 6px 0">'
+        f'<div style="height:12px;border-radius:3px;background:linear-gradient(to right, {stops})"></div>'
+        f'<div style="display:flex;justify-content:space-between">{labels}</div>'
+        f"<div>{what}</div></div>"
+    )
+
+
+def legend_html(colouring: Colouring, radius: float | None = None) -> str:
+    """A colour bar (or the palette) of ``colouring`` with its numbers and units, as HTML for
+    the GUI; ``radius`` (a sphere's, in the input's length unit) says what a length unit is."""
+    unit = f"length unit of the input; a sphere's radius is {radius:g}" if radius else "length unit of the input"
+    if colouring.mode == "particle":
+        swatches = "".join(
+            f'<span style="display:inline-block;width:10px;height:12px;background:{_hex(c)}"></span>'
+            for c in PALETTE)
+        return ('<div style="font-size:0.78em;line-height:1.3;margin:2px 0 6px 0">'
+                f"<div>{swatches}</div><div>one colour per particle ({len(PALETTE)} colours; "
+                "particles deposited one after the other differ)</div></div>")
+    if colouring.mode == "height":
+        return _bar("viridis", 0.0, colouring.height_scale, f"height z of the sphere's centre ({unit})")
+    if colouring.mode == "order":
+        return _bar("plasma", 0.0, max(colouring.particle_count - 1, 1),
+                    "deposition order: particle index (0 first)", integer=True)
+    if colouring.mode == "contacts":
+        known = "" if colouring.contacts is not None else "; grey until the first analysis"
+        return _bar("turbo", 0.0, colouring.contacts_scale,
+                    f"sphere contacts of each particle with other particles (floor not counted){known}", integer=True)
+    raise ValueError(f"colour mode {colouring.mode!r} is not one of {', '.join(COLOUR_MODES)}")
+
+
 # --------------------------------------------------------------------------- streaming
 
 
@@ -316,6 +379,9 @@ class SphereStreamer:
         self._chunks: list[_Chunk] = []
         self._limit: int | None = None  # show only the first spheres (replay of an old particle)
         self._dim = 0.0
+        self._opacity: float | None = None
+        #: called with viser's click event when a sphere of the pile is clicked
+        self.on_click = None
 
     def _reset_arrays(self) -> None:
         self._centres = np.zeros((0, 3), dtype=np.float64)
@@ -416,6 +482,22 @@ class SphereStreamer:
             self._dim = float(min(max(amount, 0.0), 1.0))
             self.recolour()
 
+    def set_opacity(self, opacity: float | None) -> None:
+        """Draw every chunk with ``opacity`` (None: opaque), e.g. a ghosted pile during a
+        replay. Sent at once (one small message per chunk)."""
+        with self._flush_lock, self._lock:
+            self._opacity = opacity
+            for chunk in self._chunks:
+                if chunk.handle is not None:
+                    chunk.handle.opacity = opacity
+
+    def pick(self, origin, direction) -> int | None:
+        """Index of the first shown sphere the ray ``origin + s direction`` (s > 0, scene units)
+        meets, or None."""
+        with self._lock:
+            n = self._count if self._limit is None else min(self._count, self._limit)
+            return first_hit(self._centres[:n] * self.unit, self._radii[:n] * self.unit, origin, direction)
+
     def show_prefix(self, limit: int | None) -> None:
         """Show only the first ``limit`` spheres (None: all), e.g. the pile as an early particle
         found it."""
@@ -478,9 +560,11 @@ class SphereStreamer:
                 batched_colors=colours,
                 material=self.material,
                 lod=self.lod,
+                opacity=self._opacity,
                 cast_shadow=False,
                 receive_shadow=False,
             )
+            chunk.handle.on_click(self._clicked)
             self.stats.chunk_sends += 1
             self.stats.spheres_sent += count
         elif colours_only:
@@ -504,6 +588,10 @@ class SphereStreamer:
             self.stats.spheres_sent += count
         chunk.sent = count
         chunk.visible = True
+
+    def _clicked(self, event) -> None:
+        if self.on_click is not None:
+            self.on_click(event)
 
     def clear(self) -> None:
         """Remove every chunk from the scene and forget all spheres."""
@@ -565,37 +653,72 @@ class CellOutline:
 # --------------------------------------------------------------------------- replay nodes
 
 PARTICLE_COLOUR = (24, 64, 200)
+OWN_CONTACT_COLOUR = (80, 170, 255)  # the particle's spheres that touch the pile
 CONTACT_COLOUR = (255, 150, 20)
 HIT_COLOUR = (222, 38, 38)
 PATH_COLOUR = (20, 24, 36)
+AXIS_COLOUR = (20, 150, 60)
+GHOST_COLOUR = (196, 198, 204)
+GHOST_OPACITY = 0.3
 _HIGHLIGHTS = 4  # three contacts and the sphere the event ends on
 
 
-class ReplayScene:
-    """Scene nodes of a descent replay: the moving particle, highlighted pile spheres and the
-    centre-of-mass path.
+@dataclass(frozen=True)
+class Moment:
+    """What a replay shows at one position of its timeline (see `app.replay_control.moment`)."""
 
-    ``replay`` is an `app.replay.Replay` (used through ``radii``, ``n_events``, ``spheres_at``,
-    ``contacts_before``, ``contacts_after``, ``hit`` and ``cm_segments``); ``pile_centres`` and
-    ``pile_radii`` are the pile's spheres, indexed as in the trace's contacts.
+    label: str  # short text beside the particle
+    pile_contacts: tuple[int, ...] = ()  # pile spheres touched
+    own_contacts: tuple[int, ...] = ()  # the particle's own spheres that touch
+    hit: int | None = None  # pile sphere the event ends on (collision), not yet touched
+    axis: tuple[np.ndarray, np.ndarray] | None = None  # rotation axis: point, unit direction
+
+
+def near_path(pile_centres: np.ndarray, pile_radii: np.ndarray, path: np.ndarray, reach: float,
+              box: tuple[float, float] | None) -> np.ndarray:
+    """Indices of the pile spheres within ``reach`` of a point of ``path`` (P, 3), minimum
+    image in x and y when ``box`` is known."""
+    if not len(pile_radii) or not len(path):
+        return np.zeros(0, dtype=np.int64)
+    near = np.zeros(len(pile_radii), dtype=bool)
+    for point in path:
+        delta = pile_centres - point
+        if box is not None:
+            delta[:, 0] -= box[0] * np.round(delta[:, 0] / box[0])
+            delta[:, 1] -= box[1] * np.round(delta[:, 1] / box[1])
+        near |= np.einsum("ij,ij->i", delta, delta) <= (reach + pile_radii) ** 2
+    return np.flatnonzero(near)
+
+
+class ReplayScene:
+    """Scene nodes of a descent replay: the moving particle, the pile near its path (ghosted),
+    the touched spheres highlighted and labelled as the event text names them, the rotation
+    axis, the centre-of-mass path and a label with the event.
+
+    ``replay`` is an `app.replay.Replay` (used through ``radii``, ``offsets``, ``box``,
+    ``spheres_at`` and ``cm_segments``); ``pile_centres`` and ``pile_radii`` are the pile's
+    spheres, indexed as in the trace's contacts. ``near`` (bool): draw the ghosted pile near the
+    path (the app hides its own pile then).
     """
 
-    def __init__(self, server, replay, pile_centres, pile_radii, name: str = "/replay",
-                 unit: float = UNIT) -> None:
+    def __init__(self, server, replay, pile_centres, pile_radii, *, near: bool = True,
+                 name: str = "/replay", unit: float = UNIT) -> None:
         self.server = server
         self.unit = float(unit)
         self.replay = replay
         self.name = name
         self.pile_centres = np.asarray(pile_centres, dtype=np.float64)
         self.pile_radii = np.asarray(pile_radii, dtype=np.float64)
+        radii = np.asarray(replay.radii, dtype=np.float64)
+        self.extent = float(np.max(np.linalg.norm(replay.offsets, axis=1) + radii)) if len(radii) else 1.0
         vertices, faces = unit_sphere(2)
-        k = len(replay.radii)
+        k = len(radii)
         identity = np.tile(np.array([1.0, 0.0, 0.0, 0.0], dtype=np.float32), (k, 1))
         self.particle = server.scene.add_batched_meshes_simple(
             f"{name}/particle", vertices, faces,
             batched_wxyzs=identity,
             batched_positions=(replay.spheres_at(0) * unit).astype(np.float32),
-            batched_scales=(np.asarray(replay.radii) * unit).astype(np.float32),
+            batched_scales=(radii * unit).astype(np.float32),
             batched_colors=np.tile(np.array(PARTICLE_COLOUR, dtype=np.uint8), (k, 1)),
             lod="off", cast_shadow=False, receive_shadow=False,
         )
@@ -607,6 +730,16 @@ class ReplayScene:
             batched_colors=np.tile(np.array(CONTACT_COLOUR, dtype=np.uint8), (_HIGHLIGHTS, 1)),
             lod="off", cast_shadow=False, receive_shadow=False,
         )
+        self.labels = [
+            server.scene.add_label(f"{name}/label_{j}", "", position=(0.0, 0.0, 0.0), visible=False,
+                                   font_screen_scale=0.8, anchor="bottom-left")
+            for j in range(_HIGHLIGHTS)
+        ]
+        self.event_label = server.scene.add_label(
+            f"{name}/event", "", position=(0.0, 0.0, 0.0), font_screen_scale=0.9, anchor="bottom-center")
+        self.axis = server.scene.add_line_segments(
+            f"{name}/axis", points=np.zeros((1, 2, 3), dtype=np.float32), colors=AXIS_COLOUR,
+            thickness=4.0, thickness_units="screen", visible=False)
         segments = replay.cm_segments()
         self.path = None
         if len(segments):
@@ -614,44 +747,74 @@ class ReplayScene:
                 f"{name}/path", points=(segments * unit).astype(np.float32), colors=PATH_COLOUR,
                 thickness=2.5, thickness_units="screen",
             )
+        self.near = None
+        self.near_indices = np.zeros(0, dtype=np.int64)
+        if near and len(self.pile_radii):
+            path = np.concatenate(replay.cm_path()) if replay.n_events else replay.spheres_at(0)
+            self.near_indices = near_path(self.pile_centres, self.pile_radii, path,
+                                          self.extent + 8.0 * float(radii.max()), replay.box)
+            if len(self.near_indices):
+                m = len(self.near_indices)
+                self.near = server.scene.add_batched_meshes_simple(
+                    f"{name}/near_pile", *unit_sphere(1),
+                    batched_wxyzs=np.tile(np.array([1.0, 0.0, 0.0, 0.0], dtype=np.float32), (m, 1)),
+                    batched_positions=(self.pile_centres[self.near_indices] * unit).astype(np.float32),
+                    batched_scales=(self.pile_radii[self.near_indices] * unit).astype(np.float32),
+                    batched_colors=np.tile(np.array(GHOST_COLOUR, dtype=np.uint8), (m, 1)),
+                    opacity=GHOST_OPACITY, lod="off", cast_shadow=False, receive_shadow=False,
+                )
 
-    def highlighted(self, position: float) -> tuple[list[int], int | None]:
-        """Pile spheres in contact at timeline ``position`` and the one the event ends on."""
-        n = self.replay.n_events
-        if n == 0:
-            return [], None
-        if position >= n:
-            return [p for _, p in self.replay.contacts_after(n) if p >= 0], None
-        k = math.floor(max(position, 0.0))
-        contacts = [p for _, p in self.replay.contacts_before(k) if p >= 0]
-        hit = self.replay.hit(k)
-        return contacts, (hit if hit is not None and hit >= 0 else None)
-
-    def show(self, position: float) -> None:
-        """Move the particle to timeline ``position`` (events, fractional within an event)."""
-        spheres = (self.replay.spheres_at(position) * self.unit).astype(np.float32)
-        contacts, hit = self.highlighted(position)
+    def show(self, position: float, moment: Moment) -> None:
+        """Move the particle to timeline ``position`` (events, fractional within an event) and
+        show ``moment``'s highlights, axis and label."""
+        world = self.replay.spheres_at(position)
+        spheres = (world * self.unit).astype(np.float32)
+        colours = np.tile(np.array(PARTICLE_COLOUR, dtype=np.uint8), (len(spheres), 1))
+        for d in moment.own_contacts:
+            if 0 <= d < len(colours):
+                colours[d] = OWN_CONTACT_COLOUR
         positions = np.zeros((_HIGHLIGHTS, 3), dtype=np.float32)
         scales = np.zeros(_HIGHLIGHTS, dtype=np.float32)
-        colours = np.tile(np.array(CONTACT_COLOUR, dtype=np.uint8), (_HIGHLIGHTS, 1))
-        slots = [(p, CONTACT_COLOUR) for p in contacts[:3]]
-        if hit is not None and hit not in contacts:
-            slots.append((hit, HIT_COLOUR))
-        for j, (p, colour) in enumerate(slots[:_HIGHLIGHTS]):
+        highlight_colours = np.tile(np.array(CONTACT_COLOUR, dtype=np.uint8), (_HIGHLIGHTS, 1))
+        slots = [(p, CONTACT_COLOUR, f"sphere {p}") for p in moment.pile_contacts[:3]]
+        if moment.hit is not None and moment.hit not in moment.pile_contacts:
+            slots.append((moment.hit, HIT_COLOUR, f"→ sphere {moment.hit}"))
+        labels = [("", None)] * _HIGHLIGHTS
+        for j, (p, colour, text) in enumerate(slots[:_HIGHLIGHTS]):
             if 0 <= p < len(self.pile_radii):
                 positions[j] = self.pile_centres[p] * self.unit
                 scales[j] = 1.03 * self.pile_radii[p] * self.unit
-                colours[j] = colour
+                highlight_colours[j] = colour
+                labels[j] = (text, positions[j] + np.float32(self.pile_radii[p] * self.unit))
+        top = world[:, 2].max() + self.extent
+        centre = world.mean(axis=0)
         with self.server.atomic():
             self.particle.batched_positions = spheres
+            self.particle.batched_colors = colours
             self.highlight.batched_positions = positions
             self.highlight.batched_scales = scales
-            self.highlight.batched_colors = colours
+            self.highlight.batched_colors = highlight_colours
+            for label, (text, at) in zip(self.labels, labels):
+                if text:
+                    label.text = text
+                    label.position = tuple(float(v) for v in at)
+                label.visible = bool(text)
+            self.event_label.text = moment.label
+            self.event_label.position = (float(centre[0] * self.unit), float(centre[1] * self.unit),
+                                         float(top * self.unit))
+            if moment.axis is not None:
+                point, direction = moment.axis
+                half = 1.6 * self.extent
+                ends = np.array([[point - half * direction, point + half * direction]])
+                if self.replay.box is not None:  # beside the drawn (wrapped) particle
+                    shift = centre - self.replay.pose_at(position).spheres(self.replay.offsets).mean(axis=0)
+                    ends = ends + shift
+                self.axis.points = (ends * self.unit).astype(np.float32)
+            self.axis.visible = moment.axis is not None
 
     def remove(self) -> None:
-        for handle in (self.particle, self.highlight, self.path):
+        for handle in (self.particle, self.highlight, self.path, self.near, self.axis,
+                       self.event_label, *self.labels):
             if handle is not None:
-                try:
+                with contextlib.suppress(Exception):
                     handle.remove()
-                except Exception:
-                    pass

@@ -43,8 +43,8 @@ def cannot_start(error: BaseException) -> str | None:
 
 
 #: Statuses of a run, in the words the GUI shows.
-IDLE, STARTING, RUNNING, PAUSED, DONE, STOPPED, ERROR = (
-    "idle", "starting", "running", "paused", "done", "stopped", "error",
+IDLE, STARTING, RUNNING, PAUSING, PAUSED, DONE, STOPPED, ERROR = (
+    "idle", "starting", "running", "pausing", "paused", "done", "stopped", "error",
 )
 
 
@@ -69,6 +69,7 @@ class _Run:
         self.config = config
         self.stop = threading.Event()
         self.go = threading.Event()  # set: running, clear: paused
+        self.halted = False  # the thread saw ``go`` clear between two particles (a true pause)
         self.lock = threading.RLock()  # guards `deposition` (step vs. traces)
         self.deposition: Deposition | None = None
         self.state = STARTING
@@ -191,8 +192,9 @@ class Worker:
                 return WorkerStatus(0, IDLE, 0, 0, 0.0, 0.0, 0, None, None)
             now = time.monotonic()
             state = run.state
-            if state == RUNNING and not run.go.is_set():
-                state = PAUSED
+            if state in (STARTING, RUNNING) and not run.go.is_set():
+                # paused only once the thread stands between two particles
+                state = PAUSED if run.halted else PAUSING
             rate = 0.0
             if state == RUNNING and run.times:
                 window = min(3.0, now - run.times[0])
@@ -223,7 +225,10 @@ class Worker:
                 run.deposition = deposition
             last = None
             while not run.stop.is_set() and not deposition.done:
-                if not run.go.wait(0.1):
+                with self._lock:  # pause() clears ``go`` under the same lock
+                    run.halted = not run.go.is_set()
+                if run.halted:
+                    run.go.wait(0.1)
                     last = None
                     continue
                 if run.stop.is_set():

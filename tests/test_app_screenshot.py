@@ -15,7 +15,7 @@ if not os.path.exists(CHROMIUM):
 
 from PIL import Image
 
-from engine.cli import main as sdbd
+from app.cli import main as sdbd
 
 
 def _image(path) -> np.ndarray:

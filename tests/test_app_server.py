@@ -14,11 +14,10 @@ import urllib.request
 import numpy as np
 import pytest
 
-from app.cli import config_from_args, pile_from_args
+from app.cli import build_parser, config_from_args, pile_from_args
 from app.scene import UNIT
 from app.server import App
 from app.worker import DONE, ERROR, PAUSED, RUNNING, STOPPED
-from engine.cli import build_parser
 from engine.deposition import Config, Deposition
 from engine.errors import ConfigError
 from engine.packing import Packing
@@ -90,7 +89,7 @@ def test_default_pile_arrives_and_figures_update(app):
     wait_for(lambda: app.publish() == 0 and app.streamer.count == 40 * 13)
     assert app.streamer.n_chunks == 1
     wait_for(lambda: app.figures.filling_height is not None, timeout=20)
-    app._refresh_figures(force=True)
+    app.refresh_status(force=True)
     text = app.gui.gui_figures.content
     assert "40" in text and "filling height" in text
     assert app.gui.gui_progress.value == pytest.approx(100.0)
@@ -142,14 +141,14 @@ def test_bad_values_show_the_message_and_change_nothing(app, setting, value, wor
 
 def test_malformed_upload_changes_nothing(app):
     app.gui.custom_shape = None
-    app.load_custom_shape("../evil dir/cluster.txt", b"0 0 0 30\n1 2 3\n")
+    app.run.load_custom_shape("../evil dir/cluster.txt", b"0 0 0 30\n1 2 3\n")
     message = app.gui.gui_message.content
     assert "cluster.txt line 2" in message and "x y z R" in message, message
     assert "/tmp" not in message and "evil dir" not in message
     assert app.gui.custom_shape is None
     assert app.gui.gui_shape.value == "spiky"
 
-    app.load_custom_shape("dimer.txt", b"# a dimer\n0 0 0 30\n60 0 0 30\n")
+    app.run.load_custom_shape("dimer.txt", b"# a dimer\n0 0 0 30\n60 0 0 30\n")
     assert app.gui.custom_shape is not None and len(app.gui.custom_shape.radii) == 2
     assert app.gui.gui_shape.value == "custom"
     app.gui.gui_count.value = 10
@@ -167,7 +166,11 @@ def test_pause_resume_reset_during_a_run(app):
     wait_for(lambda: app.worker.status().state == PAUSED)
     settled = app.worker.status().settled
     time.sleep(0.3)
-    assert app.worker.status().settled <= settled + 1
+    assert app.worker.status().settled == settled  # paused means between two particles
+    app.publish()
+    app.refresh_status(force=True)
+    assert f"paused after particle {settled:,}" in app.gui.gui_figures.content
+    assert app.particles_shown == settled  # every particle settled before the pause is shown
     app.gui.gui_controls.value = "Resume"
     wait_for(lambda: app.worker.status().settled > settled + 5)
     rate = app.worker.status().rate
@@ -227,33 +230,47 @@ def test_replay_controls(app):
     app.publish()
     app.gui.gui_particle.value = 30
     click(app.gui.gui_trace_particle)
-    state = app.replay
+    state = app.replays.state
     assert state is not None and state.replay.trace.settled.index == 30
-    assert app.streamer._limit == int(np.sum(state.pile_particle < 30)) == 30 * 13
+    assert int(np.sum(state.pile_particle < 30)) == len(state.pile_radii) == 30 * 13
+    # default: the app's pile hidden, the pile near the path drawn ghosted by the replay
+    assert app.streamer._limit == 0
+    near = state.scene.near_indices
+    assert 0 < len(near) < 30 * 13 and state.scene.near.opacity < 1
+    app.gui.gui_replay_pile.value = "ghosted, whole pile"  # the pile as the particle found it
+    state = app.replays.state
+    assert app.streamer._limit == 30 * 13 and app.streamer._opacity < 1 and state.scene.near is None
+    app.gui.gui_replay_pile.value = "ghosted, only near the particle"
+    state = app.replays.state
     assert not app.gui.gui_event.disabled and app.gui.gui_event.max == state.replay.n_events
-    assert "event 1 of" in app.gui.gui_replay_info.content
+    assert "before event 1 of" in app.gui.gui_replay_info.content
     click(app.gui.gui_next)
     assert state.position == 1.0 and app.gui.gui_event.value == 1
     app.gui.gui_event.value = state.replay.n_events
-    assert "settled after" in app.gui.gui_replay_info.content
+    n = state.replay.n_events
+    assert f"after event {n} of {n}: settled" in app.gui.gui_replay_info.content
+    app.gui.gui_event.value = 1  # position k: after event k, and names event k
+    assert "after event 1 of" in app.gui.gui_replay_info.content
+    assert state.replay.describe(0) in app.gui.gui_replay_info.content
     app.gui.gui_event.value = 0
     app.gui.gui_fps.value = 60
     app.gui.gui_frames_per_event.value = 2
     app.gui.gui_playing.value = True
     wait_for(lambda: not state.playing, timeout=30)
     assert state.position == state.replay.n_events
-    page = app.export_replay_html(None)
+    page = app.exports.replay_html(None)
     assert page.startswith("<!doctype html>") and "__VISER_EMBED_DATA__" in page and "sdbd" in page
 
     click(app.gui.gui_trace_particle)  # a second trace replaces the first
     app.gui.gui_particle.value = 0  # the first particle fell on the bare floor
     click(app.gui.gui_trace_particle)
-    assert app.replay.replay.trace.settled.index == 0 and app.streamer._limit == 0
+    assert app.replays.state.replay.trace.settled.index == 0 and app.streamer._limit == 0
     click(app.gui.gui_trace_next)  # all deposited: the engine's message, nothing breaks
-    assert "trace an earlier particle" in app.gui.gui_message.content
+    assert "no next particle" in app.gui.gui_message.content  # said where the user looks:
+    assert "no next particle" in app.gui.gui_replay_info.content  # the replay panel too
     click(app.gui.gui_close_replay)
-    assert app.replay is None and app.streamer._limit is None
-    page = app.export_pile_html(None)
+    assert app.replays.state is None and app.streamer._limit is None and app.streamer._opacity is None
+    page = app.exports.pile_html(None)
     assert "__VISER_EMBED_DATA__" in page and "<title>sdbd pile</title>" in page
 
 
@@ -263,8 +280,8 @@ def test_trace_next_pauses_and_close_resumes():
         app.worker.speed_limit = 300
         wait_for(lambda: app.worker.status().settled > 20)
         click(app.gui.gui_trace_next)
-        assert app.replay is not None and app.worker.status().state == PAUSED
-        index = app.replay.replay.trace.settled.index
+        assert app.replays.state is not None and app.worker.status().state == PAUSED
+        index = app.replays.state.replay.trace.settled.index
         assert index >= 20
         app.gui.gui_close_replay.value = True
         wait_for(lambda: app.worker.status().state == RUNNING)
@@ -276,7 +293,7 @@ def test_download_pile_roundtrip(app, tmp_path):
     from engine.packing_files import load_pile
 
     wait_for(lambda: app.worker.status().state == DONE)
-    data = app.download_pile(None)
+    data = app.exports.pile_file(None)
     path = tmp_path / "pile.npz"
     path.write_bytes(data)
     packing, metadata = load_pile(path)
@@ -306,7 +323,7 @@ def test_open_positions_file_shows_its_spheres_and_figures(positions_file):
         volume = float(np.sum(4.0 / 3.0 * np.pi * expected.radii**3))
         assert len(z) == len(phi) > 3
         assert np.sum(phi) * (z[1] - z[0]) * 3000.0 * 3000.0 == pytest.approx(volume, rel=1e-9)
-        app._refresh_figures(force=True)
+        app.refresh_status(force=True)
         assert "viewing spiky30.txt" in app.gui.gui_figures.content
         assert "**30**" in app.gui.gui_figures.content
 
@@ -318,12 +335,12 @@ def test_open_positions_file_shows_its_spheres_and_figures(positions_file):
         assert app.streamer.colouring.height_scale == pytest.approx(float(np.max(expected.centres[:, 2] + expected.radii)))
 
         click(app.gui.gui_trace_next)  # no descents to replay: the message, nothing else
-        assert "no descents to replay" in app.gui.gui_message.content and app.replay is None
+        assert "no descents to replay" in app.gui.gui_message.content and app.replays.state is None
         app.gui.gui_particle.value = 3
         click(app.gui.gui_trace_particle)
-        assert "no descents to replay" in app.gui.gui_message.content and app.replay is None
+        assert "no descents to replay" in app.gui.gui_message.content and app.replays.state is None
         assert "no descents" in app.gui.gui_replay_info.content
-        assert len(app.download_pile(None)) > 0
+        assert len(app.exports.pile_file(None)) > 0
 
         click(app.gui.gui_start)  # "Start new pile" deposits again
         assert app.opened is None

@@ -1,7 +1,9 @@
-"""The ``sdbd`` command: one sub-command per module; bad input exits with code 2, no traceback.
+"""The engine's sub-commands of ``sdbd``: one module each; bad input exits with code 2, no traceback.
 
 ``deposit`` and ``verify`` reproduce and check the original program; ``analyze`` and ``export``
-read any pile; ``serve`` and ``screenshot`` come from the browser app (imported only when used).
+read any pile. The full ``sdbd`` command (these plus the browser app's ``serve`` and
+``screenshot``) is assembled in ``app/cli.py``, where both packages are visible: the engine never
+imports the app. ``python -m engine`` runs the engine's commands alone.
 """
 
 from __future__ import annotations
@@ -12,8 +14,7 @@ import sys
 
 from ..errors import ConfigError
 
-_ENGINE_COMMANDS = ("deposit", "verify", "analyze", "export")
-_APP_COMMANDS = ("serve", "screenshot")
+COMMANDS = ("deposit", "verify", "analyze", "export")
 
 
 def _engine_commands() -> dict:
@@ -39,39 +40,36 @@ class Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
-def build_parser(with_app: bool = True) -> argparse.ArgumentParser:
+def build_parser(extra=()) -> argparse.ArgumentParser:
+    """The ``sdbd`` parser with the engine's sub-commands; each of ``extra`` (callables taking
+    the sub-parsers) adds more. A sub-command's parser sets ``func(args) -> exit code``."""
     parser = Parser(
         prog="sdbd",
         description="Steepest descent ballistic deposition of rigid clusters of spheres.",
     )
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for module in _engine_commands().values():
+    for name, module in _engine_commands().items():
         module.add_parser(commands)
-    if with_app:
-        from app import cli as app_cli
-
-        app_cli.add_serve_parser(commands)
-        app_cli.add_screenshot_parser(commands)
+        commands.choices[name].set_defaults(func=module.run)
+    for add in extra:
+        add(commands)
     return parser
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Run one sub-command; return its exit code (2 for bad input, 130 when interrupted)."""
+def dispatch(build, argv: list[str] | None = None) -> int:
+    """Parse ``argv`` with the parser ``build()`` makes and run its sub-command; return its exit
+    code (2 for bad input, 130 when interrupted, also while the modules load)."""
     argv = sys.argv[1:] if argv is None else argv
     try:
-        return _run(argv)
+        return _run(build, argv)
     except KeyboardInterrupt:  # Ctrl-C before a command handles it (while the modules load)
         print("sdbd: interrupted", file=sys.stderr)
         return 130
 
 
-def _run(argv: list[str]) -> int:
-    needs_app = not argv or argv[0] in _APP_COMMANDS or argv[0] in ("-h", "--help")
-    parser = build_parser(with_app=needs_app)
-    args = parser.parse_args(argv)
+def _run(build, argv: list[str]) -> int:
+    args = build().parse_args(argv)
     try:
-        if args.command in _ENGINE_COMMANDS:
-            return _engine_commands()[args.command].run(args)
         return args.func(args)
     except ConfigError as error:
         print(f"sdbd {args.command}: error: {_one_line(str(error))}", file=sys.stderr)
@@ -92,3 +90,8 @@ def _run(argv: list[str]) -> int:
 def _one_line(text: str) -> str:
     """Messages quote values with repr, so a value's newline prints as \\n; this catches the rest."""
     return " ".join(text.splitlines())
+
+
+def main(argv: list[str] | None = None) -> int:
+    """The engine's commands alone (``python -m engine``)."""
+    return dispatch(build_parser, argv)

@@ -1,0 +1,181 @@
+"""The browsers' cameras: the initial view, presets (top, side, isometric, follow), *Frame the
+pile*, and following the top of a growing pile until the user moves the camera.
+
+Each browser follows the pile's top (its camera is re-framed when the pile has grown by a
+quarter) until its user moves the camera: viser reports every camera change, and a pose that is
+not the one this module set last means the user moved it. *Frame the pile* and the *Follow*
+preset make a camera follow again.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import threading
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from .scene import CameraView, frame_pile
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .server import App
+
+log = logging.getLogger("sdbd.app")
+
+#: Fraction of the half-width by which the view puts the pile left of centre (the GUI panel
+#: covers the right of the window).
+PANEL_OFFSET = 0.22
+#: (azimuth, elevation) in degrees of the presets; "follow" is the isometric view that follows.
+PRESETS = {"top": (0.0, 89.0), "side": (0.0, 4.0), "isometric": (35.0, 22.0), "follow": (35.0, 22.0)}
+#: The pile's top must grow by this factor before following cameras are re-framed.
+REFRAME_GROWTH = 1.25
+#: Scene-unit distance below which a reported camera pose is the one we set.
+SAME_POSE = 1e-3
+
+
+class CameraControl:
+    """Camera handling for every connected browser (thread-safe)."""
+
+    def __init__(self, app: App) -> None:
+        self.app = app
+        self._lock = threading.Lock()
+        self._set: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # the pose we last set per client
+        self._following: dict[int, bool] = {}
+        self._preset: dict[int, str] = {}
+        self._framed_top = 0.0
+
+    # ---- what to look at ----------------------------------------------------------------------
+
+    def view(self, preset: str, aspect: float, top: float | None = None) -> CameraView:
+        azimuth, elevation = PRESETS[preset]
+        top = max(self.app.top if top is None else top, 1.0)
+        return frame_pile(self.app.box, top, aspect=aspect, azimuth=azimuth, elevation=elevation,
+                          offset=PANEL_OFFSET)
+
+    @staticmethod
+    def aspect(client) -> float:
+        try:
+            camera = client.camera
+            return float(camera.aspect) if camera.image_height else 16 / 10
+        except Exception:
+            return 16 / 10
+
+    # ---- connections --------------------------------------------------------------------------
+
+    def connected(self, client) -> None:
+        """A new browser: it follows the top; its camera changes tell us when the user moves it."""
+        cid = client.client_id
+        with self._lock:
+            self._following[cid] = True
+            self._preset[cid] = "follow"
+            initial = self.app.server.initial_camera
+            self._set[cid] = (np.asarray(initial.position, dtype=np.float64),
+                              np.asarray(initial.look_at, dtype=np.float64))
+        try:
+            client.camera.near = 0.05
+            client.camera.far = 20_000.0
+            client.camera.on_update(self._camera_moved)
+        except Exception:  # the client left again
+            log.debug("client %s left during connect", cid)
+
+    def disconnected(self, client) -> None:
+        with self._lock:
+            for table in (self._set, self._following, self._preset):
+                table.pop(client.client_id, None)
+
+    def _camera_moved(self, camera) -> None:
+        cid = camera.client.client_id
+        with self._lock:
+            expected = self._set.get(cid)
+            if expected is None:
+                return
+            position, look_at = expected
+            moved = (np.linalg.norm(np.asarray(camera.position) - position) > SAME_POSE * max(1.0, np.linalg.norm(position))
+                     or np.linalg.norm(np.asarray(camera.look_at) - look_at) > SAME_POSE * max(1.0, np.linalg.norm(look_at)))
+            if moved:
+                self._following[cid] = False
+
+    def following(self, client) -> bool:
+        with self._lock:
+            return self._following.get(client.client_id, True)
+
+    # ---- moving -------------------------------------------------------------------------------
+
+    def move(self, client, position, look_at) -> None:
+        """Put ``client``'s camera at ``position`` looking at ``look_at`` (scene units)."""
+        position = np.asarray(position, dtype=np.float64)
+        look_at = np.asarray(look_at, dtype=np.float64)
+        with self._lock:
+            self._set[client.client_id] = (position, look_at)
+        try:
+            with client.atomic():
+                client.camera.up_direction = (0.0, 0.0, 1.0)
+                client.camera.position = tuple(position)
+                client.camera.look_at = tuple(look_at)
+        except Exception:  # a client that just left
+            log.debug("camera move skipped", exc_info=True)
+
+    def preset(self, client, name: str) -> None:
+        """Move ``client``'s camera to a preset; "follow" (like *Frame the pile*) also follows
+        the top again."""
+        if client is None:
+            return
+        view = self.view(name, self.aspect(client))
+        with self._lock:
+            self._preset[client.client_id] = name
+        self.move(client, view.position, view.look_at)
+        with self._lock:
+            self._following[client.client_id] = name == "follow"
+
+    def frame(self, client) -> None:
+        """Frame the whole pile from the client's current preset and follow its top again."""
+        if client is None:
+            return
+        with self._lock:
+            name = self._preset.get(client.client_id, "follow")
+        view = self.view(name, self.aspect(client))
+        self.move(client, view.position, view.look_at)
+        with self._lock:
+            self._following[client.client_id] = True
+
+    def frame_all(self) -> None:
+        """Frame every browser (a new pile or a file was opened)."""
+        self._framed_top = 0.0
+        for client in self.app.clients():
+            with self._lock:
+                self._preset[client.client_id] = "follow"
+            self.frame(client)
+
+    # ---- the growing pile ---------------------------------------------------------------------
+
+    def reset(self) -> None:
+        """A new, empty pile: frame a short column of the new cell for browsers connecting now."""
+        self._framed_top = 0.0
+        self.update_initial(0.4 * min(self.app.box))
+
+    def update_initial(self, top: float) -> None:
+        """The camera of browsers that connect from now on."""
+        view = self.view("isometric", 16 / 10, top)
+        camera = self.app.server.initial_camera
+        camera.near, camera.far = 0.05, 20_000.0
+        camera.up = (0.0, 0.0, 1.0)
+        camera.position = view.position
+        camera.look_at = view.look_at
+        camera.fov = view.fov
+
+    def pile_grew(self, top: float) -> None:
+        """Re-frame the following browsers (and the initial camera) when the top has grown by
+        `REFRAME_GROWTH` since the last framing. Not during a replay (it places the camera)."""
+        if top <= REFRAME_GROWTH * max(self._framed_top, 0.4 * min(self.app.box)) or math.isclose(top, 0.0):
+            return
+        self._framed_top = top
+        self.update_initial(top)
+        if self.app.replays.state is not None:
+            return
+        for client in self.app.clients():
+            if self.following(client):
+                with self._lock:
+                    name = self._preset.get(client.client_id, "follow")
+                view = self.view(name if name != "top" else "follow", self.aspect(client), top)
+                self.move(client, view.position, view.look_at)

@@ -1,0 +1,244 @@
+"""Run control: start, pause, resume, reset, a pile read from a file, the colour mode; the
+publisher that moves settled particles into the scene; the status panel.
+
+*Pause* asks the worker to stop between two particles; the status says "pausing" until the
+worker stands between two particles and every particle it settled is shown, then "paused after
+particle N".
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from engine.deposition import Config
+from engine.errors import ConfigError
+
+from .figures import Figures, RunLine, status_markdown
+from .gui import describe_config, packing_from_upload, shape_from_upload, upload_name
+from .worker import DONE, ERROR, IDLE, PAUSED, PAUSING, RUNNING, STARTING, STOPPED
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .server import App, OpenedPile
+
+log = logging.getLogger("sdbd.app")
+
+_WORDS = {
+    IDLE: "idle", STARTING: "starting the engine… (the first start compiles it, ~35 s)",
+    RUNNING: "running", PAUSING: "pausing… (finishing the particle it is settling)",
+    PAUSED: "paused", DONE: "done", STOPPED: "stopped", ERROR: "stopped by an error",
+}
+
+
+class RunControl:
+    """What the *Deposition* and *Open a pile* panels do, and what the status panel says."""
+
+    def __init__(self, app: App) -> None:
+        self.app = app
+        self.run_id = 0
+        self._error_shown: int | None = None
+
+    # ---- actions ------------------------------------------------------------------------------
+
+    def start(self, config: Config) -> None:
+        """Drop the current pile and deposit ``config`` (validated already)."""
+        app = self.app
+        with app.lock:
+            app.replays.end(resume=False)
+            app.worker.stop()
+            app.config = config
+            app.opened = None
+            app.new_scene(config.cell.box, config.count)
+            self._error_shown = None
+            self.run_id = app.worker.start(config)
+            app.gui.show_message(f"Depositing {describe_config(config)}.")
+        app.camera.frame_all()
+        self.refresh_status(force=True)
+
+    def start_from_gui(self) -> bool:
+        """Start with the GUI's settings; on a bad value show the engine's message and change
+        nothing."""
+        try:
+            config = self.app.gui.read_config()
+        except ConfigError as error:
+            self.app.gui.show_message(f"Not started: {error}", "error")
+            return False
+        return self.app.guarded("start", lambda: self.start(config) or True)
+
+    def view(self, pile: OpenedPile) -> None:
+        """Stop depositing and show the finished pile ``pile`` (read already)."""
+        app = self.app
+        packing = pile.packing
+        with app.lock:
+            app.replays.end(resume=False)
+            app.worker.stop()
+            self.run_id = -1
+            app.opened = pile
+            app.new_scene(packing.box, max(packing.n_particles, 1))
+            app.add_spheres(packing.centres, packing.radii, packing.particle)
+            if app.streamer.colouring.mode == "height":
+                app.streamer.set_colouring(height_scale=max(app.top, 1.0))
+            app.gui.show_message(
+                f"Viewing **{pile.name}**: {packing.n_particles:,} particles, {packing.n_spheres:,} spheres. "
+                "Press **Start new pile** to deposit.")
+        app.streamer.flush()
+        app.show_legend()
+        self.refresh_status(force=True)
+        app.camera.frame_all()  # the cell and the pile's height may differ from the last
+
+    def open_upload(self, name: str, content: bytes, per_particle: object) -> bool:
+        """Show an uploaded pile or positions file; a malformed one shows the engine's message
+        and changes nothing."""
+        try:
+            packing = packing_from_upload(name, content, per_particle)
+        except ConfigError as error:
+            self.app.gui.show_message(f"Not opened: {error}", "error")
+            return False
+        from .server import OpenedPile
+
+        return self.app.guarded("open", lambda: self.view(OpenedPile(upload_name(name, "pile.txt"), packing)) or True)
+
+    def _note_viewing(self) -> None:
+        """Pause and Resume while a file is shown: say why nothing happens."""
+        self.app.gui.show_message(
+            f"**{self.app.opened.name}** was read from a file and does not grow: press **Start new pile** to deposit.")
+
+    def pause(self) -> None:
+        if self.app.opened is not None:
+            self._note_viewing()
+            return
+        self.app.worker.pause()
+        self.refresh_status(force=True)
+
+    def resume(self) -> None:
+        app = self.app
+        if app.opened is not None:
+            self._note_viewing()
+            return
+        with app.lock:
+            app.replays.end(resume=False)
+            app.worker.resume()
+        app.streamer.flush()
+        self.refresh_status(force=True)
+
+    def reset(self) -> None:
+        """Stop the run and empty the pile; Start begins again."""
+        app = self.app
+        with app.lock:
+            app.replays.end(resume=False)
+            app.worker.stop()
+            self.run_id = -1
+            app.opened = None
+            app.new_scene(app.config.cell.box, app.config.count)
+            app.gui.show_message("Reset: the pile is empty. Press **Start new pile**.")
+        app.streamer.flush()
+        self.refresh_status(force=True)
+
+    def set_speed_limit(self, value) -> None:
+        value = float(value or 0)
+        self.app.worker.speed_limit = max(0.0, value) if math.isfinite(value) else 0.0
+
+    def load_custom_shape(self, name: str, content: bytes) -> None:
+        try:
+            shape = shape_from_upload(name, content)
+        except ConfigError as error:  # the engine's message, nothing changes
+            self.app.gui.show_message(str(error), "error")
+            return
+        with self.app.lock:
+            self.app.gui.set_custom_shape(shape)
+        self.app.gui.show_message(
+            f"Loaded cluster **{shape.name}**: {len(shape.radii)} spheres, extent {shape.extent:.4g}. "
+            "Press **Start new pile** to deposit it.")
+
+    def set_colour_mode(self, mode: str) -> None:
+        app = self.app
+        with app.lock:
+            changes = {"mode": mode}
+            if mode == "height":
+                changes["height_scale"] = max(app.top, 1.0)
+            app.streamer.set_colouring(**changes)
+        if mode == "contacts" and app.streamer.colouring.contacts is None:
+            app.analyst_wanted()  # contact numbers now
+        app.streamer.flush()
+        app.show_legend()
+
+    def worker_failed(self, message: str) -> None:
+        app = self.app
+        app.gui.show_message(
+            f"Engine error: {message}. The server keeps running: change the settings and press "
+            "**Start new pile**.", "error")
+        for client in app.clients():
+            app.gui.notify(client, "Engine error", message, "error")
+
+    # ---- publishing ---------------------------------------------------------------------------
+
+    def publish(self) -> int:
+        """Move settled particles into the scene and send what changed; returns the number of
+        particles moved."""
+        app = self.app
+        with app.lock:
+            run_id, items = app.worker.drain()
+            if run_id != self.run_id:
+                items = []
+            if items:
+                for settled in items:
+                    app.records.add(settled)
+                centres = np.concatenate([s.centres for s in items])
+                radii = np.concatenate([s.radii for s in items])
+                particle = np.concatenate([np.full(len(s.radii), s.index, dtype=np.int64) for s in items])
+                app.add_spheres(centres, radii, particle)
+            status = app.worker.status()
+            colouring = app.streamer.colouring
+            if status.state == DONE and colouring.mode == "height" \
+                    and colouring.height_scale != max(app.top, 1.0) and not items:
+                app.streamer.set_colouring(height_scale=max(app.top, 1.0))
+                app.show_legend()
+        app.streamer.flush()
+        self.refresh_status()
+        return len(items)
+
+    # ---- the status panel ---------------------------------------------------------------------
+
+    def run_line(self) -> RunLine:
+        app = self.app
+        opened = app.opened
+        if opened is not None:
+            n = opened.packing.n_particles
+            return RunLine(f"viewing {opened.name}", n, n, source=opened.name, box=opened.packing.box)
+        status = app.worker.status()
+        ours = status.run_id == self.run_id
+        state = status.state if ours else IDLE
+        settled = status.settled if ours else 0
+        words = _WORDS[state]
+        if state == PAUSED:
+            if app.particles_shown < settled:  # still on the way to the scene
+                words = _WORDS[PAUSING]
+            else:
+                words = f"paused after particle {settled:,} (#{settled - 1:,})" if settled else "paused before the first particle"
+        return RunLine(words, settled, status.count or app.config.count, rate=status.rate if state == RUNNING else 0.0,
+                       total_events=status.total_events, first_step_seconds=status.first_step_seconds if ours else None)
+
+    def refresh_status(self, force: bool = False) -> None:
+        app = self.app
+        if not app.status_due(force):
+            return
+        line = self.run_line()
+        if app.replays.state is not None:
+            line = RunLine(line.words + " · replay shown", line.settled, line.count, line.rate,
+                           line.total_events, line.first_step_seconds, line.source, line.box)
+        figures: Figures = app.figures
+        text = status_markdown(line, figures, app.particles_shown, app.streamer.count, app.streamer.n_chunks)
+        status = app.worker.status()
+        animated = status.run_id == self.run_id and status.state in (RUNNING, STARTING)
+        try:
+            app.gui.show_status(text, 100.0 * line.settled / max(line.count, 1), animated)
+        except Exception:
+            log.debug("status refresh skipped", exc_info=True)
+        if status.state == ERROR and status.error and status.run_id == self.run_id and self._error_shown != status.run_id:
+            self._error_shown = status.run_id
+            app.gui.show_message(
+                f"Engine error: {status.error}. The server keeps running: change the settings "
+                "and press **Start new pile**.", "error")
