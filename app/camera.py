@@ -23,9 +23,16 @@ if TYPE_CHECKING:  # pragma: no cover
 
 log = logging.getLogger("sdbd.app")
 
-#: Fraction of the half-width by which the view puts the pile left of centre (the GUI panel
-#: covers the right of the window).
-PANEL_OFFSET = 0.22
+#: Pixels at the right of the window that viser's control panel covers (``control_width``
+#: "medium": 20 em of 16 px, and its margin).
+PANEL_PIXELS = 336
+#: Window width assumed before a browser reports its own.
+DEFAULT_WIDTH = 1280
+
+
+def panel_fraction(width: float | None) -> float:
+    """Fraction of a window ``width`` pixels wide that the control panel covers."""
+    return min(0.45, PANEL_PIXELS / float(width or DEFAULT_WIDTH))
 #: (azimuth, elevation) in degrees of the presets; "follow" is the isometric view that follows.
 PRESETS = {"top": (0.0, 89.0), "side": (0.0, 4.0), "isometric": (35.0, 22.0), "follow": (35.0, 22.0)}
 #: The pile's top must grow by this factor before following cameras are re-framed.
@@ -47,19 +54,25 @@ class CameraControl:
 
     # ---- what to look at ----------------------------------------------------------------------
 
-    def view(self, preset: str, aspect: float, top: float | None = None) -> CameraView:
+    def view(self, preset: str, window: tuple[float, float | None], top: float | None = None) -> CameraView:
+        """The preset's view of the whole pile in a window of (aspect, width in pixels), the
+        pile centred in the part the control panel leaves free."""
         azimuth, elevation = PRESETS[preset]
         top = max(self.app.top if top is None else top, 1.0)
+        aspect, width = window
         return frame_pile(self.app.box, top, aspect=aspect, azimuth=azimuth, elevation=elevation,
-                          offset=PANEL_OFFSET)
+                          offset=panel_fraction(width))
 
     @staticmethod
-    def aspect(client) -> float:
+    def window(client) -> tuple[float, float | None]:
+        """(aspect, width in pixels) of ``client``'s 3D canvas (a guess until it reports)."""
         try:
             camera = client.camera
-            return float(camera.aspect) if camera.image_height else 16 / 10
+            if camera.image_height and camera.image_width:
+                return float(camera.image_width) / float(camera.image_height), float(camera.image_width)
         except Exception:
-            return 16 / 10
+            pass
+        return 16 / 10, None
 
     # ---- connections --------------------------------------------------------------------------
 
@@ -121,7 +134,7 @@ class CameraControl:
         the top again."""
         if client is None:
             return
-        view = self.view(name, self.aspect(client))
+        view = self.view(name, self.window(client))
         with self._lock:
             self._preset[client.client_id] = name
         self.move(client, view.position, view.look_at)
@@ -134,7 +147,7 @@ class CameraControl:
             return
         with self._lock:
             name = self._preset.get(client.client_id, "follow")
-        view = self.view(name, self.aspect(client))
+        view = self.view(name, self.window(client))
         self.move(client, view.position, view.look_at)
         with self._lock:
             self._following[client.client_id] = True
@@ -156,7 +169,7 @@ class CameraControl:
 
     def update_initial(self, top: float) -> None:
         """The camera of browsers that connect from now on."""
-        view = self.view("isometric", 16 / 10, top)
+        view = self.view("isometric", (16 / 10, None), top)
         camera = self.app.server.initial_camera
         camera.near, camera.far = 0.05, 20_000.0
         camera.up = (0.0, 0.0, 1.0)
@@ -177,5 +190,5 @@ class CameraControl:
             if self.following(client):
                 with self._lock:
                     name = self._preset.get(client.client_id, "follow")
-                view = self.view(name if name != "top" else "follow", self.aspect(client), top)
+                view = self.view(name if name != "top" else "follow", self.window(client), top)
                 self.move(client, view.position, view.look_at)

@@ -433,7 +433,7 @@ class Exports:
         """Render ``client``'s current view of the 3D scene and download it as PNG: the part of
         the canvas the control panel does not cover (the views the app sets put the pile in its
         middle), composited on the background."""
-        from .camera import PANEL_OFFSET
+        from .camera import panel_fraction
 
         if client is None:
             return None
@@ -442,7 +442,7 @@ class Exports:
             height = height or int(client.camera.image_height or 960)
             self.app.gui.notify(client, "Saving the view", "rendering the PNG…")
             rgba = np.asarray(client.get_render(height, width, transport_format="png", timeout=300))
-            keep = max(1, int(round(width * (1.0 - PANEL_OFFSET))))
+            keep = max(1, int(round(width * (1.0 - panel_fraction(width)))))
             image = composite(rgba[:, :keep])
             data = png_bytes(image)
             self._send(client, "sdbd-view.png", data)

@@ -22,6 +22,7 @@ import numpy as np
 from engine.descent.state import GROUND
 from engine.errors import ConfigError
 
+from .camera import panel_fraction
 from .replay import Replay
 from .scene import UNIT, Moment, ReplayScene, frame_points
 from .worker import RUNNING, STARTING
@@ -223,13 +224,14 @@ class ReplayControl:
     # ---- showing -------------------------------------------------------------------------------
 
     def _focus(self, replay: Replay) -> None:
-        """Move every browser's camera close to the traced particle's path."""
-        end = replay.spheres_at(replay.n_events)
-        rise = replay.boundary(0).centre[2] - replay.boundary(replay.n_events).centre[2]
-        points = np.concatenate([end, end + np.array([0.0, 0.0, min(rise, 1500.0)])])
+        """Move every browser's camera to see the traced particle's whole path (it is dropped
+        just above the pile); from there the camera follows the particle if asked."""
+        points = np.concatenate([replay.spheres_at(0), replay.spheres_at(replay.n_events)])
         size = float(np.ptp(points, axis=0).max()) + 2 * float(replay.radii.max())
-        view = frame_points(points, distance=max(3.0 * size, 600.0))
         for client in self.app.clients():
+            aspect, width = self.app.camera.window(client)
+            view = frame_points(points, distance=max(2.2 * size, 500.0), aspect=aspect,
+                                offset=panel_fraction(width))
             self.app.camera.move(client, view.position, view.look_at)
 
     def _show(self, position: float, move_slider: bool = True) -> None:

@@ -128,13 +128,18 @@ class CameraView:
 
 
 def frame_points(points: np.ndarray, *, azimuth: float = 35.0, elevation: float = 30.0,
-                 distance: float, fov: float = math.radians(32.0), unit: float = UNIT) -> CameraView:
-    """A camera ``distance`` (engine units) from the centre of ``points`` (N, 3)."""
+                 distance: float, fov: float = math.radians(32.0), aspect: float = 16 / 10,
+                 offset: float = 0.0, unit: float = UNIT) -> CameraView:
+    """A camera ``distance`` (engine units) from the centre of ``points`` (N, 3), which appears
+    centred in the part of the view left of ``offset`` (the fraction of the width a GUI panel
+    covers at the right)."""
     target = 0.5 * (np.min(points, axis=0) + np.max(points, axis=0))
     az, el = math.radians(azimuth), math.radians(elevation)
     back = np.array([math.sin(az) * math.cos(el), -math.cos(az) * math.cos(el), math.sin(el)])
-    position = (target + distance * back) * unit
-    target = target * unit
+    right = np.array([math.cos(az), math.sin(az), 0.0])
+    position = target + distance * back
+    shift = distance * offset * math.tan(fov / 2) * aspect * right
+    position, target = (position + shift) * unit, (target + shift) * unit
     return CameraView(position, target, look_at_wxyz(position, target), fov)
 
 
@@ -156,8 +161,9 @@ def frame_pile(
     The camera looks from ``azimuth`` (degrees; 0 looks from the cell's -y side towards +y,
     positive turns towards +x) and ``elevation`` (degrees above the horizon), at the distance where
     the cell's eight corners just fit the view with ``margin`` (a fraction of the half-size) to
-    spare, and shifts the target so the cell is centred on screen (or ``offset``, a fraction of
-    the half-width, to the left of the centre: room for the GUI panel); ``zoom > 1`` moves closer.
+    spare, and shifts the target so the cell is centred on screen, or in the part of it left of
+    ``offset`` (the fraction of the width a GUI panel covers at the right); ``zoom > 1`` moves
+    closer.
     Input in engine units, the view in scene units (``unit``).
     """
     lx, ly = box

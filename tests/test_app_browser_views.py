@@ -1,0 +1,208 @@
+"""The app's views in real headless Chromium (playwright, Debian's /usr/bin/chromium, software
+WebGL): click a sphere to select its particle, the replayed particle visible at every event,
+stale figures marked, fast typing reaches the next run, one-click downloads and a centred PNG.
+
+Scenes are small (a few hundred spheres): software WebGL draws slowly.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+import re
+import time
+
+import numpy as np
+import pytest
+
+from app.export import BACKGROUND, CHROMIUM, composite
+
+pytestmark = [pytest.mark.browser, pytest.mark.slow]
+if not os.path.exists(CHROMIUM):
+    pytest.skip(f"needs Debian's chromium at {CHROMIUM} (apt-get install chromium)", allow_module_level=True)
+playwright_api = pytest.importorskip("playwright.sync_api")
+
+from PIL import Image
+
+from app.camera import panel_fraction
+from app.scene import UNIT
+from app.server import App
+from engine.config import Cell
+from engine.deposition import Config
+from engine.packing_files import load_pile
+from engine.shapes import Shape
+
+from .test_app_browser import CLICK, FLAGS
+from .waiting import wait_for
+
+VIEWPORT = {"width": 900, "height": 600}
+
+
+def small(count: int, **kwargs) -> Config:
+    """Spiky n = 2 particles (7 spheres) in a narrow cell: a dense pile of few spheres."""
+    return Config(shape=Shape.spiky(2), count=count, seed=2, cell=Cell.square(600.0), **kwargs)
+
+
+@pytest.fixture(scope="module")
+def browser():
+    with playwright_api.sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
+        yield browser
+        browser.close()
+
+
+@pytest.fixture(scope="module")
+def app():
+    """A finished pile of 100 particles (700 spheres)."""
+    app = App(small(100), port=0, quiet=True, tick=0.1, analysis_interval=0.5)
+    wait_for(lambda: app.worker.status().state == "done", timeout=180)
+    wait_for(lambda: app.publish() == 0 and app.particles_shown == 100)
+    yield app
+    app.close()
+
+
+def open_page(browser, app):
+    """A page on the app and the viser client it became."""
+    page = browser.new_page(viewport=VIEWPORT, accept_downloads=True)
+    before = set(app.server.get_clients())
+    page.goto(app.url)
+    (client_id,) = wait_for(lambda: tuple(set(app.server.get_clients()) - before)[:1])
+    page.get_by_role("button", name="Start new pile").wait_for(timeout=60_000)
+    client = app.server.get_clients()[client_id]
+    wait_for(lambda: client.camera.image_width > 0, timeout=30)
+    return page, client
+
+
+def particle_pixels(image: np.ndarray) -> int:
+    """Pixels of the replayed particle's blue (the pile is ghosted grey, contacts orange/red)."""
+    rgb = image.reshape(-1, 3).astype(int)
+    return int(np.sum((rgb[:, 2] - rgb[:, 0] > 70) & (rgb[:, 2] > 110)))
+
+
+def test_click_on_a_sphere_selects_its_particle_and_offers_its_replay(browser, app):
+    page, client = open_page(browser, app)
+    centres, radii, particle, _ = app.streamer.arrays()
+    top = int(np.argmax(centres[:, 2] + radii))  # nothing lies above this sphere
+    expected = int(particle[top])
+    target = centres[top] * UNIT
+    # look almost straight down on it, from 1500 units above: it is in the middle of the canvas
+    app.camera.move(client, target + np.array([0.0, -40.0, 1500.0]) * UNIT, target)
+    time.sleep(1.0)
+    canvas = page.locator("canvas").first.bounding_box()
+    page.mouse.click(canvas["x"] + canvas["width"] / 2, canvas["y"] + canvas["height"] / 2)
+    wait_for(lambda: app.selection.index == expected, timeout=30)
+    record = app.records.get(expected)
+    panel = page.get_by_text(f"particle {expected:,}", exact=True)
+    panel.wait_for(timeout=30_000)
+    text = app.gui.gui_selection.content
+    assert f"events: {record.events:,}" in text and f"final status: {record.status}" in text
+    assert f"contacts when it settled: {record.contacts}" in text and "height" in text
+
+    page.get_by_role("button", name="Replay this particle").click(timeout=CLICK)
+    wait_for(lambda: app.replays.state is not None, timeout=60)
+    assert app.replays.state.replay.trace.settled.index == expected
+    app.replays.close()
+    page.close()
+
+
+def test_replayed_particle_is_visible_at_every_event(browser, app):
+    page, client = open_page(browser, app)
+    # the particle of the last 30 that made the most events (at most 30 of them)
+    index = max(range(70, 100), key=lambda i: min(app.records.get(i).events, 30))
+    replay = app.replays.trace_particle(index, client)
+    assert replay is not None and replay.n_events >= 4, replay and replay.n_events
+    counts = []
+    for k in range(replay.n_events + 1):
+        app.replays.seek(k)
+        labels = {label.text for label in app.replays.state.scene.labels if label.visible}
+        words = app.gui.gui_replay_info.content
+        assert (f"after event {k} of" if k else "before event 1 of") in words
+        for label in labels:  # the highlighted spheres carry the names the event text uses
+            assert re.sub("^→ ", "", label) in words, (label, words)
+        time.sleep(0.4)  # the client applies the update
+        camera = client.camera  # follows the particle
+        image = composite(client.get_render(120, 160, position=camera.position, wxyz=camera.wxyz,
+                                            fov=camera.fov, transport_format="png", timeout=120))
+        counts.append(particle_pixels(image))
+        if k in (0, replay.n_events):
+            Image.fromarray(image).save(f"/tmp/sdbd-test-replay-{k}.png")
+    assert min(counts) >= 25, counts  # of 19 200 pixels, at every event
+    app.replays.close()
+    page.close()
+
+
+def test_one_click_downloads_and_a_centred_png(browser, app):
+    page, client = open_page(browser, app)
+    with page.expect_download(timeout=60_000) as download:
+        page.get_by_role("button", name="Download pile (.npz)").click(timeout=CLICK)
+    path = download.value.path()
+    packing, metadata = load_pile(path)
+    assert packing.n_particles == 100 and metadata["settled"] == 100
+
+    app.camera.frame(client)
+    time.sleep(1.0)
+    width = client.camera.image_width
+    for _ in range(2):  # twice: the toasts replace each other
+        with page.expect_download(timeout=300_000) as download:
+            page.get_by_role("button", name="Save view as PNG").click(timeout=CLICK)
+        image = np.asarray(Image.open(download.value.path()).convert("RGB"))
+    assert image.shape[1] == round(width * (1 - panel_fraction(width)))
+    content = np.argwhere(np.abs(image.astype(int) - np.array(BACKGROUND)).sum(axis=2) > 30)
+    left, right = content[:, 1].min(), content[:, 1].max()
+    middle = 0.5 * (left + right) / image.shape[1]
+    assert 0.4 < middle < 0.6, (left, right, image.shape)  # the cell is centred in the PNG
+    Image.fromarray(image).save("/tmp/sdbd-test-view.png")
+    page.get_by_text("Saved the view").first.wait_for(timeout=30_000)
+    assert page.get_by_text("Saved the view").count() == 1
+    page.close()
+
+
+def test_stale_figures_are_marked_then_refreshed(browser):
+    app = App(small(400), port=0, quiet=True, tick=0.1, analysis_interval=3600.0)
+    try:
+        app.worker.speed_limit = 20
+        page, _ = open_page(browser, app)
+        wait_for(lambda: app.publish() >= 0 and app.particles_shown >= 10, timeout=180)
+        figures = app.analyse()
+        at = figures.particles
+        page.get_by_text(f"figures at {at:,} particles", exact=False).first.wait_for(timeout=30_000)
+        wait_for(lambda: app.publish() >= 0 and app.particles_shown > at / 0.98 + 2, timeout=60)
+        app.refresh_status(force=True)
+        page.get_by_text("stale", exact=False).first.wait_for(timeout=30_000)
+        assert f"figures at **{at:,}** particles" in app.gui.gui_figures.content
+        app.run.pause()  # the pile stops growing: fresh figures stay fresh
+        wait_for(lambda: app.worker.status().state == "paused", timeout=30)
+        app.publish()
+        later = app.analyse().particles
+        assert later == app.particles_shown > at
+        page.get_by_text(f"figures at {later:,} particles", exact=False).first.wait_for(timeout=30_000)
+        assert "stale" not in app.gui.gui_figures.content
+        assert f"at {later:,} particles" in app.gui.gui_phi_plot.title
+        page.close()
+    finally:
+        app.close()
+
+
+def test_values_typed_fast_are_the_values_the_next_run_uses(browser):
+    app = App(small(20), port=0, quiet=True, tick=0.1, start=False)
+    try:
+        page, _ = open_page(browser, app)
+        seed = page.get_by_role("textbox", name="Seed", exact=True)
+        count = page.get_by_role("textbox", name="Particles", exact=True)
+        for seed_value, count_value in ((23, 41), (457, 52), (98, 63), (5, 27), (716, 38)):
+            # type the seed, Tab into the next field at once, type, Enter, click Start: the last
+            # keystroke of each field comes less than 50 ms before the next message
+            seed.click(timeout=CLICK)
+            page.keyboard.press("Control+A")
+            page.keyboard.type(str(seed_value), delay=8)
+            page.keyboard.press("Tab")
+            page.keyboard.press("Control+A")
+            page.keyboard.type(str(count_value), delay=8)
+            page.get_by_role("button", name="Start new pile").click(timeout=CLICK)
+            assert (seed.input_value(), count.input_value()) == (str(seed_value), str(count_value))
+            wait_for(lambda: app.worker.config is not None and app.worker.config.count == count_value, timeout=10)
+            time.sleep(0.3)
+            assert (app.worker.config.seed, app.worker.config.count) == (seed_value, count_value)
+        page.close()
+    finally:
+        app.close()
