@@ -100,13 +100,14 @@ def add_serve_parser(subparsers) -> None:
         "serve",
         help="start the browser app: a live pile, controls, figures and descent replays",
         description="Start the web app and begin depositing the default pile at once "
-        "(spiky n = 3, 20 000 particles, 3000 x 3000 cell, seed 1, Δφ 0.01), or show a finished pile "
+        "(spiky n = 3, 4 000 particles, 3000 x 3000 cell, seed 1, Δφ 0.01: about as tall as wide, "
+        "52 000 spheres), or show a finished pile "
         "with --load; open the printed URL.",
     )
     parser.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1; 0.0.0.0 for all)")
     parser.add_argument("--port", type=int, default=8080, help="port (default 8080; 0 picks a free one)")
     _load_arguments(parser, "show")
-    _add_pile_arguments(parser, count=20_000)
+    _add_pile_arguments(parser, count=4_000)
     parser.set_defaults(func=run_serve)
 
 

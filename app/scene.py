@@ -28,6 +28,10 @@ COLOUR_LABELS = {
     "order": "by deposition order",
 }
 DEFAULT_CHUNK = 4096
+#: Spheres drawn as meshes (80 triangles each) at most: beyond, the oldest chunks (the bottom of
+#: the pile, buried under what came later) are drawn as point clouds, one round point per sphere
+#: (15 bytes per sphere sent instead of 35, one draw call, no triangles).
+SPHERE_BUDGET = 400_000
 #: Scene units per engine unit: the scene is drawn in sphere diameters (60 engine units), which
 #: suits viser's camera defaults (the render camera of ``get_render`` clips beyond 1000 units).
 UNIT = 1.0 / 60.0
@@ -330,6 +334,7 @@ class _Chunk:
     sent: int = 0  # spheres the client has for this chunk
     colours_dirty: bool = False
     visible: bool = True
+    points: bool = False  # drawn as a point cloud (level of detail), not as meshes
 
 
 @dataclass
@@ -354,6 +359,7 @@ class SphereStreamer:
     server : viser.ViserServer
     name : scene-tree prefix of the chunks.
     chunk_size : spheres per chunk (the most one update resends).
+    sphere_budget : spheres drawn as meshes at most (None: all); older chunks become points.
     unit : scene units per engine unit.
     """
 
@@ -366,6 +372,7 @@ class SphereStreamer:
         material: str = "standard",
         lod: str = "auto",
         subdivisions: int = 1,
+        sphere_budget: int | None = SPHERE_BUDGET,
         unit: float = UNIT,
     ) -> None:
         if chunk_size < 1:
@@ -375,6 +382,7 @@ class SphereStreamer:
         self.chunk_size = int(chunk_size)
         self.material = material
         self.lod = lod
+        self.sphere_budget = sphere_budget
         self.unit = float(unit)
         self.vertices, self.faces = unit_sphere(subdivisions)
         self.colouring = Colouring()
@@ -494,7 +502,7 @@ class SphereStreamer:
         with self._flush_lock, self._lock:
             self._opacity = opacity
             for chunk in self._chunks:
-                if chunk.handle is not None:
+                if chunk.handle is not None and not chunk.points:  # points stay opaque
                     chunk.handle.opacity = opacity
 
     def pick(self, origin, direction) -> int | None:
@@ -528,6 +536,8 @@ class SphereStreamer:
     def _collect(self):
         work = []
         n = self._count if self._limit is None else min(self._count, self._limit)
+        meshes = len(self._chunks) if self.sphere_budget is None else max(1, -(-self.sphere_budget // self.chunk_size))
+        first_mesh = len(self._chunks) - meshes  # chunks before it are drawn as points
         for index, chunk in enumerate(self._chunks):
             a = chunk.start
             b = max(a, min(a + self.chunk_size, n))
@@ -536,6 +546,11 @@ class SphereStreamer:
                 if chunk.handle is not None and chunk.visible:
                     work.append((index, chunk, None, False, False))
                 continue
+            points = index < first_mesh
+            if points != chunk.points and chunk.handle is not None:  # replaced by the other kind
+                chunk.handle.remove()
+                chunk.handle = None
+            chunk.points = points
             changed = b - a != chunk.sent or chunk.handle is None
             if not changed and not chunk.colours_dirty and chunk.visible:
                 continue
@@ -555,7 +570,20 @@ class SphereStreamer:
             return
         centres, radii, colours = arrays
         count = len(radii)
-        if chunk.handle is None:
+        if chunk.points:
+            if chunk.handle is None or not colours_only:
+                chunk.handle = self.server.scene.add_point_cloud(
+                    f"{self.name}/chunk_{index:04d}", points=centres, colors=colours,
+                    point_size=float(2.0 * radii.mean()), point_shape="circle",
+                    point_shading="gradient", precision="float32")
+                self.stats.chunk_sends += 1
+                self.stats.spheres_sent += count
+            else:
+                chunk.handle.colors = colours
+                self.stats.colour_sends += 1
+            if not chunk.visible:
+                chunk.handle.visible = True
+        elif chunk.handle is None:
             chunk.handle = self.server.scene.add_batched_meshes_simple(
                 f"{self.name}/chunk_{index:04d}",
                 self.vertices,

@@ -240,3 +240,38 @@ def test_cell_outline_and_camera(server):
     assert np.linalg.norm(view.look_at - target) < 0.3 * np.linalg.norm(view.position - view.look_at)
     assert view.position[2] > view.look_at[2]  # looking down on the pile
     assert np.isclose(np.linalg.norm(view.wxyz), 1.0)
+
+
+def test_beyond_the_sphere_budget_the_oldest_chunks_are_points(server, recorder):
+    streamer = _streamer(server, chunk_size=100, sphere_budget=200)
+    centres, radii, particle = _spheres(0, 450)
+    streamer.append(centres, radii, particle)
+    streamer.flush()
+    made = ("PointCloudMessage", "BatchedMeshesMessage")
+    kinds = {m["name"].rsplit("/", 1)[-1]: m["type"] for m in recorder.take() if m["type"] in made}
+    # the last two chunks (the filling one included) hold the budget's 200 spheres
+    assert kinds == {"chunk_0000": "PointCloudMessage", "chunk_0001": "PointCloudMessage",
+                     "chunk_0002": "PointCloudMessage", "chunk_0003": "BatchedMeshesMessage",
+                     "chunk_0004": "BatchedMeshesMessage"}
+    cloud = streamer._chunks[0].handle
+    np.testing.assert_allclose(cloud.points, centres[:100] * UNIT, rtol=1e-6)
+    assert cloud.point_size == pytest.approx(2 * radii[:100].mean() * UNIT, rel=1e-6)
+    # the pile grows: the chunk that fell out of the budget becomes points, nothing else is resent
+    streamer.append(*_spheres(450, 100))
+    streamer.flush()
+    sent = recorder.take()
+    kinds = {m["name"].rsplit("/", 1)[-1]: m["type"] for m in sent if m["type"] in made}
+    assert kinds == {"chunk_0003": "PointCloudMessage", "chunk_0005": "BatchedMeshesMessage"}
+    assert _chunk_names(sent) == {"chunk_0003", "chunk_0004", "chunk_0005"}  # 0004 was filling
+
+
+def test_the_first_sphere_a_ray_meets():
+    from app.scene import first_hit
+
+    centres = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 5.0], [3.0, 0.0, 10.0]])
+    radii = np.array([1.0, 1.0, 1.0])
+    assert first_hit(centres, radii, (0.0, 0.0, 20.0), (0.0, 0.0, -1.0)) == 1  # the upper one
+    assert first_hit(centres, radii, (0.0, 0.0, -20.0), (0.0, 0.0, 1.0)) == 0
+    assert first_hit(centres, radii, (3.5, 0.0, 20.0), (0.0, 0.0, -2.0)) == 2
+    assert first_hit(centres, radii, (0.0, 0.0, 20.0), (0.0, 0.0, 1.0)) is None  # behind the ray
+    assert first_hit(centres, radii, (1.5, 0.0, 20.0), (0.0, 0.0, -1.0)) is None

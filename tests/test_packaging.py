@@ -52,7 +52,6 @@ def test_every_runtime_import_is_a_declared_dependency():
     assert not missing, "undeclared runtime imports:\n" + "\n".join(missing)
 
 
-@pytest.mark.xfail(strict=True, reason="engine/cli assembles the sdbd command with the app's (issue 11)")
 def test_the_engine_never_imports_the_app():
     offenders = [str(path.relative_to(ROOT)) for path in _sources("engine") if "app" in _imported_modules(path)]
     assert not offenders
