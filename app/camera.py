@@ -3,7 +3,8 @@ pile*, and following the top of a growing pile until the user moves the camera.
 
 Each browser follows the pile's top (its camera is re-framed when the pile has grown by a
 quarter) until its user moves the camera: viser reports every camera change, and a pose that is
-not the one this module set last means the user moved it. *Frame the pile* and the *Follow*
+not the one this module set last, reported after the browser had taken that one, means the user
+moved it. *Frame the pile* and the *Follow*
 preset make a camera follow again.
 """
 
@@ -48,6 +49,7 @@ class CameraControl:
         self.app = app
         self._lock = threading.Lock()
         self._set: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # the pose we last set per client
+        self._synced: dict[int, bool] = {}  # the client has reported that pose since
         self._following: dict[int, bool] = {}
         self._preset: dict[int, str] = {}
         self._framed_top = 0.0
@@ -94,7 +96,7 @@ class CameraControl:
 
     def disconnected(self, client) -> None:
         with self._lock:
-            for table in (self._set, self._following, self._preset):
+            for table in (self._set, self._synced, self._following, self._preset):
                 table.pop(client.client_id, None)
 
     def _camera_moved(self, camera) -> None:
@@ -106,7 +108,11 @@ class CameraControl:
             position, look_at = expected
             moved = (np.linalg.norm(np.asarray(camera.position) - position) > SAME_POSE * max(1.0, np.linalg.norm(position))
                      or np.linalg.norm(np.asarray(camera.look_at) - look_at) > SAME_POSE * max(1.0, np.linalg.norm(look_at)))
-            if moved:
+            if not moved:
+                self._synced[cid] = True
+            elif self._synced.get(cid, False):
+                # a pose other than ours, after the client had taken ours: the user moved it
+                # (the reports before that are the client's start-up pose and transitions)
                 self._following[cid] = False
 
     def following(self, client) -> bool:
@@ -121,6 +127,7 @@ class CameraControl:
         look_at = np.asarray(look_at, dtype=np.float64)
         with self._lock:
             self._set[client.client_id] = (position, look_at)
+            self._synced[client.client_id] = False
         try:
             with client.atomic():
                 client.camera.up_direction = (0.0, 0.0, 1.0)
@@ -141,31 +148,33 @@ class CameraControl:
         with self._lock:
             self._following[client.client_id] = name == "follow"
 
-    def frame(self, client) -> None:
-        """Frame the whole pile from the client's current preset and follow its top again."""
+    def frame(self, client, top: float | None = None) -> None:
+        """Frame the whole pile (or the cell up to ``top``) from the client's current preset and
+        follow its top again."""
         if client is None:
             return
         with self._lock:
             name = self._preset.get(client.client_id, "follow")
-        view = self.view(name, self.window(client))
+        view = self.view(name, self.window(client), top)
         self.move(client, view.position, view.look_at)
         with self._lock:
             self._following[client.client_id] = True
 
     def frame_all(self) -> None:
-        """Frame every browser (a new pile or a file was opened)."""
-        self._framed_top = 0.0
+        """Frame every browser (a new pile: the column the initial camera shows; a file opened:
+        the whole pile)."""
+        top = self.app.top if self.app.top > 0 else self._framed_top
         for client in self.app.clients():
             with self._lock:
                 self._preset[client.client_id] = "follow"
-            self.frame(client)
+            self.frame(client, top)
 
     # ---- the growing pile ---------------------------------------------------------------------
 
     def reset(self) -> None:
         """A new, empty pile: frame a short column of the new cell for browsers connecting now."""
-        self._framed_top = 0.0
-        self.update_initial(0.4 * min(self.app.box))
+        self._framed_top = 0.4 * min(self.app.box)
+        self.update_initial(self._framed_top)
 
     def update_initial(self, top: float) -> None:
         """The camera of browsers that connect from now on."""
@@ -177,18 +186,26 @@ class CameraControl:
         camera.look_at = view.look_at
         camera.fov = view.fov
 
-    def pile_grew(self, top: float) -> None:
-        """Re-frame the following browsers (and the initial camera) when the top has grown by
-        `REFRAME_GROWTH` since the last framing. Not during a replay (it places the camera)."""
-        if top <= REFRAME_GROWTH * max(self._framed_top, 0.4 * min(self.app.box)) or math.isclose(top, 0.0):
-            return
-        self._framed_top = top
-        self.update_initial(top)
+    def pile_grew(self, top: float, final: bool = False) -> None:
+        """Keep the pile in the following browsers' views (and the initial camera's): when its
+        top passes the height framed, frame `REFRAME_GROWTH` times its height (room to grow);
+        ``final`` (the pile is done) frames its exact height. Not during a replay (it places the
+        camera)."""
+        if final:
+            if math.isclose(top, self._framed_top) or top <= 0:
+                return
+            height = top
+        else:
+            if top <= self._framed_top:
+                return
+            height = REFRAME_GROWTH * top
+        self._framed_top = height
+        self.update_initial(height)
         if self.app.replays.state is not None:
             return
         for client in self.app.clients():
             if self.following(client):
                 with self._lock:
                     name = self._preset.get(client.client_id, "follow")
-                view = self.view(name if name != "top" else "follow", self.window(client), top)
+                view = self.view(name if name != "top" else "follow", self.window(client), height)
                 self.move(client, view.position, view.look_at)

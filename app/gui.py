@@ -31,7 +31,7 @@ from engine.packing_files import read_packing
 from engine.shapes import Shape
 
 from . import assets
-from .scene import COLOUR_LABELS, COLOUR_MODES
+from .scene import COLOUR_LABELS, COLOUR_MODES, SPHERE_BUDGET
 
 if TYPE_CHECKING:  # pragma: no cover
     from .server import App
@@ -203,6 +203,11 @@ class Gui:
             self.gui_camera = server.gui.add_button_group("Camera", CAMERA_PRESETS)
             self.gui_frame = server.gui.add_button(
                 "Frame the pile", hint="move your camera to see the whole pile (and follow its top again)")
+            self.gui_budget = server.gui.add_number(
+                "Spheres drawn as spheres", SPHERE_BUDGET, min=0, step=50_000,
+                hint="beyond this, the oldest (lowest) spheres are drawn as points; lower it in a browser without a GPU")
+            # hidden: each browser reports its WebGL renderer here (static/renderer.js)
+            self.gui_renderer = server.gui.add_text("WebGL renderer", "", visible=False)
             self.gui_save_png = server.gui.add_button(
                 "Save view as PNG", hint="the 3D view alone, downloaded at once (software rendering: a few seconds)")
             self.gui_save_html = server.gui.add_button("Export pile as offline HTML",
@@ -251,6 +256,7 @@ class Gui:
             server.gui.add_markdown(assets.read_text("help.md"))
 
         self._wire()
+        run_javascript(server, assets.read_text("renderer.js").replace("__UUID__", self.gui_renderer._impl.uuid))
 
     # ---- look --------------------------------------------------------------------------------
 
@@ -295,6 +301,8 @@ class Gui:
         on(self.gui_colour, lambda e: app.run.set_colour_mode(_COLOUR_BY_LABEL[self.gui_colour.value]))
         on(self.gui_camera, lambda e: app.camera.preset(e.client, e.target.value.lower()), "on_click")
         on(self.gui_frame, lambda e: app.camera.frame(e.client), "on_click")
+        on(self.gui_budget, lambda e: app.run.set_sphere_budget(self.gui_budget.value))
+        on(self.gui_renderer, lambda e: app.run.browser_renderer(self.gui_renderer.value, e.client))
         on(self.gui_save_png, lambda e: app.exports.save_view_png(e.client), "on_click")
         on(self.gui_save_html, lambda e: app.exports.pile_html(e.client), "on_click")
         on(self.gui_save_pile, lambda e: app.exports.pile_file(e.client), "on_click")
@@ -382,6 +390,10 @@ class Gui:
     def set_colour_mode(self, mode: str) -> None:
         with self._quietly():
             self.gui_colour.value = COLOUR_LABELS[mode]
+
+    def set_sphere_budget(self, value: int) -> None:
+        with self._quietly():
+            self.gui_budget.value = int(value)
 
     def set_custom_shape(self, shape: Shape) -> None:
         self.custom_shape = shape

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import logging
 import math
+import re
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -25,6 +26,12 @@ if TYPE_CHECKING:  # pragma: no cover
     from .server import App, OpenedPile
 
 log = logging.getLogger("sdbd.app")
+
+#: WebGL renderers without a GPU.
+SOFTWARE_RENDERER = re.compile(r"swiftshader|llvmpipe|softpipe|software", re.IGNORECASE)
+#: Spheres drawn as meshes at most once a browser without a GPU is connected (measured with
+#: benchmarks/app_scale.py: 10^6 spheres, 50 000 of them meshes, drawn in 43 s by SwiftShader).
+SOFTWARE_SPHERE_BUDGET = 50_000
 
 _WORDS = {
     IDLE: "idle", STARTING: "starting the engine… (the first start compiles it, ~35 s)",
@@ -141,6 +148,27 @@ class RunControl:
         value = float(value or 0)
         self.app.worker.speed_limit = max(0.0, value) if math.isfinite(value) else 0.0
 
+    def set_sphere_budget(self, value) -> None:
+        """Spheres drawn as meshes at most; the oldest chunks beyond are drawn as points."""
+        value = float(value or 0)
+        self.app.streamer.sphere_budget = max(0, int(value)) if math.isfinite(value) else None
+        self.app.streamer.flush()
+
+    def browser_renderer(self, renderer: str, client=None) -> None:
+        """A browser said which WebGL renderer it draws with: without a GPU, draw at most
+        `SOFTWARE_SPHERE_BUDGET` spheres as meshes (the scene is shared: for every browser)."""
+        log.info("browser %s renders with %s", getattr(client, "client_id", "?"), renderer)
+        streamer = self.app.streamer
+        budget = streamer.sphere_budget
+        if not SOFTWARE_RENDERER.search(renderer or "") or (budget is not None and budget <= SOFTWARE_SPHERE_BUDGET):
+            return
+        streamer.sphere_budget = SOFTWARE_SPHERE_BUDGET
+        self.app.gui.set_sphere_budget(SOFTWARE_SPHERE_BUDGET)
+        streamer.flush()
+        self.app.gui.notify(
+            client, "No GPU", f"This browser draws in software: at most {SOFTWARE_SPHERE_BUDGET:,} "
+            "spheres are drawn as spheres, older ones as points (View and export).")
+
     def load_custom_shape(self, name: str, content: bytes) -> None:
         try:
             shape = shape_from_upload(name, content)
@@ -192,6 +220,8 @@ class RunControl:
                 app.add_spheres(centres, radii, particle)
             status = app.worker.status()
             colouring = app.streamer.colouring
+            if status.state == DONE and status.run_id == self.run_id and not items:
+                app.camera.pile_grew(app.top, final=True)
             if status.state == DONE and colouring.mode == "height" \
                     and colouring.height_scale != max(app.top, 1.0) and not items:
                 app.streamer.set_colouring(height_scale=max(app.top, 1.0))

@@ -183,7 +183,7 @@ def frame_pile(
     tan_h = math.tan(fov / 2) * aspect * (1.0 - margin) * (1.0 - offset)
     target = corners.mean(axis=0)
     distance = 1.0
-    for _ in range(4):  # fit the distance, then centre the projected cell; repeat
+    for _ in range(24):  # fit the distance, then centre the projected cell; repeat
         relative = corners - target
         along = relative @ forward
         sideways, upward = relative @ right, relative @ up

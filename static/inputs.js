@@ -40,8 +40,21 @@
     }
   }
 
+  // Other sdbd scripts send messages through here (queued until viser has sent its first).
+  var pending = [];
+  window.__sdbdSend = function (message) {
+    if (worker === null) pending.push(message);
+    else post.call(worker, { type: "send", message: message });
+  };
+
   Worker.prototype.postMessage = function (data) {
     if (data && data.type === "send" && data.message) {
+      if (worker === null) {
+        worker = this;
+        var queued = pending;
+        pending = [];
+        for (var i = 0; i < queued.length; i++) post.call(worker, { type: "send", message: queued[i] });
+      }
       worker = this;
       var message = data.message;
       var own = message.type === "GuiUpdateMessage" ? message.uuid : null;
