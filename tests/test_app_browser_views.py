@@ -102,6 +102,18 @@ def test_click_on_a_sphere_selects_its_particle_and_offers_its_replay(browser, a
     wait_for(lambda: app.replays.state is not None, timeout=60)
     assert app.replays.state.replay.trace.settled.index == expected
     app.replays.close()
+
+    # the camera follows the pile's top until the user moves it; Frame the pile follows again
+    page.get_by_role("button", name="Frame the pile").click(timeout=CLICK)
+    wait_for(lambda: app.camera.following(client), timeout=10)
+    framed = app.camera.view("follow", app.camera.window(client))
+    wait_for(lambda: np.allclose(client.camera.position, framed.position, atol=1e-3), timeout=30)
+    x, y = canvas["x"] + canvas["width"] / 3, canvas["y"] + canvas["height"] / 2
+    page.mouse.move(x, y)
+    page.mouse.down()
+    page.mouse.move(x + 120, y + 40, steps=8)
+    page.mouse.up()
+    wait_for(lambda: not app.camera.following(client), timeout=30)
     page.close()
 
 
