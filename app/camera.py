@@ -27,6 +27,8 @@ log = logging.getLogger("sdbd.app")
 #: Pixels at the right of the window that viser's control panel covers (``control_width``
 #: "medium": 20 em of 16 px, and its margin).
 PANEL_PIXELS = 336
+#: Margin of the framed pile (a fraction of the half-size): room for the title bar at the top.
+TITLEBAR_MARGIN = 0.12
 #: Window width assumed before a browser reports its own.
 DEFAULT_WIDTH = 1280
 
@@ -63,7 +65,7 @@ class CameraControl:
         top = max(self.app.top if top is None else top, 1.0)
         aspect, width = window
         return frame_pile(self.app.box, top, aspect=aspect, azimuth=azimuth, elevation=elevation,
-                          offset=panel_fraction(width))
+                          offset=panel_fraction(width), margin=TITLEBAR_MARGIN)
 
     @staticmethod
     def window(client) -> tuple[float, float | None]:

@@ -30,8 +30,9 @@ log = logging.getLogger("sdbd.app")
 #: WebGL renderers without a GPU.
 SOFTWARE_RENDERER = re.compile(r"swiftshader|llvmpipe|softpipe|software", re.IGNORECASE)
 #: Spheres drawn as meshes at most once a browser without a GPU is connected (measured with
-#: benchmarks/app_scale.py: 10^6 spheres, 50 000 of them meshes, drawn in 43 s by SwiftShader).
-SOFTWARE_SPHERE_BUDGET = 50_000
+#: benchmarks/app_scale.py: SwiftShader draws 10^6 spheres as points in 18 s, with 50 000 of
+#: them as meshes in 43 s).
+SOFTWARE_SPHERE_BUDGET = 12_000
 
 _WORDS = {
     IDLE: "idle", STARTING: "starting the engine… (the first start compiles it, ~35 s)",

@@ -348,6 +348,14 @@ class StreamStats:
     sent_chunks: list[int] = field(default_factory=list)  # chunk indices of the last flush
 
 
+#: Points are not lit: darken them to about the mean shade of a lit sphere of the same colour.
+POINT_SHADE = 0.8
+
+
+def _point_shade(colours: np.ndarray) -> np.ndarray:
+    return np.round(colours * POINT_SHADE).astype(np.uint8)
+
+
 class SphereStreamer:
     """A growing set of spheres shown as fixed-size chunks of batched icospheres.
 
@@ -573,13 +581,13 @@ class SphereStreamer:
         if chunk.points:
             if chunk.handle is None or not colours_only:
                 chunk.handle = self.server.scene.add_point_cloud(
-                    f"{self.name}/chunk_{index:04d}", points=centres, colors=colours,
+                    f"{self.name}/chunk_{index:04d}", points=centres, colors=_point_shade(colours),
                     point_size=float(2.0 * radii.mean()), point_shape="circle",
                     point_shading="gradient", precision="float32")
                 self.stats.chunk_sends += 1
                 self.stats.spheres_sent += count
             else:
-                chunk.handle.colors = colours
+                chunk.handle.colors = _point_shade(colours)
                 self.stats.colour_sends += 1
             if not chunk.visible:
                 chunk.handle.visible = True
