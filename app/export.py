@@ -1,9 +1,11 @@
-"""Headless export: a PNG of the 3D view through headless Chromium, and offline HTML pages.
+"""Exports: a PNG of the 3D view through headless Chromium, offline HTML pages, and the app's
+one-click downloads (`Exports`).
 
 `screenshot` builds the pile's scene on a private viser server on a free port, opens it in
 Debian's ``/usr/bin/chromium`` (software WebGL: no GPU needed), and asks that client for a render
 of the requested size from a camera that frames the whole pile. `pile_html` and `replay_html`
-record a scene with viser's serializer into one self-contained page that plays from ``file://``.
+record a scene with viser's serializer into one self-contained page that plays from ``file://``
+(a replay drawn as the app draws it, with the event text beside the particle).
 
 Software rendering is slow (measured here, shadows and environment map off, 2 cores): a render
 takes about 1.5 s for 2 600 spheres, 11 s for 20 000 and 40 s for 10^5, and loading the scene into

@@ -437,11 +437,10 @@ class Gui:
         self.gui_height_plot.visible = False
         self.gui_replay_info.content = text
 
-    def expand_replay(self, particle: int | None = None) -> None:
+    def set_particle_to_trace(self, particle: int) -> None:
         """Put ``particle`` into the *Particle #* field (a click in the view chose it)."""
-        if particle is not None:
-            with self._quietly():
-                self.gui_particle.value = int(particle)
+        with self._quietly():
+            self.gui_particle.value = int(particle)
 
 
 def _infer_n(shape: Shape) -> int:

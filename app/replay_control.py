@@ -35,7 +35,7 @@ log = logging.getLogger("sdbd.app")
 #: How far the pile is blended towards grey in the "solid" pile mode.
 REPLAY_DIM = 0.6
 #: Opacity of the whole pile in the "ghost" pile mode.
-GHOST_OPACITY = 0.25
+WHOLE_PILE_OPACITY = 0.25
 
 
 def moment(replay: Replay, position: float) -> tuple[str, Moment]:
@@ -113,18 +113,23 @@ class ReplayControl:
 
     def trace_next(self, client=None) -> Replay | None:
         """Pause, re-simulate the next particle with every event, and show its descent."""
-        return self.app.guarded("trace the next particle", self._trace, None, client)
+        return self.app.guarded("trace the next particle", self._traced, None, client)
 
     def trace_particle(self, index, client=None) -> Replay | None:
         """Pause, re-simulate particle ``index`` on the pile it found, and show its descent."""
         if isinstance(index, float) and index.is_integer():
             index = int(index)
         if not isinstance(index, int) or isinstance(index, bool):
-            return self.app.guarded("trace", self._refuse, ConfigError("particle", index, "a whole number"), client)
-        return self.app.guarded("trace this particle", self._trace, index, client)
+            self._tell(f"Not replayed: {ConfigError('particle', index, 'a whole number')}", client)
+            return None
+        return self.app.guarded("trace this particle", self._traced, index, client)
 
-    def _refuse(self, error: ConfigError, client) -> None:
-        self._tell(str(error), client)
+    def _traced(self, index: int | None, client) -> Replay | None:
+        try:
+            return self._trace(index, client)
+        except ConfigError as error:  # e.g. a particle not deposited yet: said where one looks
+            self._tell(f"Not replayed: {error}", client)
+            return None
 
     def _tell(self, text: str, client, kind: str = "error") -> None:
         """Say why nothing is replayed: in the replay panel, the status line and a toast."""
@@ -164,11 +169,7 @@ class ReplayControl:
             except RuntimeError as error:  # no pile yet
                 self._tell(f"Not replayed: {error}.", client)
                 return None
-            except ConfigError:
-                if was_running:
-                    worker.resume()
-                raise
-            except Exception:
+            except Exception:  # the engine's message (a ConfigError) reaches the GUI
                 if was_running:
                     worker.resume()
                 raise
@@ -204,7 +205,7 @@ class ReplayControl:
         path), ghosted ("ghost") or dimmed ("solid"); always as the traced particle found it."""
         streamer, state = self.app.streamer, self.state
         streamer.show_prefix(0 if mode == "near" else len(state.pile_radii))
-        streamer.set_opacity(GHOST_OPACITY if mode == "ghost" else None)
+        streamer.set_opacity(WHOLE_PILE_OPACITY if mode == "ghost" else None)
         streamer.set_dimmed(REPLAY_DIM if mode == "solid" else 0.0)
 
     def set_pile_mode(self, mode: str) -> None:

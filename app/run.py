@@ -74,7 +74,8 @@ class RunControl:
         except ConfigError as error:
             self.app.gui.show_message(f"Not started: {error}", "error")
             return False
-        return self.app.guarded("start", lambda: self.start(config) or True)
+        self.start(config)
+        return True
 
     def view(self, pile: OpenedPile) -> None:
         """Stop depositing and show the finished pile ``pile`` (read already)."""
@@ -107,7 +108,8 @@ class RunControl:
             return False
         from .server import OpenedPile
 
-        return self.app.guarded("open", lambda: self.view(OpenedPile(upload_name(name, "pile.txt"), packing)) or True)
+        self.view(OpenedPile(upload_name(name, "pile.txt"), packing))
+        return True
 
     def _note_viewing(self) -> None:
         """Pause and Resume while a file is shown: say why nothing happens."""

@@ -717,18 +717,28 @@ class Moment:
 
 
 def near_path(pile_centres: np.ndarray, pile_radii: np.ndarray, path: np.ndarray, reach: float,
-              box: tuple[float, float] | None) -> np.ndarray:
+              box: tuple[float, float] | None, max_points: int = 256) -> np.ndarray:
     """Indices of the pile spheres within ``reach`` of a point of ``path`` (P, 3), minimum
-    image in x and y when ``box`` is known."""
+    image in x and y when ``box`` is known. A long path is thinned to ``max_points`` points
+    (consecutive ones are far closer than ``reach``)."""
     if not len(pile_radii) or not len(path):
         return np.zeros(0, dtype=np.int64)
+    if len(path) > max_points:
+        path = path[np.linspace(0, len(path) - 1, max_points).round().astype(np.int64)]
+    band = reach + float(pile_radii.max())
+    order = np.argsort(pile_centres[:, 2], kind="stable")
+    z = pile_centres[order, 2]
     near = np.zeros(len(pile_radii), dtype=bool)
-    for point in path:
-        delta = pile_centres - point
+    for point in path:  # only the spheres of the slab |z - z_point| <= band can be near
+        lo, hi = np.searchsorted(z, [point[2] - band, point[2] + band])
+        if lo == hi:
+            continue
+        index = order[lo:hi]
+        delta = pile_centres[index] - point
         if box is not None:
             delta[:, 0] -= box[0] * np.round(delta[:, 0] / box[0])
             delta[:, 1] -= box[1] * np.round(delta[:, 1] / box[1])
-        near |= np.einsum("ij,ij->i", delta, delta) <= (reach + pile_radii) ** 2
+        near[index[np.einsum("ij,ij->i", delta, delta) <= (reach + pile_radii[index]) ** 2]] = True
     return np.flatnonzero(near)
 
 

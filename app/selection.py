@@ -74,7 +74,7 @@ class Selection:
         sphere = app.streamer.pick(event.ray_origin, event.ray_direction)
         if sphere is None:
             return None
-        centres, radii, particle, _ = app.streamer.arrays()
+        particle = app.streamer.arrays()[2]
         return self.select(int(particle[sphere]), event.client)
 
     def select(self, index: int, client=None) -> int:
@@ -105,7 +105,7 @@ class Selection:
         if replayable:
             lines.append("\n*Replay this particle* re-simulates its descent on the pile it found.")
         app.gui.show_selection("\n".join(lines), replayable)
-        app.gui.expand_replay(index)
+        app.gui.set_particle_to_trace(index)
         return index
 
     def _outline(self, centres: np.ndarray, radii: np.ndarray) -> None:

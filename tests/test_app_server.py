@@ -416,3 +416,13 @@ def test_serve_load_arguments(positions_file, tmp_path, tools):
     result = tools.run(["serve", "--port", "0", "--load", "missing.txt"], tmp_path, timeout=60)
     assert result.returncode == 2
     tools.assert_clean_error(result.stderr, "missing.txt")
+
+
+def test_a_trace_that_cannot_be_made_says_why_in_the_replay_panel(app):
+    wait_for(lambda: app.worker.status().state == DONE)
+    app.gui.gui_particle.value = 400  # only 40 deposited
+    click(app.gui.gui_trace_particle)
+    assert app.replays.state is None
+    assert "Not replayed" in app.gui.gui_replay_info.content and "400" in app.gui.gui_replay_info.content
+    app.replays.trace_particle(2.5)
+    assert "whole number" in app.gui.gui_replay_info.content and app.replays.state is None

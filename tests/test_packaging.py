@@ -108,3 +108,16 @@ def test_every_static_file_the_app_reads_is_package_data():
     for name in read:
         assert (ROOT / "static" / name).is_file(), name
         assert any(fnmatch.fnmatch(name, pattern) for pattern in patterns), name
+
+
+def test_sdbd_deposit_does_not_import_the_browser_app(tmp_path):
+    """The full ``sdbd`` command (app/cli.py) runs an engine sub-command without viser."""
+    import subprocess
+
+    (tmp_path / "input").write_text((ROOT / "tests" / "data" / "reference_input").read_text())
+    for folder in ("positions", "details", "cms"):
+        (tmp_path / folder).mkdir()
+    script = ("import sys; from app.cli import main; code = main(['deposit', '0.01', '1', '3', '1', '3', '1', 't', '--quiet']);"
+              "print(code, sorted(m for m in ('viser', 'app.server', 'app.gui', 'trimesh') if m in sys.modules))")
+    result = subprocess.run([sys.executable, "-c", script], cwd=tmp_path, capture_output=True, text=True, timeout=600)
+    assert result.stdout.split() == ["0", "[]"], result.stdout + result.stderr
