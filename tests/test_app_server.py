@@ -426,3 +426,27 @@ def test_a_trace_that_cannot_be_made_says_why_in_the_replay_panel(app):
     assert "Not replayed" in app.gui.gui_replay_info.content and "400" in app.gui.gui_replay_info.content
     app.replays.trace_particle(2.5)
     assert "whole number" in app.gui.gui_replay_info.content and app.replays.state is None
+
+
+def test_selecting_a_particle_shows_what_the_engine_reported(app, positions_file):
+    wait_for(lambda: app.worker.status().state == DONE)
+    wait_for(lambda: app.publish() == 0 and app.particles_shown == 40)
+    centres, radii, particle, _ = app.streamer.arrays()
+    top = int(np.argmax(centres[:, 2]))
+    above = centres[top] * UNIT + np.array([0.0, 0.0, 100.0])
+    index = app.selection.clicked(type("Click", (), {"ray_origin": above, "ray_direction": (0.0, 0.0, -1.0),
+                                                     "client": None})())
+    assert index == particle[top]
+    record = app.records.get(index)
+    text = app.gui.gui_selection.content
+    assert f"**particle {index}**" in text and f"events: {record.events}" in text
+    assert not app.gui.gui_replay_selected.disabled and app.gui.gui_particle.value == index
+    click(app.gui.gui_replay_selected)
+    assert app.replays.state.replay.trace.settled.index == index
+    assert app.replays.state.replay.trace.settled.events == record.events  # the same descent
+
+    app.gui.gui_per_particle.value = 13
+    upload(app.gui.gui_open, positions_file.name, positions_file.read_bytes())
+    app.selection.select(3)
+    assert "read from a file: no descent record" in app.gui.gui_selection.content
+    assert app.gui.gui_replay_selected.disabled
