@@ -360,7 +360,7 @@ class Gui:
 
     def notify(self, client, title: str, body: str, kind: str = "info") -> None:
         """A toast in ``client``'s window; it replaces this client's previous toast (they do not
-        pile up over the view)."""
+        pile up over the view). Toasts show plain text: markdown's bold marks are dropped."""
         if client is None:
             return
         try:
@@ -369,7 +369,7 @@ class Gui:
                 with contextlib.suppress(Exception):
                     old.remove()
             self._toasts[client.client_id] = client.add_notification(
-                title, body, color="red" if kind == "error" else "blue",
+                title, body.replace("**", ""), color="red" if kind == "error" else "blue",
                 auto_close_seconds=12 if kind == "error" else 6)
         except Exception:  # a client that just left
             log.debug("notification to a leaving client dropped", exc_info=True)

@@ -229,9 +229,10 @@ class ReplayControl:
         just above the pile); from there the camera follows the particle if asked."""
         points = np.concatenate([replay.spheres_at(0), replay.spheres_at(replay.n_events)])
         size = float(np.ptp(points, axis=0).max()) + 2 * float(replay.radii.max())
+        extent = self.state.scene.extent if self.state is not None else size
         for client in self.app.clients():
             aspect, width = self.app.camera.window(client)
-            view = frame_points(points, distance=max(2.2 * size, 500.0), aspect=aspect,
+            view = frame_points(points, distance=max(2.5 * size, 12.0 * extent, 600.0), aspect=aspect,
                                 offset=panel_fraction(width))
             self.app.camera.move(client, view.position, view.look_at)
 

@@ -25,6 +25,7 @@ playwright_api = pytest.importorskip("playwright.sync_api")
 from PIL import Image
 
 from app.camera import panel_fraction
+from app.run import SOFTWARE_SPHERE_BUDGET
 from app.scene import UNIT
 from app.server import App
 from engine.config import Cell
@@ -199,6 +200,10 @@ def test_values_typed_fast_are_the_values_the_next_run_uses(browser):
     app = App(small(20), port=0, quiet=True, tick=0.1, start=False)
     try:
         page, _ = open_page(browser, app)
+        # this browser draws in software (SwiftShader): it says so, and fewer spheres are meshes
+        wait_for(lambda: app.streamer.sphere_budget == SOFTWARE_SPHERE_BUDGET, timeout=30)
+        budget = page.get_by_role("textbox", name="Spheres drawn as spheres", exact=True)
+        wait_for(lambda: budget.input_value() == str(SOFTWARE_SPHERE_BUDGET), timeout=30)
         seed = page.get_by_role("textbox", name="Seed", exact=True)
         count = page.get_by_role("textbox", name="Particles", exact=True)
         for seed_value, count_value in ((23, 41), (457, 52), (98, 63), (5, 27), (716, 38)):
