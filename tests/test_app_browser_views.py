@@ -118,7 +118,7 @@ def test_click_on_a_sphere_selects_its_particle_and_offers_its_replay(browser, a
     page.close()
 
 
-def test_replayed_particle_is_visible_at_every_event(browser, app):
+def test_replayed_particle_is_visible_at_every_event(browser, app, tmp_path):
     page, client = open_page(browser, app)
     # the particle of the last 30 that made the most events (at most 30 of them)
     index = max(range(70, 100), key=lambda i: min(app.records.get(i).events, 30))
@@ -138,13 +138,13 @@ def test_replayed_particle_is_visible_at_every_event(browser, app):
                                             fov=camera.fov, transport_format="png", timeout=120))
         counts.append(particle_pixels(image))
         if k in (0, replay.n_events):
-            Image.fromarray(image).save(f"/tmp/sdbd-test-replay-{k}.png")
+            Image.fromarray(image).save(tmp_path / f"replay-{k}.png")  # to look at
     assert min(counts) >= 25, counts  # of 19 200 pixels, at every event
     app.replays.close()
     page.close()
 
 
-def test_one_click_downloads_and_a_centred_png(browser, app):
+def test_one_click_downloads_and_a_centred_png(browser, app, tmp_path):
     page, client = open_page(browser, app)
     with page.expect_download(timeout=60_000) as download:
         page.get_by_role("button", name="Download pile (.npz)").click(timeout=CLICK)
@@ -164,7 +164,7 @@ def test_one_click_downloads_and_a_centred_png(browser, app):
     left, right = content[:, 1].min(), content[:, 1].max()
     middle = 0.5 * (left + right) / image.shape[1]
     assert 0.4 < middle < 0.6, (left, right, image.shape)  # the cell is centred in the PNG
-    Image.fromarray(image).save("/tmp/sdbd-test-view.png")
+    Image.fromarray(image).save(tmp_path / "view.png")  # to look at
     page.get_by_text("Saved the view").first.wait_for(timeout=30_000)
     assert page.get_by_text("Saved the view").count() == 1
     page.close()

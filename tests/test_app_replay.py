@@ -157,3 +157,26 @@ def test_descriptions_in_words(traces):
     contacts = replay.contacts_before(replay.n_events - 1)
     assert contacts and all(isinstance(p, int) for _, p in contacts)
     assert "events" in replay.summary()
+
+
+def test_timeline_words_and_highlights(traces):
+    from app.replay_control import moment
+
+    replay = Replay(traces["kinds"], BOX)
+    n = replay.n_events
+    for k in range(n + 1):
+        words, now = moment(replay, k)
+        assert (f"after event {k} of {n}" if k else f"before event 1 of {n}") in words
+        assert now.pile_contacts == tuple(p for _, p in replay.contacts_after(k) if p >= 0)
+        assert now.own_contacts == tuple(d for d, _ in replay.contacts_after(k))
+        for p in now.pile_contacts:  # each highlighted sphere is named in the words
+            assert f"sphere {p}" in words
+        if k < n:
+            assert f"next, event {k + 1}: {replay.describe(k)}" in words
+            words, during = moment(replay, k + 0.5)
+            assert f"during event {k + 1} of {n}" in words and replay.describe(k) in words
+            assert (during.axis is None) == replay.motion(k).is_fall
+            if during.axis is not None:
+                point, direction = during.axis
+                assert np.linalg.norm(direction) == pytest.approx(1.0)
+                np.testing.assert_allclose(point, replay.motion(k).point)
