@@ -15,7 +15,7 @@ import time
 import numpy as np
 import pytest
 
-from app.export import BACKGROUND, CHROMIUM, composite
+from app.export import BACKGROUND, CHROMIUM, composite, wait_until_drawn
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 if not os.path.exists(CHROMIUM):
@@ -26,7 +26,7 @@ from PIL import Image
 
 from app.camera import panel_fraction
 from app.run import SOFTWARE_SPHERE_BUDGET
-from app.scene import UNIT
+from app.scene import UNIT, CameraView
 from app.server import App
 from engine.config import Cell
 from engine.deposition import Config
@@ -124,6 +124,11 @@ def test_replayed_particle_is_visible_at_every_event(browser, app, tmp_path):
     index = max(range(70, 100), key=lambda i: min(app.records.get(i).events, 30))
     replay = app.replays.trace_particle(index, client)
     assert replay is not None and replay.n_events >= 4, replay and replay.n_events
+    time.sleep(0.5)
+    camera = client.camera
+    # the browser builds the replay's new meshes over a few frames: wait until two renders agree
+    wait_until_drawn(client, CameraView(np.asarray(camera.position), np.asarray(camera.look_at),
+                                        np.asarray(camera.wxyz), camera.fov), size=(160, 120))
     counts = []
     for k in range(replay.n_events + 1):
         app.replays.seek(k)
