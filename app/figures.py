@@ -93,7 +93,7 @@ def is_stale(figures: Figures, particles_shown: int) -> bool:
 class RunLine:
     """What the status panel says about the run (from the worker's status)."""
 
-    words: str  # "running", "paused after particle 123", ...
+    words: str  # "running", "paused after 123 particles", ...
     settled: int
     count: int
     rate: float | None = None  # particles per second (None: a pile read from a file)

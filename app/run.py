@@ -3,7 +3,7 @@ publisher that moves settled particles into the scene; the status panel.
 
 *Pause* asks the worker to stop between two particles; the status says "pausing" until the
 worker stands between two particles and every particle it settled is shown, then "paused after
-particle N".
+N particles".
 """
 
 from __future__ import annotations
@@ -250,7 +250,8 @@ class RunControl:
             if app.particles_shown < settled:  # still on the way to the scene
                 words = _WORDS[PAUSING]
             else:
-                words = f"paused after particle {settled:,} (#{settled - 1:,})" if settled else "paused before the first particle"
+                words = (f"paused after {settled:,} particles (the next is #{settled:,})" if settled
+                         else "paused before the first particle")
         return RunLine(words, settled, status.count or app.config.count, rate=status.rate if state == RUNNING else 0.0,
                        total_events=status.total_events, first_step_seconds=status.first_step_seconds if ours else None)
 

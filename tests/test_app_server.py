@@ -169,7 +169,7 @@ def test_pause_resume_reset_during_a_run(app):
     assert app.worker.status().settled == settled  # paused means between two particles
     app.publish()
     app.refresh_status(force=True)
-    assert f"paused after particle {settled:,}" in app.gui.gui_figures.content
+    assert f"paused after {settled:,} particles" in app.gui.gui_figures.content
     assert app.particles_shown == settled  # every particle settled before the pause is shown
     app.gui.gui_controls.value = "Resume"
     wait_for(lambda: app.worker.status().settled > settled + 5)
