@@ -53,8 +53,9 @@ def browser():
 
 
 @pytest.fixture(scope="module")
-def app():
-    """A finished pile of 100 particles (700 spheres)."""
+def app(warm_numba):
+    """A finished pile of 100 particles (700 spheres); the kernels compiled first (the cache is
+    keyed on the engine's sources)."""
     app = App(small(100), port=0, quiet=True, tick=0.1, analysis_interval=0.5)
     wait_for(lambda: app.worker.status().state == "done", timeout=180)
     wait_for(lambda: app.publish() == 0 and app.particles_shown == 100)
@@ -175,7 +176,7 @@ def test_one_click_downloads_and_a_centred_png(browser, app, tmp_path):
     page.close()
 
 
-def test_stale_figures_are_marked_then_refreshed(browser):
+def test_stale_figures_are_marked_then_refreshed(browser, warm_numba):
     app = App(small(400), port=0, quiet=True, tick=0.1, analysis_interval=3600.0)
     try:
         app.worker.speed_limit = 20
@@ -201,7 +202,7 @@ def test_stale_figures_are_marked_then_refreshed(browser):
         app.close()
 
 
-def test_values_typed_fast_are_the_values_the_next_run_uses(browser):
+def test_values_typed_fast_are_the_values_the_next_run_uses(browser, warm_numba):
     app = App(small(20), port=0, quiet=True, tick=0.1, start=False)
     try:
         page, _ = open_page(browser, app)
