@@ -380,7 +380,8 @@ def replay_html(replay, pile_centres, pile_radii, box, *, frames_per_event: int 
     near the path ghosted, the touched spheres highlighted and labelled, the rotation axis, the
     centre-of-mass path, and the event text beside the particle; the camera frames the path."""
     from .replay_control import moment
-    from .scene import ReplayScene, frame_points
+    from .replay_scene import ReplayScene
+    from .scene import frame_points
 
     server = _private_server()
     try:

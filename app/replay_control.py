@@ -24,7 +24,8 @@ from engine.errors import ConfigError
 
 from .camera import panel_fraction
 from .replay import Replay
-from .scene import UNIT, Moment, ReplayScene, frame_points
+from .replay_scene import Moment, ReplayScene
+from .scene import UNIT, frame_points
 from .worker import RUNNING, STARTING
 
 if TYPE_CHECKING:  # pragma: no cover
