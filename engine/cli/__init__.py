@@ -1,7 +1,7 @@
 """The engine's sub-commands of ``sdbd``: one module each; bad input exits with code 2, no traceback.
 
 ``deposit`` and ``verify`` reproduce and check the original program; ``analyze`` and ``export``
-read any pile. The full ``sdbd`` command (these plus the browser app's ``serve`` and
+read any pile; ``sweep`` runs many depositions on Dask. The full ``sdbd`` command (these plus the browser app's ``serve`` and
 ``screenshot``) is assembled in ``app/cli.py``, where both packages are visible: the engine never
 imports the app. ``python -m engine`` runs the engine's commands alone.
 """
@@ -14,14 +14,14 @@ import sys
 
 from ..errors import ConfigError
 
-COMMANDS = ("deposit", "verify", "analyze", "export")
+COMMANDS = ("deposit", "verify", "analyze", "export", "sweep")
 
 
 def _engine_commands() -> dict:
     """The sub-command modules (imported on first use: they bring numpy and numba)."""
-    from . import analyze, deposit, export, verify
+    from . import analyze, deposit, export, sweep, verify
 
-    return {"deposit": deposit, "verify": verify, "analyze": analyze, "export": export}
+    return {"deposit": deposit, "verify": verify, "analyze": analyze, "export": export, "sweep": sweep}
 
 
 NUMBER = re.compile(r"^-(\d|\.\d|inf|nan)", re.IGNORECASE)

@@ -1,0 +1,167 @@
+"""Running a sweep on Dask: skip the complete cases, fan the rest out, write each as it returns.
+
+By default a `distributed.LocalCluster` with one single-threaded worker process per core is started
+and stopped here; ``scheduler=ADDRESS`` (or ``client=``) uses an existing cluster instead, e.g. one
+that dask-jobqueue started on SLURM or PBS. numba compiles (or loads its cache) once in this process
+before anything is submitted, and once on each worker when it joins (`WarmNumba`), never per case.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import os
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+import pandas as pd
+from distributed import Client, LocalCluster, WorkerPlugin, as_completed
+
+from ..errors import ConfigError
+from .case import Outcome, run_case, warm_up
+from .plots import plot_sweep
+from .progress import Reporter
+from .spec import Case, expand, load_spec
+from .store import is_complete, locked, read_record, remove_leftovers, write_case
+from .table import build_table, write_table
+
+TASK_PREFIX = "sdbd-case"
+"""Key prefix of the case tasks: their progress bar on the Dask dashboard."""
+
+
+class WarmNumba(WorkerPlugin):
+    """Load (or compile) the engine's numba kernels on a worker when it joins, in a thread so the
+    worker keeps answering the scheduler meanwhile; ``seconds`` is what it took there."""
+
+    name = "sdbd-warm-numba"
+
+    def __init__(self) -> None:
+        self.seconds: float | None = None
+
+    async def setup(self, worker) -> None:
+        self.seconds = await asyncio.get_running_loop().run_in_executor(None, warm_up)
+
+
+def _warm_seconds(dask_worker) -> float | None:
+    return dask_worker.plugins[WarmNumba.name].seconds
+
+
+def default_workers() -> int:
+    """One worker per core this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def run_sweep(
+    spec: str | os.PathLike | dict | list[Case],
+    out: str | os.PathLike,
+    *,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    client: Client | None = None,
+    dashboard: str = "127.0.0.1:0",
+    progress: bool = True,
+    echo: Callable[[str], None] | None = None,
+) -> pd.DataFrame:
+    """Run the sweep ``spec`` (a TOML path, its dict, or cases) into ``out``; return the table.
+
+    Cases already complete in ``out`` are skipped; the others run as Dask tasks on a local cluster
+    of ``workers`` single-threaded processes (default: one per core), on the cluster at
+    ``scheduler``, or through ``client``. Failed cases are recorded with their error. Writes
+    ``out/results.csv``, ``out/results.parquet`` and ``out/plots/*.png``.
+    """
+    echo = echo or (lambda text: print(text, file=sys.stderr))
+    cases = spec if isinstance(spec, list) else expand(spec) if isinstance(spec, dict) else load_spec(spec)
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+        raise ConfigError("workers", workers, "a whole number >= 1")
+    if workers is not None and (scheduler or client):
+        raise ConfigError("workers", workers, "only with the local cluster (not with --scheduler)")
+    out = Path(out)
+    with locked(out):
+        remove_leftovers(out)
+        records: dict[str, dict] = {}
+        todo: list[Case] = []
+        for case in cases:
+            record = read_record(out, case)
+            if is_complete(out, case, record):
+                records[case.folder] = record
+            else:
+                todo.append(case)
+        skipped = len(cases) - len(todo)
+        interrupted = False
+        if not todo:
+            echo(f"nothing to run: all {len(cases)} cases are complete in {out}")
+        else:
+            if skipped:
+                echo(f"{skipped} of {len(cases)} cases already complete in {out}; running {len(todo)}")
+            try:
+                _fan_out(todo, out, records, workers, scheduler, client, dashboard, progress, echo)
+            except KeyboardInterrupt:
+                interrupted = True
+        table = build_table(cases, records)
+        if write_table(table, out) or not (out / "plots").is_dir():
+            plot_sweep(table, out / "plots")
+    ran = len(table) - skipped - int((table["status"] == "missing").sum())
+    failed = int((table["status"] == "failed").sum())
+    if todo:
+        echo(
+            f"{len(cases)} cases: {ran} run, {skipped} already complete, {failed} failed; "
+            f"table {out / 'results.csv'}, plots in {out / 'plots'}"
+        )
+    if interrupted:
+        raise KeyboardInterrupt
+    return table
+
+
+def _fan_out(todo, out, records, workers, scheduler, client, dashboard, progress, echo) -> None:
+    """Run ``todo`` on the cluster; write each case's folder as soon as it is back."""
+    seconds = warm_up()
+    echo(f"engine ready in this process in {seconds:.1f} s (numba kernels compiled or loaded from the cache)")
+    cluster = None
+    try:
+        if client is None:
+            if scheduler:
+                client = Client(scheduler, timeout="30s")
+            else:
+                cluster = LocalCluster(
+                    n_workers=workers or default_workers(), threads_per_worker=1, processes=True,
+                    host="127.0.0.1", dashboard_address=dashboard,
+                )
+                client = Client(cluster)
+            own_client = True
+        else:
+            own_client = False
+        try:
+            _run_on(client, todo, out, records, progress, echo)
+        finally:
+            if own_client:
+                client.close()
+    finally:
+        if cluster is not None:
+            cluster.close()
+
+
+def _run_on(client: Client, todo, out, records, progress, echo) -> None:
+    client.register_plugin(WarmNumba())
+    warm = [s for s in client.run(_warm_seconds).values() if s is not None]
+    echo(
+        f"{len(warm)} workers ready (engine start-up "
+        + (f"{min(warm):.1f}–{max(warm):.1f} s each" if warm else "pending")
+        + f"); Dask dashboard: {client.dashboard_link}"
+    )
+    futures = {
+        client.submit(run_case, case.config, key=(TASK_PREFIX, case.key), pure=False): case for case in todo
+    }
+    with Reporter(len(todo), enabled=progress, echo=echo) as report:
+        for future in as_completed(futures):
+            case = futures.pop(future)
+            if future.status == "error":
+                error = future.exception()
+                outcome = Outcome("failed", error=f"{type(error).__name__}: {error}")
+            else:
+                outcome = future.result()
+            future.release()
+            records[case.folder] = write_case(out, case, outcome)
+            report(case.folder, outcome.status, outcome.error)
