@@ -1,0 +1,384 @@
+"""``sdbd sweep``: the spec, the local and the external Dask cluster, resuming, failures.
+
+Expected piles come from ``sdbd deposit`` itself (the command a case must equal, run through its
+own entry point), never from the sweep; figures are recomputed here from the written files.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from engine.cli import main
+from engine.errors import ConfigError
+from engine.sweep.spec import expand, load_spec
+
+REQUIRED_COLUMNS = (
+    "shape n dphi seed count bulk_phi bulk_phi_error filling_height mean_contacts events_per_particle "
+    "redrops cpu_seconds status folder"
+).split()
+SPEC = """
+[grid]
+shape = ["sphere", "spiky"]
+n = [3]
+dphi = [0.01, 0.03]
+seed = [1, 2, 3]
+count = 40
+cell = 900
+"""
+PARTICLE = {"sphere": 0, "spiky": 1, "cube": 2}
+# `sdbd deposit` reads its cell from the `input` file; 900 = 8 cells of 112.5, as the spec's cell
+INPUT_900 = "nx: 8\nny: 8\ndx: 112.5\ndy: 112.5\n"
+
+
+def write_spec(directory: Path, text: str = SPEC) -> Path:
+    path = directory / "sweep.toml"
+    path.write_text(text)
+    return path
+
+
+def deposit_positions(directory: Path, row, monkeypatch, capsys) -> bytes:
+    """The positions file `sdbd deposit` writes for one row of the table (in-process)."""
+    directory.mkdir(parents=True, exist_ok=True)
+    (directory / "input").write_text(INPUT_900)
+    monkeypatch.chdir(directory)
+    n = 1 if pd.isna(row["n"]) else int(row["n"])
+    args = [row["dphi"], row["seed"], n, PARTICLE[row["shape"]], row["count"], row["redrop"], "t", "--quiet"]
+    assert main(["deposit", *[str(a) for a in args]]) == 0, capsys.readouterr().err
+    return (directory / "positions" / "positionst").read_bytes()
+
+
+def case_mtimes(out: Path) -> dict[str, int]:
+    return {str(p.relative_to(out)): p.stat().st_mtime_ns for p in (out / "cases").glob("*/*")}
+
+
+# ---- the spec ----------------------------------------------------------------------------------
+
+
+def test_grid_expands_to_the_product_with_seeds_adjacent(tmp_path):
+    cases = load_spec(write_spec(tmp_path))
+    assert len(cases) == 12
+    assert [c.parameters["seed"] for c in cases[:3]] == [1, 2, 3]
+    assert {c.parameters["shape"] for c in cases} == {"sphere", "spiky"}
+    assert len({c.folder for c in cases}) == 12
+
+
+def test_particle_numbers_ranges_and_the_n_that_spheres_ignore():
+    cases = expand({"grid": {"shape": [0, 1, "2"], "n": [2, 3], "seed": {"first": 1, "last": 5, "step": 2}, "count": 5}})
+    # sphere ignores n: its two n give one case per seed; spiky and cube 2 each
+    assert len(cases) == (1 + 2 + 2) * 3
+    assert {c.parameters["shape"] for c in cases} == {"sphere", "spiky", "cube"}
+    assert {c.parameters["seed"] for c in cases} == {1, 3, 5}
+    assert all(c.parameters["n"] is None for c in cases if c.parameters["shape"] == "sphere")
+    dphi = expand({"grid": {"shape": "sphere", "dphi": {"first": 0.01, "last": 0.05, "step": 0.01}}})
+    assert [c.parameters["dphi"] for c in dphi] == [0.01, 0.02, 0.03, 0.04, 0.05]
+    spaced = expand({"grid": {"shape": "sphere", "dphi": {"first": 0.01, "last": 0.03, "num": 3}}})
+    assert [c.parameters["dphi"] for c in spaced] == [0.01, 0.02, 0.03]
+
+
+def test_cases_blocks_defaults_and_a_custom_cluster(tmp_path):
+    (tmp_path / "dimer.txt").write_text("0 0 0 30\n60 0 0 30\n")
+    cases = expand(
+        {
+            "defaults": {"count": 7, "seed": [1, 2]},
+            "grid": {"shape": "spiky", "n": [2, 3]},
+            "cases": [{"custom": "dimer.txt", "dphi": 0.02}],
+        },
+        tmp_path,
+    )
+    assert len(cases) == 2 * 2 + 2
+    custom = [c for c in cases if c.parameters["custom"]]
+    assert {c.parameters["shape"] for c in custom} == {"dimer"} and all(c.config.count == 7 for c in cases)
+    assert custom[0].config.shape.radii.tolist() == [30.0, 30.0]
+    # the identity holds the file's content, not its name: an edited file is another case
+    (tmp_path / "dimer.txt").write_text("0 0 0 30\n61 0 0 30\n")
+    again = expand({"cases": [{"custom": "dimer.txt", "dphi": 0.02, "count": 7}]}, tmp_path)
+    assert again[0].folder != custom[0].folder
+
+
+@pytest.mark.parametrize(
+    "grid, named",
+    [
+        ({"shape": "blob"}, ["grid.shape", "blob"]),
+        ({"shape": 7}, ["grid.shape", "7"]),
+        ({"shape": "spiky", "n": 0}, ["grid.n", "0"]),
+        ({"shape": "spiky", "dphi": [0.01, 2.0]}, ["grid.dphi", "2.0", "pi/2"]),
+        ({"shape": "sphere", "count": 0}, ["grid.count", "0"]),
+        ({"shape": "sphere", "redrop": 2}, ["grid.redrop", "2"]),
+        ({"shape": "spiky", "cell": 500}, ["grid.cell", "500", "wider"]),
+        ({"shape": "sphere", "seed": {"first": 3, "last": 1}}, ["grid.seed", "first <= last"]),
+        ({"shape": "sphere", "colour": 1}, ["grid.colour", "one of the keys"]),
+        ({"shape": "sphere", "custom": "x.txt"}, ["grid.custom", "not both"]),
+        ({"n": 3}, ["grid.shape", "missing"]),
+    ],
+)
+def test_bad_spec_values_name_the_key_the_value_and_what_is_allowed(grid, named):
+    with pytest.raises(ConfigError) as caught:
+        expand({"grid": grid})
+    for text in named:
+        assert text in str(caught.value)
+
+
+def test_bad_spec_on_the_command_line_is_one_line_and_exit_2(tmp_path, tools):
+    spec = write_spec(tmp_path, SPEC.replace("dphi = [0.01, 0.03]", 'dphi = [0.01, "fast"]'))
+    result = tools.run(["sweep", spec, "--out", tmp_path / "out"], tmp_path)
+    assert result.returncode == 2
+    tools.assert_clean_error(result.stderr, "grid.dphi", "fast")
+    assert not (tmp_path / "out").exists()  # nothing started, nothing written
+    (tmp_path / "broken.toml").write_text("[grid\n")
+    result = tools.run(["sweep", tmp_path / "broken.toml", "--out", tmp_path / "out"], tmp_path)
+    assert result.returncode == 2
+    tools.assert_clean_error(result.stderr, "broken.toml", "TOML")
+    result = tools.run(["sweep", spec.with_name("missing.toml"), "--out", tmp_path / "out"], tmp_path)
+    assert result.returncode == 2
+    tools.assert_clean_error(result.stderr, "missing.toml")
+
+
+# ---- a sweep on the local cluster ----------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def local_sweep(tmp_path_factory, warm_numba, tools):
+    """2 shapes x 2 dphi x 3 seeds through `sdbd sweep` on its own local cluster of 2 workers."""
+    directory = tmp_path_factory.mktemp("sweep")
+    spec = write_spec(directory)
+    result = tools.run(["sweep", spec, "--out", directory / "out", "--workers", "2"], directory)
+    assert result.returncode == 0, result.stderr
+    return directory / "out", result
+
+
+@pytest.mark.slow
+def test_local_sweep_writes_one_row_per_case_and_every_pile_equals_sdbd_deposit(
+    local_sweep, tmp_path, monkeypatch, capsys, tools
+):
+    out, result = local_sweep
+    assert "Dask dashboard: http://" in result.stderr
+    table = pd.read_csv(out / "results.csv")
+    parquet = pd.read_parquet(out / "results.parquet")
+    assert len(table) == len(parquet) == 12
+    assert set(REQUIRED_COLUMNS) <= set(table.columns) and set(REQUIRED_COLUMNS) <= set(parquet.columns)
+    assert (table["status"] == "done").all()
+    assert sorted(zip(table["shape"], table["dphi"], table["seed"])) == sorted(
+        (s, d, k) for s in ("sphere", "spiky") for d in (0.01, 0.03) for k in (1, 2, 3)
+    )
+    for index, row in table.iterrows():
+        swept = (out / row["folder"] / "positions").read_bytes()
+        assert swept == deposit_positions(tmp_path / str(index), row, monkeypatch, capsys), row["folder"]
+        positions = tools.load_positions(out / row["folder"] / "positions")
+        per_particle = 1 if row["shape"] == "sphere" else 13
+        assert len(positions) == 40 * per_particle
+        assert row["filling_height"] == pytest.approx(tools.filling_height(positions), rel=1e-12)
+        record = json.loads((out / row["folder"] / "case.json").read_text())
+        assert record["parameters"]["seed"] == row["seed"] and record["status"] == "done"
+        assert row["cpu_seconds"] > 0 and row["events_per_particle"] >= 1
+    assert parquet["shape"].tolist() == table["shape"].tolist()
+    assert (out / "plots" / "filling_height_vs_dphi.png").read_bytes()[:4] == b"\x89PNG"
+
+
+@pytest.mark.slow
+def test_rerunning_a_complete_sweep_does_nothing_and_says_so(local_sweep, tools):
+    out, _ = local_sweep
+    spec = out.parent / "sweep.toml"
+    before = case_mtimes(out)
+    table_before = (out / "results.csv").stat().st_mtime_ns
+    result = tools.run(["sweep", spec, "--out", out], out.parent)
+    assert result.returncode == 0, result.stderr
+    assert "nothing to run: all 12 cases are complete" in result.stderr
+    assert "Dask dashboard" not in result.stderr  # no cluster was started
+    assert case_mtimes(out) == before and len(before) == 24
+    assert (out / "results.csv").stat().st_mtime_ns == table_before
+
+
+# ---- an existing cluster: `dask scheduler` and two `dask worker` processes ----------------------
+
+
+def free_port() -> int:
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+@pytest.fixture
+def dask_cluster(tmp_path):
+    """A scheduler and two single-threaded workers on 127.0.0.1, stopped at the end."""
+    port = free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    python = [sys.executable, "-m"]
+    processes = [
+        subprocess.Popen(
+            python + ["distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port", str(port),
+                      "--dashboard-address", f"127.0.0.1:{free_port()}", "--no-show"],
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        )
+    ]
+    try:
+        for _ in range(2):
+            processes.append(
+                subprocess.Popen(
+                    python + ["distributed.cli.dask_worker", address, "--nthreads", "1", "--nworkers", "1",
+                              "--host", "127.0.0.1", "--no-dashboard", "--local-directory", str(tmp_path)],
+                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                )
+            )
+        from distributed import Client
+
+        with Client(address, timeout="60s") as client:
+            client.wait_for_workers(2, timeout=120)
+        yield address
+    finally:
+        for process in reversed(processes):
+            process.terminate()
+        for process in reversed(processes):
+            try:
+                process.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait()
+
+
+@pytest.mark.slow
+def test_sweep_on_an_existing_scheduler_gives_the_same_piles(local_sweep, dask_cluster, tmp_path, tools):
+    local_out, _ = local_sweep
+    spec = write_spec(tmp_path)
+    result = tools.run(["sweep", spec, "--out", tmp_path / "out", "--scheduler", dask_cluster], tmp_path)
+    assert result.returncode == 0, result.stderr
+    assert "2 workers ready" in result.stderr
+    table = pd.read_csv(tmp_path / "out" / "results.csv")
+    assert len(table) == 12 and (table["status"] == "done").all()
+    pids = set()
+    for folder in table["folder"]:
+        assert (tmp_path / "out" / folder / "positions").read_bytes() == (local_out / folder / "positions").read_bytes()
+        pids.add(json.loads((tmp_path / "out" / folder / "case.json").read_text())["run"]["pid"])
+    assert len(pids) == 2  # both workers took cases
+
+
+# ---- SIGKILL mid-way, then resume ------------------------------------------------------------------
+
+
+def complete_cases(out: Path) -> list[Path]:
+    cases = out / "cases"
+    return sorted(p for p in cases.iterdir() if not p.name.startswith(".")) if cases.is_dir() else []
+
+
+def processes_in_session(sid: int) -> list[int]:
+    found = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[3]) == sid and fields[0] != "Z":  # fields: state ppid pgrp session
+                found.append(int(entry.name))
+    return found
+
+
+@pytest.mark.slow
+def test_sigkill_mid_sweep_then_resume_recomputes_only_what_is_missing(tmp_path, warm_numba, tools):
+    spec = write_spec(tmp_path, '[grid]\nshape = "spiky"\nn = 3\ncount = 500\ncell = 900\nseed = {first = 1, last = 16}\n')
+    out = tmp_path / "out"
+    sweep = subprocess.Popen(  # its own session: the test can find the workers it started
+        [sys.executable, "-m", "engine", "sweep", str(spec), "--out", str(out), "--workers", "2"],
+        cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True,
+    )
+    deadline = time.monotonic() + 300
+    while len(complete_cases(out)) < 4 and sweep.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.02)
+    os.kill(sweep.pid, signal.SIGKILL)
+    sweep.wait()
+    survivors = complete_cases(out)
+    assert 4 <= len(survivors) < 16, "the sweep finished before it was killed: make the cases longer"
+    # the workers of the killed sweep go away on their own (they watch their parent)
+    deadline = time.monotonic() + 30
+    while processes_in_session(sweep.pid) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    orphans = processes_in_session(sweep.pid)
+    for pid in orphans:
+        os.kill(pid, signal.SIGKILL)
+    assert not orphans, f"worker processes outlived the killed sweep: {orphans}"
+
+    before = {p.name: (p / "case.json").stat().st_mtime_ns for p in survivors}
+    # a torn case (as a writer without the atomic rename would leave) and a leftover partial folder
+    torn = survivors[0]
+    positions = (torn / "positions").read_bytes()
+    (torn / "positions").write_bytes(positions[: len(positions) // 2])
+    partial = out / "cases" / f".partial-{survivors[1].name}-x"
+    partial.mkdir(exist_ok=True)
+    (partial / "case.json").write_text((survivors[1] / "case.json").read_text())
+
+    result = tools.run(["sweep", spec, "--out", out, "--workers", "2"], tmp_path)
+    assert result.returncode == 0, result.stderr
+    rerun = len(survivors) - 1
+    assert f"{rerun} of 16 cases already complete" in result.stderr
+    assert f"16 cases: {16 - rerun} run, {rerun} already complete, 0 failed" in result.stderr
+    table = pd.read_csv(out / "results.csv")
+    assert len(table) == 16 and (table["status"] == "done").all()
+    after = {p.name: (p / "case.json").stat().st_mtime_ns for p in complete_cases(out)}
+    assert len(after) == 16 and not partial.exists()
+    for name, mtime in before.items():
+        if name == torn.name:
+            assert after[name] != mtime  # recomputed
+        else:
+            assert after[name] == mtime, f"{name} was recomputed"
+    assert (torn / "positions").read_bytes() == positions  # the same pile again, whole
+
+
+def test_a_folder_of_other_parameters_under_a_case_name_is_an_error(tmp_path, tools):
+    spec = write_spec(tmp_path, '[grid]\nshape = "sphere"\ncount = 3\n')
+    case = load_spec(spec)[0]
+    folder = tmp_path / "out" / "cases" / case.folder
+    folder.mkdir(parents=True)
+    (folder / "case.json").write_text(json.dumps({"status": "done", "identity": {"count": 4}}))
+    result = tools.run(["sweep", spec, "--out", tmp_path / "out"], tmp_path)
+    assert result.returncode == 2
+    tools.assert_clean_error(result.stderr, case.folder, "other parameters")
+    assert json.loads((folder / "case.json").read_text())["identity"] == {"count": 4}  # left alone
+
+
+# ---- a failing case, through the Python API ---------------------------------------------------------
+
+
+@pytest.mark.slow
+def test_a_failing_case_is_recorded_with_its_error_and_the_others_are_done(tmp_path, monkeypatch, warm_numba):
+    from distributed import Client, LocalCluster
+
+    import engine.sweep.case as case_module
+    from engine.sweep import run_sweep
+
+    real = case_module.deposit
+
+    def deposit_failing_seed_2(config):
+        if config.seed == 2:
+            raise RuntimeError("injected failure for seed 2")
+        return real(config)
+
+    spec = {"grid": {"shape": "spiky", "n": 2, "count": 30, "seed": [1, 2, 3]}}
+    monkeypatch.setattr(case_module, "deposit", deposit_failing_seed_2)
+    messages = []
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+        with Client(cluster) as client:  # threads of this process: they see the patched deposit
+            table = run_sweep(spec, tmp_path / "out", client=client, progress=True, echo=messages.append)
+    assert isinstance(table, pd.DataFrame) and len(table) == 3
+    assert table["status"].tolist() == ["done", "failed", "done"]
+    failed = table[table["seed"] == 2].iloc[0]
+    assert failed["error"] == "RuntimeError: injected failure for seed 2"
+    record = json.loads((tmp_path / "out" / failed["folder"] / "case.json").read_text())
+    assert record["status"] == "failed" and "deposit_failing_seed_2" in record["traceback"]
+    assert any("failed" in m and "injected failure" in m for m in messages)
+    assert "3 cases: 3 run, 0 already complete, 1 failed" in messages[-1]
+    # the next run retries the failed case only
+    monkeypatch.setattr(case_module, "deposit", real)
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+        with Client(cluster) as client:
+            table = run_sweep(spec, tmp_path / "out", client=client, progress=False, echo=messages.append)
+    assert table["status"].tolist() == ["done", "done", "done"]
+    assert "2 of 3 cases already complete" in "\n".join(messages)
