@@ -1,9 +1,9 @@
 """The engine's sub-commands of ``sdbd``: one module each; bad input exits with code 2, no traceback.
 
 ``deposit`` and ``verify`` reproduce and check the original program; ``analyze`` and ``export``
-read any pile; ``sweep`` runs many depositions on Dask. The full ``sdbd`` command (these plus the browser app's ``serve`` and
-``screenshot``) is assembled in ``app/cli.py``, where both packages are visible: the engine never
-imports the app. ``python -m engine`` runs the engine's commands alone.
+read any pile; ``sweep`` runs many depositions on Dask. The full ``sdbd`` command (these plus the
+browser app's ``serve`` and ``screenshot``) is assembled in ``app/cli.py``, where both packages are
+visible: the engine never imports the app. ``python -m engine`` runs the engine's commands alone.
 """
 
 from __future__ import annotations

@@ -3,7 +3,8 @@
 For every parameter that takes more than one value (seed aside) and every figure of `FIGURES`,
 one plot ``plots/<figure>_vs_<parameter>.png``: one line per combination of the other swept
 parameters (e.g. per shape), the mean over seeds with error bars of one standard deviation across
-seeds, and each seed's value as a faint dot.
+seeds, and each seed's value as a faint dot. Lines whose values do not overlap (2 to 4 of them)
+get side-by-side panels with their own y axis.
 """
 
 from __future__ import annotations
@@ -56,36 +57,48 @@ def plot_sweep(table: pd.DataFrame, folder: Path) -> list[Path]:
 
 def _plot(done: pd.DataFrame, x: str, others: list[str], figure: str, label: str, path: Path) -> None:
     numeric = pd.api.types.is_numeric_dtype(done[x])
-    fig = Figure(figsize=(5.5, 3.8), dpi=100)
-    ax = fig.subplots()
-    groups = done.groupby(others, dropna=False, sort=True) if others else [((), done)]
-    for key, group in groups:
+    lines = []  # (legend name, rows with the figure and x), one per combination of the others
+    for key, group in done.groupby(others, dropna=False, sort=True) if others else [((), done)]:
         key = key if isinstance(key, tuple) else (key,)
         name = ", ".join(_text(v) if o in ("shape", "particle") else f"{o} {_text(v)}" for o, v in zip(others, key))
         data = group.dropna(subset=[figure, x])
-        if data.empty:
-            continue
+        if not data.empty:
+            lines.append((name, data))
+    # lines whose values lie far apart (spheres and spiky particles) each get a panel of their own,
+    # so the spread across seeds stays visible
+    panels = len(lines) if 2 <= len(lines) <= 4 and _apart([d[figure] for _, d in lines]) else 1
+    fig = Figure(figsize=(5.5 if panels == 1 else 3.6 * panels, 3.8), dpi=100)
+    axes = fig.subplots(1, panels, squeeze=False)[0]
+    for index, (name, data) in enumerate(lines):
+        ax = axes[index if panels > 1 else 0]
         positions = data[x] if numeric else data[x].astype(str)
-        stats = data.groupby(positions)[figure].agg(["mean", "std", "count"]).reset_index()
+        stats = data.groupby(positions)[figure].agg(["mean", "std"]).reset_index()
         errorbar = ax.errorbar(
             stats[x], stats["mean"], yerr=stats["std"].fillna(0.0), marker="o", capsize=3, label=name or None,
-            linestyle="-" if numeric else "none",  # no lines between categories
+            linestyle="-" if numeric else "none", color=f"C{index}",  # no lines between categories
         )
         ax.plot(positions, data[figure], ".", color=errorbar[0].get_color(), alpha=0.35)
-    if numeric and done[x].min() > 0 and done[x].max() / done[x].min() >= 10:
-        ax.set_xscale("log")
     seeds = done.groupby([x, *others], dropna=False)["seed"].nunique()
-    ax.set_xlabel(_LABELS.get(x, x))
-    ax.set_ylabel(label)
-    ax.set_title(f"mean ± s.d. over {_seed_text(seeds)} seeds", fontsize=9)
-    if others:
-        ax.legend(fontsize=8)  # a legend even for one line: it names the particle
-    ax.grid(alpha=0.3)
+    for ax in axes:
+        if numeric and done[x].min() > 0 and done[x].max() / done[x].min() >= 10:
+            ax.set_xscale("log")
+        ax.set_xlabel(_LABELS.get(x, x))
+        if others:
+            ax.legend(fontsize=8)  # a legend even for one line: it names the particle
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel(label)
+    fig.suptitle(f"{label}: mean ± s.d. over {_seed_text(seeds)} seeds (dots: each seed)", fontsize=9)
     fig.tight_layout()
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png")
     with atomic_write(path, "wb") as handle:
         handle.write(buffer.getvalue())
+
+
+def _apart(values: list[pd.Series]) -> bool:
+    """No two of the value ranges overlap."""
+    ranges = sorted((float(v.min()), float(v.max())) for v in values)
+    return all(high < low for (_, high), (low, _) in zip(ranges, ranges[1:]))
 
 
 def _text(value) -> str:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import asyncio
 import os
 import sys
+import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -101,8 +102,11 @@ def run_sweep(
             except KeyboardInterrupt:
                 interrupted = True
         table = build_table(cases, records)
-        if write_table(table, out) or not (out / "plots").is_dir():
-            plot_sweep(table, out / "plots")
+        try:
+            if write_table(table, out) or not (out / "plots").is_dir():
+                plot_sweep(table, out / "plots")
+        except OSError as error:
+            raise ConfigError("out", str(out), f"a folder the sweep can write ({error})") from None
     ran = len(table) - skipped - int((table["status"] == "missing").sum())
     failed = int((table["status"] == "failed").sum())
     if todo:
@@ -123,7 +127,11 @@ def _fan_out(todo, out, records, workers, scheduler, client, dashboard, progress
     try:
         if client is None:
             if scheduler:
-                client = Client(scheduler, timeout="30s")
+                try:
+                    client = Client(scheduler, timeout="30s")
+                except (OSError, ValueError, TypeError) as error:
+                    allowed = f"the address of a running Dask scheduler, e.g. tcp://host:8786 ({error})"
+                    raise ConfigError("scheduler", scheduler, allowed) from None
             else:
                 cluster = LocalCluster(
                     n_workers=workers or default_workers(), threads_per_worker=1, processes=True,
@@ -151,6 +159,7 @@ def _run_on(client: Client, todo, out, records, progress, echo) -> None:
         + (f"{min(warm):.1f}–{max(warm):.1f} s each" if warm else "pending")
         + f"); Dask dashboard: {client.dashboard_link}"
     )
+    began = time.perf_counter()
     futures = {
         client.submit(run_case, case.config, key=(TASK_PREFIX, case.key), pure=False): case for case in todo
     }
@@ -163,5 +172,9 @@ def _run_on(client: Client, todo, out, records, progress, echo) -> None:
             else:
                 outcome = future.result()
             future.release()
-            records[case.folder] = write_case(out, case, outcome)
+            try:
+                records[case.folder] = write_case(out, case, outcome)
+            except OSError as error:
+                raise ConfigError("out", str(out), f"a folder the sweep can write ({error})") from None
             report(case.folder, outcome.status, outcome.error)
+    echo(f"ran {len(todo)} cases in {time.perf_counter() - began:.2f} s on {len(warm)} workers")

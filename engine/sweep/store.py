@@ -125,8 +125,8 @@ def remove_leftovers(out: Path) -> int:
 def locked(out: Path):
     """Hold ``DIR/.sweep.lock`` for the sweep (released by the kernel even on SIGKILL), so two
     sweeps never write one folder at once."""
-    out.mkdir(parents=True, exist_ok=True)
     try:
+        out.mkdir(parents=True, exist_ok=True)
         handle = open(out / ".sweep.lock", "a+")
     except OSError as error:
         raise ConfigError("out", str(out), f"a writable folder ({error.strerror})") from None

@@ -1,0 +1,120 @@
+"""Scaling of `sdbd sweep`: a 16-case sweep on 1 and 2 local workers, and the per-case overheads.
+
+    python benchmarks/sweep_scaling.py [--repeats 3] [--count 800]
+
+Each repeat runs the same 16 cases (spiky n = 3, COUNT particles, seeds 1-16, 1200 x 1200 cell)
+into a fresh folder with 1 and then 2 workers (interleaved, so the load of a shared machine hits
+both alike) and reports, as median (min, max):
+
+- the whole call's wall time (cluster start, numba cache load on the workers, the cases, the table,
+  the plots, cluster stop), the fan-out (from the cluster being up to the plots written) and the
+  cases alone (first submission to last case folder written, as the sweep reports it);
+- the speed-up 1 worker / 2 workers of both;
+- the CPU seconds of the cases themselves (their sum: the work to share);
+- the engine's start-up on a worker (import + numba cache load, once per worker process), against a
+  fresh ``sdbd deposit`` process of one particle (what a shell loop of deposits pays per case);
+- the per-case overhead of a sweep: 16 one-particle cases on 1 worker, wall per case, and that
+  minus the time spent inside the cases (scheduling, transfer, writing the folder), per case.
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from distributed import Client, LocalCluster
+
+from engine.sweep.runner import _warm_seconds, run_sweep
+
+
+def spread(values: list[float], digits: int = 3) -> str:
+    return f"{statistics.median(values):.{digits}g} ({min(values):.{digits}g}, {max(values):.{digits}g})"
+
+
+def sweep_once(spec: dict, workers: int) -> dict:
+    """One sweep on a fresh local cluster; wall times of its parts and the cases' own figures."""
+    with tempfile.TemporaryDirectory() as out:
+        began = time.perf_counter()
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
+        client = Client(cluster)
+        up = time.perf_counter()
+        messages: list[str] = []
+        table = run_sweep(spec, Path(out), client=client, progress=False, echo=messages.append)
+        swept = time.perf_counter()
+        warm = list(client.run(_warm_seconds).values())
+        client.close()
+        cluster.close()
+        ended = time.perf_counter()
+    assert (table["status"] == "done").all(), table[["status", "error"]]
+    return {
+        "total": ended - began,
+        "fan_out": swept - up,
+        "cases": float(next(re.search(r"cases in ([0-9.]+) s", m).group(1) for m in messages if " cases in " in m)),
+        "case_cpu": float(table["cpu_seconds"].sum()),
+        "case_wall": float(table["wall_seconds"].sum()),
+        "warm": warm,
+    }
+
+
+def deposit_process() -> float:
+    """Wall time of a fresh ``sdbd deposit`` process settling one sphere (start-up, cache load)."""
+    with tempfile.TemporaryDirectory() as folder:
+        began = time.perf_counter()
+        subprocess.run(
+            [sys.executable, "-m", "engine", "deposit", "0.01", "1", "1", "0", "1", "1", "t", "--quiet"],
+            cwd=folder, check=True, capture_output=True,
+        )
+        return time.perf_counter() - began
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--count", type=int, default=800, help="particles per case (default 800)")
+    args = parser.parse_args()
+    spec = {"grid": {"shape": "spiky", "n": 3, "count": args.count, "cell": 1200, "seed": {"first": 1, "last": 16}}}
+    tiny = {"grid": {"shape": "sphere", "count": 1, "seed": {"first": 1, "last": 16}}}
+    runs: dict[int, list[dict]] = {1: [], 2: []}
+    overhead, deposits = [], []
+    for repeat in range(args.repeats):
+        for workers in (1, 2):
+            runs[workers].append(sweep_once(spec, workers))
+        tiny_run = sweep_once(tiny, 1)
+        overhead.append(tiny_run)
+        deposits.append(deposit_process())
+        print(f"repeat {repeat + 1}/{args.repeats} done", file=sys.stderr)
+    print(f"16 cases of spiky n = 3, {args.count} particles, 1200 x 1200 cell; {args.repeats} repeats, interleaved")
+    print("median (min, max) in seconds")
+    for workers in (1, 2):
+        r = runs[workers]
+        print(
+            f"  {workers} worker{'s' if workers > 1 else ' '}: whole call {spread([x['total'] for x in r])}, "
+            f"fan-out {spread([x['fan_out'] for x in r])}, cases {spread([x['cases'] for x in r])}, "
+            f"CPU in the cases {spread([x['case_cpu'] for x in r])}"
+        )
+    ratio_total = [a["total"] / b["total"] for a, b in zip(runs[1], runs[2])]
+    ratio_fan = [a["fan_out"] / b["fan_out"] for a, b in zip(runs[1], runs[2])]
+    ratio_cases = [a["cases"] / b["cases"] for a, b in zip(runs[1], runs[2])]
+    print(
+        f"  speed-up 1 -> 2 workers: whole call {spread(ratio_total)}, fan-out {spread(ratio_fan)}, "
+        f"cases {spread(ratio_cases)}"
+    )
+    warm = [s for r in runs[1] + runs[2] for s in r["warm"] if s is not None]
+    print(f"engine start-up on a worker (import + numba cache load, once per worker): {spread(warm)}")
+    print(f"a fresh `sdbd deposit` process of one sphere, for comparison: {spread(deposits)}")
+    per_case = [r["cases"] / 16 for r in overhead]
+    outside = [(r["cases"] - r["case_wall"]) / 16 for r in overhead]
+    print(
+        f"per-case overhead (16 one-particle cases, 1 worker): fan-out per case {spread(per_case)}, "
+        f"of which outside the case itself (scheduling, transfer, writing the folder) {spread(outside)}"
+    )
+
+
+if __name__ == "__main__":
+    main()
