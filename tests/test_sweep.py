@@ -17,6 +17,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+from distributed import WorkerPlugin
 
 from engine.cli import main
 from engine.errors import ConfigError
@@ -382,3 +383,38 @@ def test_a_failing_case_is_recorded_with_its_error_and_the_others_are_done(tmp_p
             table = run_sweep(spec, tmp_path / "out", client=client, progress=False, echo=messages.append)
     assert table["status"].tolist() == ["done", "done", "done"]
     assert "2 of 3 cases already complete" in "\n".join(messages)
+
+
+class DieOnSeed2(WorkerPlugin):
+    """Worker plugin of the test below: the worker process exits (as on a crash) at seed 2."""
+
+    name = "test-die-on-seed-2"
+
+    def setup(self, worker) -> None:
+        import engine.sweep.case as case_module
+
+        real = case_module.deposit
+
+        def deposit(config):
+            if config.seed == 2:
+                os._exit(3)
+            return real(config)
+
+        case_module.deposit = deposit
+
+
+@pytest.mark.slow
+def test_a_case_that_kills_its_worker_is_recorded_and_the_others_are_done(tmp_path, warm_numba):
+    from distributed import Client
+
+    from engine.sweep import run_sweep
+    from engine.sweep.runner import local_cluster
+
+    spec = {"grid": {"shape": "sphere", "count": 20, "seed": [1, 2, 3]}}
+    messages = []
+    with local_cluster(1, dashboard=None) as cluster, Client(cluster) as client:  # the sweep's own cluster
+        client.register_plugin(DieOnSeed2())
+        table = run_sweep(spec, tmp_path / "out", client=client, progress=True, echo=messages.append)
+    assert table["status"].tolist() == ["done", "failed", "done"]
+    assert table.loc[1, "error"].startswith("KilledWorker")
+    assert "3 cases: 3 run, 0 already complete, 1 failed" in messages[-1]

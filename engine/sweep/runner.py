@@ -15,6 +15,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+import dask
 import pandas as pd
 from distributed import Client, LocalCluster, WorkerPlugin, as_completed
 
@@ -53,6 +54,21 @@ def default_workers() -> int:
         return max(1, len(os.sched_getaffinity(0)))
     except AttributeError:  # pragma: no cover - not Linux
         return max(1, os.cpu_count() or 1)
+
+
+def local_cluster(workers: int, dashboard: str | None = "127.0.0.1:0") -> LocalCluster:
+    """``workers`` single-threaded worker processes on this machine.
+
+    Each worker holds one case at a time (worker-saturation 1), so a case that kills its worker
+    takes no queued case down with it; such a case is retried once on a fresh worker
+    (allowed-failures 1) and then recorded as failed (KilledWorker).
+    """
+    settings = {"distributed.scheduler.worker-saturation": 1.0, "distributed.scheduler.allowed-failures": 1}
+    with dask.config.set(settings):
+        return LocalCluster(
+            n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+            dashboard_address=dashboard,
+        )
 
 
 def run_sweep(
@@ -133,10 +149,7 @@ def _fan_out(todo, out, records, workers, scheduler, client, dashboard, progress
                     allowed = f"the address of a running Dask scheduler, e.g. tcp://host:8786 ({error})"
                     raise ConfigError("scheduler", scheduler, allowed) from None
             else:
-                cluster = LocalCluster(
-                    n_workers=workers or default_workers(), threads_per_worker=1, processes=True,
-                    host="127.0.0.1", dashboard_address=dashboard,
-                )
+                cluster = local_cluster(workers or default_workers(), dashboard)
                 client = Client(cluster)
             own_client = True
         else:
