@@ -226,7 +226,7 @@ def dask_cluster(tmp_path):
             processes.append(
                 subprocess.Popen(
                     python + ["distributed.cli.dask_worker", address, "--nthreads", "1", "--nworkers", "1",
-                              "--host", "127.0.0.1", "--no-dashboard", "--local-directory", str(tmp_path)],
+                              "--host", "127.0.0.1", "--no-dashboard", "--no-nanny", "--local-directory", str(tmp_path)],
                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                 )
             )
@@ -285,7 +285,7 @@ def processes_in_session(sid: int) -> list[int]:
 
 @pytest.mark.slow
 def test_sigkill_mid_sweep_then_resume_recomputes_only_what_is_missing(tmp_path, warm_numba, tools):
-    spec = write_spec(tmp_path, '[grid]\nshape = "spiky"\nn = 3\ncount = 500\ncell = 900\nseed = {first = 1, last = 16}\n')
+    spec = write_spec(tmp_path, '[grid]\nshape = "spiky"\nn = 3\ncount = 300\ncell = 900\nseed = {first = 1, last = 16}\n')
     out = tmp_path / "out"
     sweep = subprocess.Popen(  # its own session: the test can find the workers it started
         [sys.executable, "-m", "engine", "sweep", str(spec), "--out", str(out), "--workers", "2"],

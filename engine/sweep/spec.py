@@ -22,6 +22,7 @@ and what is allowed (`ConfigError`).
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import itertools
 import json
@@ -31,6 +32,8 @@ import os
 import sys
 from dataclasses import dataclass
 from pathlib import Path
+
+import numpy as np
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -192,6 +195,7 @@ def _case(where: str, values: dict, files: "_FileCache") -> Case:
             raise fail(key, error) from None
         n = None if shape.name in SIZELESS_SHAPES else int(values["n"])
         custom_hash = None
+    label = _shape_label(values.get("shape"), shape)
     cell = _cell(f"{where}.cell", values["cell"])
     redrop = values["redrop"]
     if redrop not in (0, 1) or isinstance(redrop, float):
@@ -208,7 +212,7 @@ def _case(where: str, values: dict, files: "_FileCache") -> Case:
         key = error.parameter if error.parameter in values else "cell" if error.parameter == "cell" else "boundary"
         raise fail(key, error) from None
     parameters = {
-        "shape": shape.name,
+        "shape": label,
         "n": n,
         "custom": values.get("custom"),
         "dphi": float(config.dphi),
@@ -220,8 +224,31 @@ def _case(where: str, values: dict, files: "_FileCache") -> Case:
         "rng": config.rng,
         "boundary": values.get("boundary"),
     }
-    identity = {**parameters, "custom": custom_hash, "boundary": boundary_hash}
+    identity = {**parameters, "custom": custom_hash, "boundary": boundary_hash, "geometry": shape_digest(shape)}
     return Case(parameters, identity, config, _folder_name(parameters, identity))
+
+
+def _shape_label(given, shape: Shape) -> str:
+    """The shape's name in the table: the canonical name for built-in names and PARTICLE numbers,
+    else the text given (a library spec with its parameters names the case better than its name)."""
+    if given is None or isinstance(given, int) or str(given).strip().isdigit():
+        return shape.name
+    text = str(given).strip()
+    return shape.name if text.lower() == shape.name else text
+
+
+def shape_digest(shape: Shape) -> str:
+    """SHA-256 of everything a `Shape` holds (its dataclass fields, arrays by their bytes), so two
+    specs that give the same particle are one case and two that differ never share a folder."""
+    digest = hashlib.sha256()
+    for item in dataclasses.fields(shape):
+        value = getattr(shape, item.name)
+        digest.update(item.name.encode())
+        if isinstance(value, np.ndarray):
+            digest.update(str(value.shape).encode() + np.ascontiguousarray(value, dtype=np.float64).tobytes())
+        else:
+            digest.update(repr(value).encode())
+    return digest.hexdigest()[:16]
 
 
 def _cell(where: str, value) -> Cell:
