@@ -28,9 +28,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from distributed import Client, LocalCluster
+from distributed import Client
 
-from engine.sweep.runner import _warm_seconds, run_sweep
+from engine.sweep.runner import _warm_seconds, local_cluster, run_sweep
 
 
 def spread(values: list[float], digits: int = 3) -> str:
@@ -41,7 +41,7 @@ def sweep_once(spec: dict, workers: int) -> dict:
     """One sweep on a fresh local cluster; wall times of its parts and the cases' own figures."""
     with tempfile.TemporaryDirectory() as out:
         began = time.perf_counter()
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
+        cluster = local_cluster(workers, dashboard=None)  # the cluster `sdbd sweep` starts
         client = Client(cluster)
         up = time.perf_counter()
         messages: list[str] = []

@@ -333,6 +333,31 @@ def test_sigkill_mid_sweep_then_resume_recomputes_only_what_is_missing(tmp_path,
     assert (torn / "positions").read_bytes() == positions  # the same pile again, whole
 
 
+@pytest.mark.slow
+def test_ctrl_c_stops_the_sweep_cleanly_and_writes_the_table_of_what_finished(tmp_path, warm_numba):
+    spec = write_spec(tmp_path, '[grid]\nshape = "spiky"\nn = 3\ncount = 300\ncell = 900\nseed = {first = 1, last = 12}\n')
+    out = tmp_path / "out"
+    sweep = subprocess.Popen(
+        [sys.executable, "-m", "engine", "sweep", str(spec), "--out", str(out), "--workers", "2"],
+        cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True,
+    )
+    deadline = time.monotonic() + 300
+    while len(complete_cases(out)) < 2 and sweep.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.02)
+    os.killpg(sweep.pid, signal.SIGINT)  # as a terminal does: to the sweep and its workers
+    try:
+        _, stderr = sweep.communicate(timeout=120)
+    finally:
+        if sweep.poll() is None:
+            os.killpg(sweep.pid, signal.SIGKILL)
+    assert sweep.returncode == 130, stderr
+    assert "Traceback" not in stderr and stderr.rstrip().endswith("sdbd sweep: interrupted")
+    table = pd.read_csv(out / "results.csv")
+    done = int((table["status"] == "done").sum())
+    assert len(table) == 12 and done == len(complete_cases(out)) >= 2
+    assert set(table["status"]) <= {"done", "missing"}
+
+
 def test_a_folder_of_other_parameters_under_a_case_name_is_an_error(tmp_path, tools):
     spec = write_spec(tmp_path, '[grid]\nshape = "sphere"\ncount = 3\n')
     case = load_spec(spec)[0]

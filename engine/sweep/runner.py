@@ -9,7 +9,9 @@ before anything is submitted, and once on each worker when it joins (`WarmNumba`
 from __future__ import annotations
 
 import asyncio
+import logging
 import os
+import signal
 import sys
 import time
 from collections.abc import Callable
@@ -44,6 +46,16 @@ class WarmNumba(WorkerPlugin):
         self.seconds = await asyncio.get_running_loop().run_in_executor(None, warm_up)
 
 
+class IgnoreInterrupt(WorkerPlugin):
+    """Workers of the sweep's own cluster ignore Ctrl-C (the terminal sends it to all of them): the
+    sweep process handles it, writes the table and stops them."""
+
+    name = "sdbd-ignore-interrupt"
+
+    async def setup(self, worker) -> None:  # runs in the worker's main thread
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def _warm_seconds(dask_worker) -> float | None:
     return dask_worker.plugins[WarmNumba.name].seconds
 
@@ -67,7 +79,7 @@ def local_cluster(workers: int, dashboard: str | None = "127.0.0.1:0") -> LocalC
     with dask.config.set(settings):
         return LocalCluster(
             n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-            dashboard_address=dashboard,
+            dashboard_address=dashboard, silence_logs=logging.ERROR,  # no shutdown chatter
         )
 
 
@@ -151,6 +163,7 @@ def _fan_out(todo, out, records, workers, scheduler, client, dashboard, progress
             else:
                 cluster = local_cluster(workers or default_workers(), dashboard)
                 client = Client(cluster)
+                client.register_plugin(IgnoreInterrupt())
             own_client = True
         else:
             own_client = False
