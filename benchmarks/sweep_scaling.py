@@ -13,6 +13,7 @@ both alike) and reports, as median (min, max):
 - the CPU seconds of the cases themselves (their sum: the work to share);
 - the engine's start-up on a worker (import + numba cache load, once per worker process), against a
   fresh ``sdbd deposit`` process of one particle (what a shell loop of deposits pays per case);
+- the machine's load average during the sweeps (on a shared machine, the noise);
 - the per-case overhead of a sweep: 16 one-particle cases on 1 worker, wall per case, and that
   minus the time spent inside the cases (scheduling, transfer, writing the folder), per case.
 """
@@ -20,6 +21,7 @@ both alike) and reports, as median (min, max):
 from __future__ import annotations
 
 import argparse
+import os
 import re
 import statistics
 import subprocess
@@ -33,12 +35,16 @@ from distributed import Client
 from engine.sweep.runner import _warm_seconds, local_cluster, run_sweep
 
 
+_RAN = re.compile(r"ran \d+ cases? in ([0-9.]+) s")  # the sweep's own timing of its cases
+
+
 def spread(values: list[float], digits: int = 3) -> str:
     return f"{statistics.median(values):.{digits}g} ({min(values):.{digits}g}, {max(values):.{digits}g})"
 
 
 def sweep_once(spec: dict, workers: int) -> dict:
     """One sweep on a fresh local cluster; wall times of its parts and the cases' own figures."""
+    load = os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as out:
         began = time.perf_counter()
         cluster = local_cluster(workers, dashboard=None)  # the cluster `sdbd sweep` starts
@@ -55,10 +61,11 @@ def sweep_once(spec: dict, workers: int) -> dict:
     return {
         "total": ended - began,
         "fan_out": swept - up,
-        "cases": float(next(re.search(r"cases in ([0-9.]+) s", m).group(1) for m in messages if " cases in " in m)),
+        "cases": float(next(m.group(1) for m in map(_RAN.match, messages) if m)),
         "case_cpu": float(table["cpu_seconds"].sum()),
         "case_wall": float(table["wall_seconds"].sum()),
         "warm": warm,
+        "load": (load + os.getloadavg()[0]) / 2,
     }
 
 
@@ -90,6 +97,8 @@ def main() -> None:
         deposits.append(deposit_process())
         print(f"repeat {repeat + 1}/{args.repeats} done", file=sys.stderr)
     print(f"16 cases of spiky n = 3, {args.count} particles, 1200 x 1200 cell; {args.repeats} repeats, interleaved")
+    loads = [r["load"] for r in runs[1] + runs[2]]
+    print(f"machine load (1-minute load average, 2 cores) during the sweeps: {spread(loads)}")
     print("median (min, max) in seconds")
     for workers in (1, 2):
         r = runs[workers]

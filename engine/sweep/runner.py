@@ -180,11 +180,12 @@ def _fan_out(todo, out, records, workers, scheduler, client, dashboard, progress
 def _run_on(client: Client, todo, out, records, progress, echo) -> None:
     client.register_plugin(WarmNumba())
     warm = [s for s in client.run(_warm_seconds).values() if s is not None]
-    echo(
-        f"{len(warm)} workers ready (engine start-up "
-        + (f"{min(warm):.1f}–{max(warm):.1f} s each" if warm else "pending")
-        + f"); Dask dashboard: {client.dashboard_link}"
-    )
+    if warm:
+        spread = f"{min(warm):.1f}" + (f"–{max(warm):.1f}" if max(warm) - min(warm) >= 0.05 else "")
+        started = f"engine start-up {spread} s each"
+    else:
+        started = "none yet: cases wait for workers to join"
+    echo(f"{_count(len(warm), 'worker')} ready ({started}); Dask dashboard: {client.dashboard_link}")
     began = time.perf_counter()
     futures = {
         client.submit(run_case, case.config, key=(TASK_PREFIX, case.key), pure=False): case for case in todo
@@ -203,4 +204,8 @@ def _run_on(client: Client, todo, out, records, progress, echo) -> None:
             except OSError as error:
                 raise ConfigError("out", str(out), f"a folder the sweep can write ({error})") from None
             report(case.folder, outcome.status, outcome.error)
-    echo(f"ran {len(todo)} cases in {time.perf_counter() - began:.2f} s on {len(warm)} workers")
+    echo(f"ran {_count(len(todo), 'case')} in {time.perf_counter() - began:.2f} s on {_count(len(warm), 'worker')}")
+
+
+def _count(number: int, noun: str) -> str:
+    return f"{number} {noun}" + ("" if number == 1 else "s")
