@@ -433,13 +433,37 @@ def test_a_case_that_kills_its_worker_is_recorded_and_the_others_are_done(tmp_pa
     from distributed import Client
 
     from engine.sweep import run_sweep
-    from engine.sweep.runner import local_cluster
+    from engine.sweep.runner import _warm_seconds, local_cluster
 
     spec = {"grid": {"shape": "sphere", "count": 20, "seed": [1, 2, 3]}}
     messages = []
     with local_cluster(1, dashboard=None) as cluster, Client(cluster) as client:  # the sweep's own cluster
         client.register_plugin(DieOnSeed2())
         table = run_sweep(spec, tmp_path / "out", client=client, progress=True, echo=messages.append)
+        stats = client.run(numba_cache_stats)
+        warmed = client.run(_warm_seconds)
     assert table["status"].tolist() == ["done", "failed", "done"]
     assert table.loc[1, "error"].startswith("KilledWorker")
     assert "3 cases: 3 run, 0 already complete, 1 failed" in messages[-1]
+    # the worker alive now (restarted after the crashes) ran the warm-up plugin when it joined, then
+    # a case, and compiled nothing: every kernel came from numba's cache
+    assert len(stats) == 1 and all(seconds is not None for seconds in warmed.values())
+    for hits, misses, settle_many_hits in stats.values():
+        assert misses == 0 and settle_many_hits == 1 and hits >= 3
+
+
+def numba_cache_stats(dask_worker=None) -> tuple[int, int, int]:
+    """Kernels of the engine loaded from numba's cache, kernels compiled for want of it, and the
+    loads of the main kernel (`settle_many`), in this process."""
+    from numba.core.dispatcher import Dispatcher
+
+    from engine.descent.batch import settle_many
+
+    kernels = {
+        id(value): value
+        for name, module in list(sys.modules.items()) if name.startswith("engine.") and module is not None
+        for value in vars(module).values() if isinstance(value, Dispatcher)
+    }
+    hits = sum(sum(k.stats.cache_hits.values()) for k in kernels.values())
+    misses = sum(sum(k.stats.cache_misses.values()) for k in kernels.values())
+    return hits, misses, sum(settle_many.stats.cache_hits.values())
