@@ -106,6 +106,14 @@ def test_cases_blocks_defaults_and_a_custom_cluster(tmp_path):
     assert again[0].folder != custom[0].folder
 
 
+def test_a_block_s_custom_file_replaces_the_default_shape_and_its_keys_are_checked(tmp_path):
+    (tmp_path / "one.txt").write_text("0 0 0 30\n")
+    spec = {"defaults": {"shape": "spiky", "count": 5}, "cases": [{"custom": "one.txt"}, {"n": 2}]}
+    assert [c.parameters["shape"] for c in expand(spec, tmp_path)] == ["one", "spiky"]
+    with pytest.raises(ConfigError, match=r"cases\[1\]\.colour"):
+        expand({"cases": [{"shape": "sphere"}, {"shape": "sphere", "colour": 2}]})
+
+
 @pytest.mark.parametrize(
     "grid, named",
     [

@@ -22,7 +22,6 @@ and what is allowed (`ConfigError`).
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import itertools
 import json
@@ -30,7 +29,7 @@ import math
 import numbers
 import os
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
 
 import numpy as np
@@ -105,13 +104,15 @@ def expand(data: dict, base: str | os.PathLike = ".") -> list[Case]:
     entries = data.get("cases", [])
     if not isinstance(entries, list) or not all(isinstance(e, dict) for e in entries):
         raise ConfigError("cases", type(entries).__name__, "an array of tables [[cases]]")
-    blocks += [(f"cases[{i}]", entry) for i, entry in enumerate(entries)]
+    blocks += [(f"cases[{i}]", _keys_checked(f"cases[{i}]", entry)) for i, entry in enumerate(entries)]
     if not blocks:
         raise ConfigError("spec", "no cases", "a [grid] table or [[cases]] tables")
     files = _FileCache(Path(base))
     cases: dict[str, Case] = {}
     for where, block in blocks:
-        for case in _expand_block(where, {**defaults, **block}, files):
+        # a block's own shape or custom file replaces the other one of the defaults
+        inherited = {k: v for k, v in defaults.items() if not ({k, *block} >= {"shape", "custom"})}
+        for case in _expand_block(where, {**inherited, **block}, files):
             cases.setdefault(case.folder, case)
     return list(cases.values())
 
@@ -120,9 +121,13 @@ def _table(data: dict, name: str) -> dict:
     table = data.get(name, {})
     if not isinstance(table, dict):
         raise ConfigError(name, type(table).__name__, f"a table [{name}]")
+    return _keys_checked(name, table)
+
+
+def _keys_checked(where: str, table: dict) -> dict:
     for key in table:
         if key not in KEYS:
-            raise ConfigError(f"{name}.{key}", table[key], f"one of the keys {', '.join(KEYS)}")
+            raise ConfigError(f"{where}.{key}", table[key], f"one of the keys {', '.join(KEYS)}")
     return table
 
 
@@ -241,7 +246,7 @@ def shape_digest(shape: Shape) -> str:
     """SHA-256 of everything a `Shape` holds (its dataclass fields, arrays by their bytes), so two
     specs that give the same particle are one case and two that differ never share a folder."""
     digest = hashlib.sha256()
-    for item in dataclasses.fields(shape):
+    for item in fields(shape):
         value = getattr(shape, item.name)
         digest.update(item.name.encode())
         if isinstance(value, np.ndarray):
