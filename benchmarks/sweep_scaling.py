@@ -9,11 +9,15 @@ both alike) and reports, as median (min, max):
 - the whole call's wall time (cluster start, numba cache load on the workers, the cases, the table,
   the plots, cluster stop), the fan-out (from the cluster being up to the plots written) and the
   cases alone (first submission to last case folder written, as the sweep reports it);
-- the speed-up 1 worker / 2 workers of both;
+- the speed-up 1 worker / 2 workers of each, and the cases in flight (sum of the cases' own wall
+  times over the cases phase: how many ran at once on average; it does not depend on how much of
+  the cores other jobs take, where the speed-up does);
 - the CPU seconds of the cases themselves (their sum: the work to share);
 - the engine's start-up on a worker (import + numba cache load, once per worker process), against a
   fresh ``sdbd deposit`` process of one particle (what a shell loop of deposits pays per case);
-- the machine's load average during the sweeps (on a shared machine, the noise);
+- the machine's load average during the sweeps (on a shared machine, the noise), and a control:
+  the CPU two busy-loop processes get together against one, measured beside each pair of sweeps
+  (on an idle 2-core machine 2; on a machine whose cores other jobs take, the speed-up's ceiling);
 - the per-case overhead of a sweep: 16 one-particle cases on 1 worker, wall per case, and that
   minus the time spent inside the cases (scheduling, transfer, writing the folder), per case.
 """
@@ -21,6 +25,7 @@ both alike) and reports, as median (min, max):
 from __future__ import annotations
 
 import argparse
+import multiprocessing
 import os
 import re
 import statistics
@@ -69,6 +74,25 @@ def sweep_once(spec: dict, workers: int) -> dict:
     }
 
 
+def _spin(seconds: float, queue) -> None:
+    end, cpu = time.perf_counter() + seconds, time.process_time()
+    while time.perf_counter() < end:
+        pass
+    queue.put(time.process_time() - cpu)
+
+
+def cores_obtained(processes: int, seconds: float = 3.0) -> float:
+    """Control: the CPU (in cores) that ``processes`` busy loops get together right now."""
+    context = multiprocessing.get_context("spawn")
+    queue = context.Queue()
+    loops = [context.Process(target=_spin, args=(seconds, queue)) for _ in range(processes)]
+    for loop in loops:
+        loop.start()
+    for loop in loops:
+        loop.join()
+    return sum(queue.get() for _ in loops) / seconds
+
+
 def deposit_process() -> float:
     """Wall time of a fresh ``sdbd deposit`` process settling one sphere (start-up, cache load)."""
     with tempfile.TemporaryDirectory() as folder:
@@ -88,8 +112,9 @@ def main() -> None:
     spec = {"grid": {"shape": "spiky", "n": 3, "count": args.count, "cell": 1200, "seed": {"first": 1, "last": 16}}}
     tiny = {"grid": {"shape": "sphere", "count": 1, "seed": {"first": 1, "last": 16}}}
     runs: dict[int, list[dict]] = {1: [], 2: []}
-    overhead, deposits = [], []
+    overhead, deposits, control = [], [], []
     for repeat in range(args.repeats):
+        control.append(cores_obtained(2) / cores_obtained(1))
         for workers in (1, 2):
             runs[workers].append(sweep_once(spec, workers))
         tiny_run = sweep_once(tiny, 1)
@@ -107,9 +132,16 @@ def main() -> None:
             f"fan-out {spread([x['fan_out'] for x in r])}, cases {spread([x['cases'] for x in r])}, "
             f"CPU in the cases {spread([x['case_cpu'] for x in r])}"
         )
+    for workers in (1, 2):
+        flight = [x["case_wall"] / x["cases"] for x in runs[workers]]
+        print(f"  cases in flight with {workers} worker{'s' if workers > 1 else ''} (sum of case walls / cases phase): {spread(flight)}")
     ratio_total = [a["total"] / b["total"] for a, b in zip(runs[1], runs[2])]
     ratio_fan = [a["fan_out"] / b["fan_out"] for a, b in zip(runs[1], runs[2])]
     ratio_cases = [a["cases"] / b["cases"] for a, b in zip(runs[1], runs[2])]
+    print(
+        f"  control: 2 busy-loop processes got {spread(control)} times the CPU of 1 "
+        "(2 on an idle 2-core machine; the ceiling of any speed-up here)"
+    )
     print(
         f"  speed-up 1 -> 2 workers: whole call {spread(ratio_total)}, fan-out {spread(ratio_fan)}, "
         f"cases {spread(ratio_cases)}"

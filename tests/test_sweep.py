@@ -137,19 +137,17 @@ def test_bad_spec_values_name_the_key_the_value_and_what_is_allowed(grid, named)
         assert text in str(caught.value)
 
 
-def test_bad_spec_on_the_command_line_is_one_line_and_exit_2(tmp_path, tools):
+def test_bad_spec_on_the_command_line_is_one_line_and_exit_2(tmp_path, capsys, tools):
+    def sweep(spec) -> str:
+        assert main(["sweep", str(spec), "--out", str(tmp_path / "out")]) == 2
+        return capsys.readouterr().err
+
     spec = write_spec(tmp_path, SPEC.replace("dphi = [0.01, 0.03]", 'dphi = [0.01, "fast"]'))
-    result = tools.run(["sweep", spec, "--out", tmp_path / "out"], tmp_path)
-    assert result.returncode == 2
-    tools.assert_clean_error(result.stderr, "grid.dphi", "fast")
+    tools.assert_clean_error(sweep(spec), "grid.dphi", "fast")
     assert not (tmp_path / "out").exists()  # nothing started, nothing written
     (tmp_path / "broken.toml").write_text("[grid\n")
-    result = tools.run(["sweep", tmp_path / "broken.toml", "--out", tmp_path / "out"], tmp_path)
-    assert result.returncode == 2
-    tools.assert_clean_error(result.stderr, "broken.toml", "TOML")
-    result = tools.run(["sweep", spec.with_name("missing.toml"), "--out", tmp_path / "out"], tmp_path)
-    assert result.returncode == 2
-    tools.assert_clean_error(result.stderr, "missing.toml")
+    tools.assert_clean_error(sweep(tmp_path / "broken.toml"), "broken.toml", "TOML")
+    tools.assert_clean_error(sweep(tmp_path / "missing.toml"), "missing.toml")
 
 
 # ---- a sweep on the local cluster ----------------------------------------------------------------
