@@ -129,6 +129,10 @@ def run_sweep(
                 _fan_out(todo, out, records, workers, scheduler, client, dashboard, progress, echo)
             except KeyboardInterrupt:
                 interrupted = True
+            for case in todo:  # a case written just as Ctrl-C came is on disk, not yet in records
+                record = None if case.folder in records else read_record(out, case)
+                if record and (record["status"] == "failed" or is_complete(out, case, record)):
+                    records[case.folder] = record
         table = build_table(cases, records)
         try:
             if write_table(table, out) or not (out / "plots").is_dir():
