@@ -154,6 +154,9 @@ def run_screenshot(args: argparse.Namespace) -> int:
         value = getattr(args, name)
         if not 16 <= value <= 8192:
             raise ConfigError(name, value, "16 to 8192 pixels")
+    from engine.cli import outputs
+
+    outputs.probe("out", args.out)  # before the pile and the browser: they may take minutes
     t0 = time.monotonic()
     if args.load:
         from engine.packing_files import read_packing

@@ -170,12 +170,14 @@ def wait_until_drawn(client, view: CameraView, tries: int = 8, size: tuple[int, 
 
 
 def write_png(path, image: np.ndarray) -> None:
-    from PIL import Image
+    """Write the image as a PNG, atomically (a failed write leaves no half file)."""
+    from engine.atomic import atomic_write
 
     path = Path(path)
     if path.parent and not path.parent.exists():
         path.parent.mkdir(parents=True, exist_ok=True)
-    Image.fromarray(image).save(path, format="PNG", optimize=True)
+    with atomic_write(path, "wb") as handle:
+        handle.write(png_bytes(image))
 
 
 def png_bytes(image: np.ndarray) -> bytes:

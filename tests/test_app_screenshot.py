@@ -66,3 +66,16 @@ def test_bad_camera_is_a_clean_error(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "camera" in err and "Traceback" not in err
     assert not (tmp_path / "x.png").exists()
+
+
+@pytest.mark.parametrize("out", ["/proc/sdbd.png", "{tmp}"])
+def test_an_output_that_cannot_be_written_is_refused_before_the_pile(tmp_path, capsys, monkeypatch, out):
+    import engine.deposition
+
+    def no_pile(*args, **kwargs):
+        raise AssertionError("the pile was deposited before the output was tried")
+
+    monkeypatch.setattr(engine.deposition, "Deposition", no_pile)
+    code = sdbd(["screenshot", "--out", out.format(tmp=tmp_path), "--count", "5"])
+    lines = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
+    assert code == 2 and len(lines) == 1 and "out" in lines[0] and "Traceback" not in lines[0]
