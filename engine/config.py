@@ -53,12 +53,14 @@ slow-progress guard stops a particle that moved less than `Tolerances.slow_dista
 one roll makes before its contact sphere reaches the horizontal) fits in one window, so a
 particle's events per roll stay below the window instead of growing as 1/Δφ."""
 
-BYTES_PER_SPHERE = 600
-"""Peak memory of a run per sphere, in bytes (the engine's arrays, the output text, the audit).
-Measured: the peak RSS slope of `sdbd deposit` between 2000 and 8000 spiky particles and between
-20 000 and 100 000 spheres (spiky: 8.8 kB per particle of 13 spheres, spheres: 1.66 kB)."""
-BYTES_PER_PARTICLE = 1100
-"""Peak memory of a run per particle besides its spheres (its drawn pose, its record)."""
+BYTES_PER_SPHERE = 150
+"""Peak memory of a run per sphere, in bytes: the pile's arrays (48 B) and its share of the search
+grid, with margin. Measured: the peak RSS slope of `sdbd deposit` is 75 B per sphere between
+10^5 and 10^6 spheres and 131 B between 6000 and 20 000 spiky particles (a sparser pile: more
+grid per sphere); `benchmarks/memory.py`."""
+BYTES_PER_PARTICLE = 120
+"""Peak memory of a run per particle besides its spheres: its outcome (14 B) and its final pose
+in the result of a `Deposition.run` call that settles it (96 B)."""
 BYTES_PER_GRID_COLUMN = 9 * 8
 """The pile's search grid per column: 8 starting layers of int64 cell heads and the column top."""
 ANALYSIS_BYTES_PER_SPHERE = 1500

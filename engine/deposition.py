@@ -8,7 +8,9 @@
     packing = run.packing()           # spheres so far, as a Packing
 
 All particles are drawn before the first is deposited (the reference does so; degeneracy nudges
-and redrops then draw from the same stream). A run can be stopped after any particle and
+and redrops then draw from the same stream); they are kept as one stream state per block and
+redrawn when needed (`engine.source.DrawnParticles`). What a run keeps per particle is its spheres
+in the pile and its outcome in arrays (`Deposition.outcomes`). A run can be stopped after any particle and
 continued; `trace_next` re-simulates the next particle with every event recorded, without
 changing the run.
 """
@@ -17,7 +19,7 @@ from __future__ import annotations
 
 import bisect
 import math
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -32,7 +34,7 @@ from .packing import Packing
 from .pile import Pile
 from .random_stream import RandomStream
 from .shapes import Shape
-from .source import Particle, ParticleSource
+from .source import DrawnParticles, Particle, ParticleSource
 from .trace import Trace
 
 #: Height above the pile's top at which the lowest sphere of a new particle starts falling.
@@ -170,13 +172,72 @@ class Settled:
         return STATUS_NAMES[self.status]
 
 
+@dataclass(frozen=True)
+class ParticleOutcomes:
+    """How each settled particle ended, one entry per particle (read-only views of the run's own
+    arrays). Particles this engine did not settle itself (restored from a checkpoint, or put
+    with `Deposition.place_next`) have -1 everywhere.
+
+    Attributes
+    ----------
+    events : (P,) int64, settle-loop iterations, all drops included.
+    status : (P,) int8, the final status (`engine.descent.state.STATUS_NAMES`).
+    contacts : (P,) int8, contacts at the end.
+    redrops : (P,) int32, redrops after collapses.
+    """
+
+    events: np.ndarray
+    status: np.ndarray
+    contacts: np.ndarray
+    redrops: np.ndarray
+
+
+class SettledParticles(Sequence):
+    """The particles one `Deposition.run` call settled, as `Settled` objects made when asked
+    for: their spheres come from the pile, their outcomes from the run's arrays, and only their
+    final poses are kept here (a run of millions of particles makes no millions of objects)."""
+
+    def __init__(self, run: "Deposition", start: int, centres_of_mass: np.ndarray, rotations: np.ndarray) -> None:
+        self._run = run
+        self._start = start
+        self._centres_of_mass = centres_of_mass
+        self._rotations = rotations
+
+    def __len__(self) -> int:
+        return len(self._rotations)
+
+    def __getitem__(self, i):
+        if isinstance(i, slice):
+            return [self[k] for k in range(*i.indices(len(self)))]
+        k = int(i) + len(self) if int(i) < 0 else int(i)
+        if not 0 <= k < len(self):
+            raise IndexError(f"settled particle {i} of {len(self)}")
+        run, index = self._run, self._start + k
+        spheres = run._spheres_of(index)
+        return Settled(
+            index=index,
+            centres=run.pile.centres[spheres].copy(),
+            radii=run.pile.radii[spheres].copy(),
+            centre_of_mass=self._centres_of_mass[k].copy(),
+            rotation=self._rotations[k].copy(),
+            events=int(run._events[index]),
+            status=int(run._status[index]),
+            contacts=int(run._contacts[index]),
+            redrops=int(run._redrops[index]),
+        )
+
+
 class RunStopped(Exception):
     """`Deposition.request_stop` was called while a particle descended: it was not placed (the
     stream is as before it), so the run holds whole particles and can go on."""
 
 
 class Deposition:
-    """A deposition run: the pile, the random stream and the particles still to come."""
+    """A deposition run: the pile, the random stream and the particles still to come.
+
+    Memory per particle: its spheres in the pile (`engine.pile`), its outcome (`outcomes`), and a
+    share of one saved stream state per block of particles (`engine.source.DrawnParticles`).
+    """
 
     def __init__(self, config: Config) -> None:
         self.config = config
@@ -185,26 +246,19 @@ class Deposition:
         self.pile = Pile(config.cell.box, config.rmax)
         if config.boundary is not None and len(config.boundary[1]):
             self.pile.add(config.boundary[0], config.boundary[1], particle=-1)
+        self._first_sphere = self.pile.count
+        self._spheres = len(config.shape.radii)
+        # the whole pile at once (Config checked it fits): pages are taken only as spheres are added
+        self.pile.reserve(self._first_sphere + config.count * self._spheres)
         self.stream = RandomStream(config.seed, config.rng)
         self.source = ParticleSource(config.shape, config.cell.box, self.stream, config.drop_position)
-        drawn = self.source.draw_all(config.count)
-        # stacked by particle for the batch kernel; the Particle objects view the same memory
-        self._offsets = np.stack([p.offsets for p in drawn])
-        self._radii = np.stack([p.radii for p in drawn])
-        self._rotations = np.stack([p.rotation for p in drawn])
-        self._centres = np.stack([p.centre for p in drawn])
-        self.particles = [
-            Particle(self._offsets[i], self._radii[i], self._rotations[i], self._centres[i])
-            for i in range(config.count)
-        ]
-        self._single = len(self._radii[0]) == 1 and config.shape.name == "sphere"
-        self._events = np.zeros(config.count, dtype=np.int64)
-        self._status = np.zeros(config.count, dtype=np.int64)
-        self._contacts = np.zeros(config.count, dtype=np.int64)
-        self._final_centre = np.zeros((config.count, 3))
-        self._final_rotation = np.zeros((config.count, 3, 3))
-        self._particles = Particles(self._offsets, self._radii, self._rotations, self._centres)
-        self._outcomes = Outcomes(self._events, self._status, self._contacts, self._final_centre, self._final_rotation)
+        self.particles = DrawnParticles(self.source, config.count)
+        self._single = self._spheres == 1 and config.shape.name == "sphere"
+        self._events = np.full(config.count, -1, dtype=np.int64)
+        self._status = np.full(config.count, -1, dtype=np.int8)
+        self._contacts = np.full(config.count, -1, dtype=np.int8)
+        self._redrops = np.full(config.count, -1, dtype=np.int32)
+        self._batch_out = None  # the batch kernel's outputs for one block, made on first use
         # stream state before particle i = that of the last mark at or before i (it changes only
         # when a descent draws: degenerate nudges, redrops)
         self._stream_marks: list[tuple[int, np.ndarray]] = [(0, self.stream.get_state())]
@@ -231,62 +285,88 @@ class Deposition:
         while not self.done:
             yield self.step()
 
-    def run(self, count: int | None = None) -> list[Settled]:
+    def outcomes(self) -> ParticleOutcomes:
+        """Events, status, contacts and redrops of every particle settled so far, as arrays."""
+        views = []
+        for array in (self._events, self._status, self._contacts, self._redrops):
+            view = array[: self.settled]
+            view.setflags(write=False)
+            views.append(view)
+        return ParticleOutcomes(*views)
+
+    def run(self, count: int | None = None) -> SettledParticles:
         """Settle the next ``count`` particles (all remaining by default), many per kernel call;
-        the same result as as many `step` calls."""
+        the same result as as many `step` calls. After `request_stop` it returns early with the
+        particles settled so far. The result holds the final pose of each of its particles (96
+        bytes each): run a very long deposition in chunks."""
         stop = self.config.count if count is None else min(self.config.count, self.settled + count)
-        done: list[Settled] = []
-        spheres = len(self._radii[0])
+        start = self.settled
+        centres_of_mass = np.empty((stop - start, 3))
+        rotations = np.empty((stop - start, 3, 3))
         while self.settled < stop and not self.stop_requested:
             self._mark_stream()
-            self.pile.reserve(self.pile.count + (stop - self.settled) * spheres)
+            block = self.particles.block_of(self.settled)
+            if self._batch_out is None:
+                size = min(self.particles.block_size, self.config.count)
+                self._batch_out = (
+                    np.empty(size, np.int64), np.empty(size, np.int64), np.empty(size, np.int64),
+                    np.empty((size, 3)), np.empty((size, 3, 3)),
+                )
+            out_events, out_status, out_contacts, out_centre, out_rotation = self._batch_out
             pile_size = np.array([self.pile.count, self.pile.top], dtype=np.float64)
             first, base = self.settled, self.pile.count
-            upto, reason = settle_many(
-                self._particles, first, stop, self._single, self.config.redrop, self.config.shape.extent,
-                DROP_CLEARANCE, self.pile.kernel_arrays(), pile_size, self.rules, self.stream.state,
-                self.stop_flag, self._outcomes,
+            pile = self.pile.kernel_arrays()
+            local, reason = settle_many(
+                Particles(block.offsets, block.radii, block.rotations, block.centres),
+                first - block.start, min(stop, block.stop) - block.start,
+                self._single, self.config.redrop, self.config.shape.extent, DROP_CLEARANCE,
+                pile, pile_size, self.rules, self.stream.state, self.stop_flag, Outcomes(*self._batch_out),
             )
             self.pile.count = int(pile_size[0])
             self.pile.top = float(pile_size[1])
-            for index in range(first, upto):  # appended in order, `spheres` each
-                start = base + (index - first) * spheres
-                done.append(self._settled_from_batch(index, slice(start, start + spheres)))
+            pile.particle[base : self.pile.count] += block.start  # the kernel numbers them within the block
+            upto = block.start + local
+            mine = slice(first - block.start, local)
+            self._events[first:upto] = out_events[mine]
+            self._status[first:upto] = out_status[mine]
+            self._contacts[first:upto] = out_contacts[mine]
+            self._redrops[first:upto] = 0
+            centres_of_mass[first - start : upto - start] = out_centre[mine]
+            rotations[first - start : upto - start] = out_rotation[mine]
+            self.total_events += int(out_events[mine].sum())
             self.settled = upto
             if reason == GROW:
                 self.pile.reserve_height(self.pile.top + DROP_CLEARANCE + 3 * (self.config.shape.extent + self.config.rmax))
             elif reason == REDROP:
                 try:
-                    done.append(self.step())
+                    settled = self.step()
                 except RunStopped:
                     break
+                centres_of_mass[settled.index - start] = settled.centre_of_mass
+                rotations[settled.index - start] = settled.rotation
             elif reason == STOP:
                 break
-        return done
+        done = self.settled - start
+        return SettledParticles(self, start, centres_of_mass[:done], rotations[:done])
 
     def _mark_stream(self) -> None:
         if not np.array_equal(self._stream_marks[-1][1], self.stream.state):
             self._stream_marks.append((self.settled, self.stream.get_state()))
 
-    def _settled_from_batch(self, index: int, spheres: slice) -> Settled:
-        self.total_events += int(self._events[index])
-        return Settled(
-            index=index,
-            centres=self.pile.centres[spheres].copy(),
-            radii=self.pile.radii[spheres].copy(),
-            centre_of_mass=self._final_centre[index].copy(),
-            rotation=self._final_rotation[index].copy(),
-            events=int(self._events[index]),
-            status=int(self._status[index]),
-            contacts=int(self._contacts[index]),
-            redrops=0,
-        )
+    def _spheres_of(self, index: int) -> slice:
+        """Where the spheres of particle ``index`` are in the pile (boundary first, then K each)."""
+        first = self._first_sphere + index * self._spheres
+        return slice(first, first + self._spheres)
 
     def step(self) -> Settled:
         """Settle the next particle and add it to the pile (`RunStopped` after `request_stop`)."""
         self._mark_stream()
         settled = self.simulate_next()
         self.place_next(settled.centres)
+        self._events[settled.index] = settled.events
+        self._status[settled.index] = settled.status
+        self._contacts[settled.index] = settled.contacts
+        self._redrops[settled.index] = settled.redrops
         self.total_events += settled.events
         self.redrops += settled.redrops
         return settled
@@ -309,19 +389,29 @@ class Deposition:
         if self.done:
             raise IndexError(f"all {self.config.count} particles are deposited")
         own = self.particles[self.settled].radii
-        self.pile.add(centres, own if radii is None else radii, particle=self.settled)
+        radii = own if radii is None else np.asarray(radii, dtype=np.float64).reshape(-1)
+        centres = np.asarray(centres, dtype=np.float64).reshape(-1, 3)
+        if len(centres) != self._spheres or len(radii) != self._spheres:
+            raise ConfigError(
+                "spheres", f"{len(centres)} centres, {len(radii)} radii", f"{self._spheres} of each (the particle's)"
+            )
+        self.pile.add(centres, radii, particle=self.settled)
         self.settled += 1
 
     def restore(self, packing: Packing, stream_state: np.ndarray, events: int, redrops: int) -> None:
         """Continue a run from its saved pile and stream (a checkpoint): the particles of
         ``packing`` are taken as settled, in order."""
-        deposited = packing.particle >= 0
-        if self.settled or not np.array_equal(
-            packing.particle[deposited], np.repeat(np.arange(packing.n_particles), len(self.particles[0].radii))
-        ) or packing.n_particles > self.config.count:
+        first = self._first_sphere  # the boundary's spheres come first, as in this pile
+        deposited = slice(first, None)
+        if self.settled or not (
+            np.all(packing.particle[:first] == -1)
+            and np.array_equal(packing.particle[deposited], np.repeat(np.arange(packing.n_particles), self._spheres))
+            and packing.n_particles <= self.config.count
+        ):
             raise ConfigError("checkpoint", "its particles", "the particles of this configuration")
-        for k in range(packing.n_particles):
-            self.place_next(packing.centres[packing.particle == k], packing.radii[packing.particle == k])
+        # all at once (views, no copies): the same arrays and grid as placing them one by one
+        self.pile.add(packing.centres[deposited], packing.radii[deposited], packing.particle[deposited])
+        self.settled = packing.n_particles
         self.stream.set_state(stream_state)
         if not np.array_equal(self._stream_marks[-1][1], self.stream.state):
             self._stream_marks.append((self.settled, self.stream.get_state()))

@@ -180,21 +180,33 @@ def _checked_box(box) -> tuple[float, float]:
     return lx, ly
 
 
+#: Spheres formatted at a time when writing a positions file (bounds the text held in memory).
+WRITE_CHUNK = 16384
+
+
+def _position_lines(centres: np.ndarray, radii: np.ndarray) -> str:
+    """``x y z R`` lines of these spheres, each number as ``format(v, '.15g')``."""
+    rows = np.column_stack([centres, radii]).tolist()
+    line = "%.15g %.15g %.15g %.15g\n"  # printf's %g, as ostream uses; the fastest way here
+    return "".join([line % tuple(row) for row in rows])
+
+
 def format_positions(packing: Packing) -> str:
     """The positions text: ``x y z R`` per sphere, each number as ``format(v, '.15g')``.
 
     That is what C++ ``ostream`` prints at precision 15 (``30`` stays ``30``), so a file read
     and written again is byte-identical.
     """
-    rows = np.column_stack([packing.centres, packing.radii]).tolist()
-    line = "%.15g %.15g %.15g %.15g\n"  # printf's %g, as ostream uses; the fastest way here
-    return "".join(line % tuple(row) for row in rows)
+    return _position_lines(packing.centres, packing.radii)
 
 
 def write_positions(path: str | os.PathLike, packing: Packing) -> None:
-    """Write ``packing`` as an original positions file (atomically)."""
+    """Write ``packing`` as an original positions file (atomically), `WRITE_CHUNK` spheres at a
+    time, so the text of a large pile is never held whole."""
     with atomic_write(path, "w", encoding="ascii", newline="\n") as handle:
-        handle.write(format_positions(packing))
+        for start in range(0, packing.n_spheres, WRITE_CHUNK):
+            stop = start + WRITE_CHUNK
+            handle.write(_position_lines(packing.centres[start:stop], packing.radii[start:stop]))
 
 
 def save_pile(path: str | os.PathLike, packing: Packing, metadata: dict) -> None:

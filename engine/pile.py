@@ -83,6 +83,45 @@ def insert_spheres(pile, start, stop):
             pile.column_top[ix, iy] = iz
 
 
+@njit(cache=True)
+def count_overlaps(pile, count, tolerance):
+    """Pairs ``i < j`` of the first ``count`` spheres of `PileArrays` ``pile`` with
+    ``|si - sj| < Ri + Rj - tolerance`` (minimum image in x, y), and their deepest overlap. A pair
+    that overlaps lies in neighbouring cells (cells are at least ``2 rmax`` wide), so each sphere
+    visits the 3 x 3 x 3 cells around its own (fewer distinct ones when a period holds fewer
+    than 3 cells)."""
+    grid = pile.grid
+    centres, radii, head, next_in_cell = pile.centres, pile.radii, pile.head, pile.next_in_cell
+    cells_x, cells_y, cells_z = grid.cells_x, grid.cells_y, head.shape[2]
+    span_x = min(3, cells_x)
+    span_y = min(3, cells_y)
+    pairs = 0
+    worst = 0.0
+    for i in range(count):
+        ix = min(int(centres[i, 0] / grid.cell_x), cells_x - 1)
+        iy = min(int(centres[i, 1] / grid.cell_y), cells_y - 1)
+        iz = int((centres[i, 2] - grid.z_low) / grid.cell_z)
+        for ox in range(span_x):
+            cx = (ix + ox - 1 + cells_x) % cells_x if span_x == 3 else ox
+            for oy in range(span_y):
+                cy = (iy + oy - 1 + cells_y) % cells_y if span_y == 3 else oy
+                for cz in range(max(iz - 1, 0), min(iz + 2, cells_z)):
+                    j = head[cx, cy, cz]
+                    while j >= 0:
+                        if j > i and j < count:
+                            dx = centres[j, 0] - centres[i, 0]
+                            dy = centres[j, 1] - centres[i, 1]
+                            dz = centres[j, 2] - centres[i, 2]
+                            dx -= grid.period_x * np.rint(dx / grid.period_x)
+                            dy -= grid.period_y * np.rint(dy / grid.period_y)
+                            gap = math.sqrt(dx * dx + dy * dy + dz * dz) - radii[i] - radii[j]
+                            if gap < -tolerance:
+                                pairs += 1
+                                worst = max(worst, -gap)
+                        j = next_in_cell[j]
+    return pairs, worst
+
+
 class Pile:
     """Fixed spheres of a deposition and their search grid.
 
@@ -105,10 +144,10 @@ class Pile:
         self.grid = Grid(lx / cells_x, ly / cells_y, cell_z, -cell_z, lx, ly, self.rmax, cells_x, cells_y)
         self.head = np.full((cells_x, cells_y, 8), -1, dtype=np.int64)
         self.column_top = np.full((cells_x, cells_y), -1, dtype=np.int64)
-        self._centres = np.zeros((1024, 3))
-        self._radii = np.zeros(1024)
-        self._particle = np.zeros(1024, dtype=np.int64)
-        self._next = np.full(1024, -1, dtype=np.int64)
+        self._centres = np.zeros((0, 3))
+        self._radii = np.zeros(0)
+        self._particle = np.zeros(0, dtype=np.int64)
+        self._next = np.zeros(0, dtype=np.int64)
         self.count = 0
         self.top = 0.0  # highest sphere top (z + R), 0 for an empty pile
 
@@ -152,27 +191,38 @@ class Pile:
         self.top = max(self.top, float(np.max(centres[:, 2] + radii)))
 
     def packing(self) -> Packing:
-        """A copy of the pile as a `Packing`."""
-        return Packing(self.centres.copy(), self.radii.copy(), self.particle.copy(), self.box)
+        """The pile as a `Packing`, sharing its memory (no copy): the pile only appends, so the
+        spheres it holds now never change."""
+        return Packing(self.centres, self.radii, self.particle, self.box)
+
+    def overlaps(self, tolerance: float) -> tuple[int, float]:
+        """``(pairs, worst)``: sphere pairs (minimum image) overlapping by more than
+        ``tolerance``, and the deepest overlap (0 for none). Found on the grid, without extra
+        memory; the same pairs as `engine.analysis.overlap_audit` counts."""
+        return count_overlaps(self.kernel_arrays(), self.count, float(tolerance))
 
     def reserve_height(self, z: float) -> None:
         """Grid cells up to height ``z``."""
         self._reserve_height(int((z - self.grid.z_low) / self.grid.cell_z) + 2)
 
     def reserve(self, size: int) -> None:
-        """Room for ``size`` spheres in all (the batch kernel appends without growing)."""
+        """Room for ``size`` spheres in all (the batch kernel appends without growing). The new
+        arrays are zeroed lazily by the system: memory is taken only as spheres are added."""
         if size <= len(self._radii):
             return
-        capacity = max(size, 2 * len(self._radii))
-        for name, fill in (("_centres", 0.0), ("_radii", 0.0), ("_particle", 0), ("_next", -1)):
+        capacity = max(size, 2 * len(self._radii), 1024)
+        for name in ("_centres", "_radii", "_particle", "_next"):
             old = getattr(self, name)
-            new = np.full((capacity,) + old.shape[1:], fill, dtype=old.dtype)
-            new[: len(old)] = old
+            new = np.zeros((capacity,) + old.shape[1:], dtype=old.dtype)
+            new[: self.count] = old[: self.count]
             setattr(self, name, new)
 
     def _reserve_height(self, cells_z: int) -> None:
         if cells_z <= self.head.shape[2]:
             return
-        new = np.full(self.head.shape[:2] + (max(cells_z, 2 * self.head.shape[2]),), -1, np.int64)
+        # a quarter more each time, not twice: fewer empty layers held (they are filled with -1,
+        # so they take memory at once); the copies cost little next to filling the layers
+        grown = max(cells_z, self.head.shape[2] + self.head.shape[2] // 4 + 1)
+        new = np.full(self.head.shape[:2] + (grown,), -1, np.int64)
         new[:, :, : self.head.shape[2]] = self.head
         self.head = new

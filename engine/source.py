@@ -4,20 +4,27 @@ The reference generates all N particles before depositing any, from one stream, 
 the order: shape perturbations, drop position x then y, orientation. `ParticleSource` makes the
 same draws in the same order, so with `RandomStream(seed)` it yields the reference's particles;
 redrops (after a collapse) draw from the same stream later, during the deposition.
+
+`DrawnParticles` makes all N draws up front too, but keeps only the stream state at the start of
+each block of particles and redraws a block when it is needed (the same draws give the same
+particles): a few bytes per particle instead of a rotation, a centre and K offsets.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
 
 from .errors import ConfigError
-from .random_stream import RandomStream, symmetric
-from .shapes import Shape, generate
+from .random_stream import STATE_SIZE, RandomStream, symmetric
+from .shapes import Shape, _jittered, generate
+
+#: Spheres per block of particles drawn, stored and redrawn together (`DrawnParticles`).
+BLOCK_SPHERES = 16384
 
 DropPosition = Callable[[RandomStream, tuple[float, float]], tuple[float, float]]
 """``(stream, (Lx, Ly)) -> (x, y)``: a user source replacing the uniform drop-position draw."""
@@ -90,6 +97,50 @@ class Particle:
         return cm + self.offsets @ self.rotation.T
 
 
+@dataclass(frozen=True, eq=False)
+class ParticleBlock:
+    """Particles ``start .. start + B - 1`` as drawn, stacked by particle (the batch kernel's input).
+
+    Attributes
+    ----------
+    start : index of the first particle.
+    offsets : (B, K, 3) float64, as `Particle.offsets`.
+    radii : (B, K) float64.
+    rotations : (B, 3, 3) float64.
+    centres : (B, 3) float64, as `Particle.centre`.
+    """
+
+    start: int
+    offsets: np.ndarray
+    radii: np.ndarray
+    rotations: np.ndarray
+    centres: np.ndarray
+
+    @property
+    def stop(self) -> int:
+        return self.start + len(self.radii)
+
+    def particle(self, index: int) -> Particle:
+        """Particle ``index`` (``start <= index < stop``), viewing the block's arrays."""
+        i = index - self.start
+        return Particle(self.offsets[i], self.radii[i], self.rotations[i], self.centres[i])
+
+
+@njit(cache=True, nogil=True)
+def _draw_block(template_centres, template_radii, jitter, lx, ly, state, centres, radii, drops, rotations):
+    """Draw ``len(rotations)`` particles from ``state`` in the reference's order: perturbations
+    (when ``jitter``; into ``centres`` (B, K, 3) and ``radii`` (B, K)), the drop position
+    ``(ddx, ddy)`` (into ``drops`` (B, 2)), the rotation (into ``rotations`` (B, 3, 3))."""
+    for i in range(len(rotations)):
+        if jitter:
+            jittered_centres, jittered_radii = _jittered(template_centres, template_radii, state)
+            centres[i] = jittered_centres
+            radii[i] = jittered_radii
+        drops[i, 0] = lx / 2 + lx / 2 * symmetric(state)
+        drops[i, 1] = ly / 2 + ly / 2 * symmetric(state)
+        rotations[i] = random_rotation(state)
+
+
 class ParticleSource:
     """Makes particles of one shape in a periodic cell ``box = (Lx, Ly)`` from ``stream``.
 
@@ -159,6 +210,44 @@ class ParticleSource:
         """The next ``count`` particles (the reference draws all N before depositing any)."""
         return [self.draw() for _ in range(count)]
 
+    def draw_block(self, start: int, count: int) -> ParticleBlock:
+        """The next ``count`` particles, numbered from ``start``, stacked: the same particles as
+        ``count`` `draw` calls (the same draws, the same arithmetic), in one kernel call."""
+        if self.drop_position is not None:  # a Python callable draws: one particle at a time
+            drawn = self.draw_all(count)
+            return ParticleBlock(
+                start,
+                np.array([p.offsets for p in drawn]),
+                np.array([p.radii for p in drawn]),
+                np.array([p.rotation for p in drawn]),
+                np.array([p.centre for p in drawn]),
+            )
+        shape = self.shape
+        spheres = len(shape.radii)
+        centres = np.empty((count, spheres, 3))
+        radii = np.empty((count, spheres))
+        drops = np.empty((count, 2))
+        rotations = np.empty((count, 3, 3))
+        template_centres = np.ascontiguousarray(shape.centres, dtype=np.float64)
+        template_radii = np.ascontiguousarray(shape.radii, dtype=np.float64)
+        _draw_block(
+            template_centres, template_radii, bool(shape.jitter), self.box[0], self.box[1],
+            self.stream.state, centres, radii, drops, rotations,
+        )
+        if shape.jitter:
+            # cm as `draw` computes it (numpy's summation order), particle by particle
+            cm = np.array([shape.centre_of_mass_of(c.copy(), r.copy()) for c, r in zip(centres, radii)])
+            cm = cm.reshape(count, 3)
+        else:
+            centres[:] = template_centres
+            radii[:] = template_radii
+            cm = np.tile(shape.centre_of_mass_of(template_centres, template_radii), (count, 1))
+        offsets = centres - cm[:, None, :]
+        stacked_centres = np.zeros((count, 3))
+        stacked_centres[:, 0] = drops[:, 0] + cm[:, 0]
+        stacked_centres[:, 1] = drops[:, 1] + cm[:, 1]
+        return ParticleBlock(start, offsets, radii, rotations, stacked_centres)
+
     def redrop(self, particle: Particle) -> Particle:
         """``particle`` (pass it as drawn) placed anew after a collapse (spec §7.4).
 
@@ -174,3 +263,56 @@ class ParticleSource:
             rotation=rotation,
             centre=np.array([ddx, ddy, 0.0]),
         )
+
+
+class DrawnParticles(Sequence):
+    """The first ``count`` particles of ``source``, drawn up front (the source's stream ends after
+    the last draw, as the reference's does), kept compactly.
+
+    Only the stream state at the start of each block of particles is stored; a block is redrawn
+    from it when asked for (the same draws: the same particles, bit for bit), and the last block
+    asked for is kept. A user ``drop_position`` may keep state of its own, so then every block
+    is kept as drawn instead.
+    """
+
+    def __init__(self, source: ParticleSource, count: int) -> None:
+        self._source = source
+        self._count = int(count)
+        self.block_size = max(1, BLOCK_SPHERES // len(source.shape.radii))
+        blocks = -(-self._count // self.block_size)
+        self._keep_all = source.drop_position is not None
+        self._kept: dict[int, ParticleBlock] = {}
+        self._states = np.empty((blocks, STATE_SIZE), dtype=np.uint32)
+        for b in range(blocks):
+            self._states[b] = source.stream.state
+            block = source.draw_block(b * self.block_size, self._block_length(b))
+            if self._keep_all or b == 0:
+                self._kept[b] = block
+
+    def _block_length(self, b: int) -> int:
+        return min(self.block_size, self._count - b * self.block_size)
+
+    def __len__(self) -> int:
+        return self._count
+
+    def block_of(self, index: int) -> ParticleBlock:
+        """The block holding particle ``index``, redrawn from its saved stream state if needed."""
+        if not 0 <= index < self._count:
+            raise IndexError(f"particle {index} of {self._count}")
+        b = index // self.block_size
+        block = self._kept.get(b)
+        if block is None:
+            stream = self._source.stream.copy()
+            stream.state[:] = self._states[b]
+            again = ParticleSource(self._source.shape, self._source.box, stream)
+            block = again.draw_block(b * self.block_size, self._block_length(b))
+            self._kept = {b: block}
+        return block
+
+    def __getitem__(self, index):
+        if isinstance(index, slice):
+            return [self[i] for i in range(*index.indices(self._count))]
+        index = int(index)
+        if index < 0:
+            index += self._count
+        return self.block_of(index).particle(index)

@@ -21,7 +21,6 @@ from pathlib import Path
 
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
-from ..analysis import overlap_audit
 from ..atomic import append_line
 from ..checkpoint import load_checkpoint, save_checkpoint
 from ..config import default_input, parse_number
@@ -218,7 +217,7 @@ def check_outputs(names: dict[str, str]) -> None:
 def write_outputs(run: Deposition, inputs, tag: str, pile_file: str | None) -> list[str]:
     """The original's three files (positions overwritten atomically, state and cms appended) and
     the pile file; each is written even when another fails. Returns the failures (path: reason)."""
-    packing = run.packing()
+    packing = run.packing()  # the pile's own arrays, not a copy
     failures: list[str] = []
 
     def attempt(name: str, write) -> None:
@@ -229,7 +228,7 @@ def write_outputs(run: Deposition, inputs, tag: str, pile_file: str | None) -> l
 
     positions = inputs.positions_prefix + tag
     attempt(positions, lambda: write_positions(positions, packing))
-    overlaps = overlap_audit(packing).count if packing.n_spheres else 0
+    overlaps, _ = run.pile.overlaps(run.config.tolerances.overlap)
     state = inputs.details_prefix + tag
     attempt(state, lambda: append_line(
         state, f"  Number of complex particles:  {run.settled}  Number of intersections  {overlaps}"
