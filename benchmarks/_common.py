@@ -10,15 +10,15 @@ from engine.deposition import Config, Deposition
 from engine.shapes import Shape
 
 CASES = {
-    # name: (shape, particles), the original's figures: ms per particle on this machine type
-    "spheres": (Shape.sphere, (), 50_000, 0.18),
-    "spiky3": (Shape.spiky, (3,), 4000, 2.0),
-    "cube5": (Shape.cube, (5,), 4000, 12.6),
+    # name: (shape factory, its arguments, particles)
+    "spheres": (Shape.sphere, (), 50_000),
+    "spiky3": (Shape.spiky, (3,), 4000),
+    "cube5": (Shape.cube, (5,), 4000),
 }
 
 
 def make_run(case: str, count: int | None = None, seed: int = 1, dphi: float = 0.01) -> Deposition:
-    factory, args, default_count, _ = CASES[case]
+    factory, args, default_count = CASES[case]
     return Deposition(Config(shape=factory(*args), count=count or default_count, dphi=dphi, seed=seed, cell=Cell()))
 
 

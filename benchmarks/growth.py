@@ -1,8 +1,6 @@
 """How the time per particle grows with the pile: spiky n = 3 up to N = 16 000, timed in windows.
 
     python benchmarks/growth.py [--count 16000]
-
-The original: 1.2 ms per particle at N = 250, 2.0 at 4000, 2.6 at 16 000 (whole-run averages).
 """
 
 from __future__ import annotations

@@ -1,9 +1,10 @@
-"""CPU milliseconds per deposited particle after warm-up, against the original's figures.
+"""CPU milliseconds per deposited particle of the deposition loop alone, in this process.
 
     python benchmarks/speed.py [--repeats 3]
 
 Each case runs in a fresh deposition (particles drawn first, not timed); the deposition loop is
-timed with process CPU time (user + system), the measure of the original's README.
+timed with process CPU time (user + system). For sdbd against the original, whole processes side
+by side, see `versus_original.py`.
 """
 
 from __future__ import annotations
@@ -20,15 +21,14 @@ def main() -> None:
     parser.add_argument("--cases", nargs="*", default=list(CASES))
     args = parser.parse_args()
     warm_up()
-    print(f"{'case':8} {'N':>7}  {'ms/particle: median (min, max)':44} {'original':>8}  {'speed-up':>8}")
+    print(f"{'case':8} {'N':>7}  ms/particle: median (min, max)")
     for case in args.cases:
-        *_, count, original = CASES[case]
+        *_, count = CASES[case]
         per_particle = []
         for seed in range(1, args.repeats + 1):
             run = make_run(case, seed=seed)
             per_particle.append(1e3 * cpu_seconds(run.run) / count)
-        median = sorted(per_particle)[len(per_particle) // 2]
-        print(f"{case:8} {count:7d}  {spread(per_particle):44} {original:8.2f}  {original / median:7.1f}x")
+        print(f"{case:8} {count:7d}  {spread(per_particle)}")
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"peak resident memory of this process: {peak:.0f} MB")
 
