@@ -55,8 +55,8 @@ particle's events per roll stay below the window instead of growing as 1/Δφ.""
 
 BYTES_PER_SPHERE = 150
 """Peak memory of a run per sphere, in bytes: the pile's arrays (48 B) and its share of the search
-grid, with margin. Measured: the peak RSS slope of `sdbd deposit` is 75 B per sphere between
-10^5 and 10^6 spheres and 131 B between 6000 and 20 000 spiky particles (a sparser pile: more
+grid, with margin. Measured: the peak RSS slope of `sdbd deposit` is 77 B per sphere between
+10^5 and 10^6 spheres and 126 B between 2000 and 20 000 spiky particles (a sparser pile: more
 grid per sphere); `benchmarks/memory.py`."""
 BYTES_PER_PARTICLE = 120
 """Peak memory of a run per particle besides its spheres: its outcome (14 B) and its final pose
