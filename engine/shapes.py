@@ -6,6 +6,10 @@ cube particles are *jittered*: every generated particle gets fresh independent c
 radii (`generate`), which removes the exact symmetries that would otherwise cause endless sequences
 of tiny descending events. The sphere order and the draw order are those of the reference, so the
 same stream gives the reference's own particles.
+
+Shapes beyond the original's three (rods, discs, ellipsoids, tetrapods, helices, dimers, trimers)
+are built in `engine.shape_library`, shapes from triangle meshes in `engine.mesh`; all of them are
+jittered the same way, with a jitter size proportional to their spheres (`Shape.jitter_size`).
 """
 
 from __future__ import annotations
@@ -36,7 +40,6 @@ R_P = SPHERE_RADIUS - EPS_SHAPE
 OVERLAP_TOLERANCE = 1e-9
 """Two spheres of a shape overlap when their centres are closer than ``R_i + R_j - this``."""
 
-_CODES = {0: "sphere", 1: "spiky", 2: "cube"}
 
 
 def _readonly(array: np.ndarray) -> np.ndarray:
@@ -45,7 +48,9 @@ def _readonly(array: np.ndarray) -> np.ndarray:
     return array
 
 
-def _first_overlap(centres: np.ndarray, radii: np.ndarray, jitter: bool) -> tuple[int, int] | None:
+def _first_overlap(
+    centres: np.ndarray, radii: np.ndarray, jitter: bool, jitter_size: float = EPS_SHAPE
+) -> tuple[int, int] | None:
     """First pair (i, j), i < j, whose spheres overlap, or could overlap after jitter; else None.
 
     With jitter a pair must stay apart for every shift in the cube [-eps, eps)^3 of both centres:
@@ -88,7 +93,7 @@ def _first_overlap_of_all_pairs(centres: np.ndarray, radii: np.ndarray, jitter: 
         if jitter:
             with np.errstate(invalid="ignore", divide="ignore"):
                 l1 = np.where(distance > 0, np.abs(delta).sum(axis=1) / distance, 0.0)
-            gap = gap - 2.0 * EPS_SHAPE * l1
+            gap = gap - 2.0 * jitter_size * l1
         bad = np.flatnonzero(gap < 0)
         if bad.size:
             return i, i + 1 + int(bad[0])
@@ -127,6 +132,9 @@ class Shape:
     jitter : whether every generated particle gets fresh centre shifts and radii (`generate`).
     centre_of_mass : (3,) float64 or None; explicit centre of mass in the template frame, needed
         only when spheres overlap (the R^3-weighted mean is then not the centre of mass).
+    jitter_size : the jitter's size eps: centre shifts in [-eps, eps) per axis, radius shrink in
+        [0, eps); the original's 0.006 (1e-4 of the diameter 60) by default, 1e-4 of the smallest
+        sphere diameter for library and mesh shapes.
 
     Construction validates the arrays (ConfigError naming "centres", "radii" or "centre_of_mass"):
     at least one sphere, finite centres, finite radii > 0, and, without an explicit centre of mass,
@@ -138,6 +146,7 @@ class Shape:
     radii: np.ndarray
     jitter: bool = False
     centre_of_mass: np.ndarray | None = None
+    jitter_size: float = EPS_SHAPE
 
     def __post_init__(self) -> None:
         centres = np.asarray(self.centres, dtype=np.float64)
@@ -158,19 +167,25 @@ class Shape:
         object.__setattr__(self, "centres", _readonly(centres))
         object.__setattr__(self, "radii", _readonly(radii))
         object.__setattr__(self, "jitter", bool(self.jitter))
+        size = self.jitter_size
+        if not (isinstance(size, numbers.Real) and math.isfinite(size) and size >= 0):
+            raise ConfigError("jitter_size", size, "a finite number >= 0")
+        if self.jitter and size >= 0.5 * float(radii.min()):
+            raise ConfigError("jitter_size", size, f"less than half the smallest radius {radii.min():g}")
+        object.__setattr__(self, "jitter_size", float(size))
         if self.centre_of_mass is not None:
             cm = np.asarray(self.centre_of_mass, dtype=np.float64)
             if cm.shape != (3,) or not np.isfinite(cm).all():
                 raise ConfigError("centre_of_mass", self.centre_of_mass, "three finite numbers")
             object.__setattr__(self, "centre_of_mass", _readonly(cm))
         else:
-            pair = _first_overlap(self.centres, self.radii, self.jitter)
+            pair = _first_overlap(self.centres, self.radii, self.jitter, self.jitter_size)
             if pair is not None:
                 raise ConfigError(
                     "centres",
                     f"spheres {pair[0]} and {pair[1]}",
                     "non-overlapping spheres"
-                    + (" (also after the jitter of 0.006 per axis)" if self.jitter else "")
+                    + (f" (also after the jitter of {self.jitter_size:g} per axis)" if self.jitter else "")
                     + ", or give centre_of_mass explicitly",
                 )
 
@@ -189,7 +204,7 @@ class Shape:
         """
         cm = self.centre_of_mass_of(self.centres, self.radii)
         reach = np.linalg.norm(self.centres - cm, axis=1) + self.radii
-        margin = 2.0 * math.sqrt(3.0) * EPS_SHAPE if self.jitter else 0.0
+        margin = 2.0 * math.sqrt(3.0) * self.jitter_size if self.jitter else 0.0
         return float(reach.max() + margin)
 
     def centre_of_mass_of(self, centres: np.ndarray, radii: np.ndarray) -> np.ndarray:
@@ -243,6 +258,71 @@ class Shape:
         centres = SPACING * np.array(points, dtype=np.float64)
         return cls("cube", centres, np.full(len(centres), R_P), jitter=True)
 
+    # library shapes (engine.shape_library): parameters and geometry documented there
+    @classmethod
+    def rod(cls, aspect: float = 3.0, spheres: int = 0) -> "Shape":
+        """Spherocylinder of diameter 60, length ``aspect`` x 60 (`shape_library.rod`)."""
+        from .shape_library import rod
+
+        return rod(aspect, spheres)
+
+    @classmethod
+    def disc(cls, aspect: float = 3.0) -> "Shape":
+        """Coin of thickness 60, diameter ``aspect`` x 60 (`shape_library.disc`)."""
+        from .shape_library import disc
+
+        return disc(aspect)
+
+    @classmethod
+    def prolate(cls, aspect: float = 2.0, spacing: float = 0.35) -> "Shape":
+        """Prolate spheroid, semi-axes 30 aspect, 30, 30 (`shape_library.prolate`)."""
+        from .shape_library import prolate
+
+        return prolate(aspect, spacing)
+
+    @classmethod
+    def oblate(cls, aspect: float = 2.0, spacing: float = 0.5) -> "Shape":
+        """Oblate spheroid, semi-axes 30 aspect, 30 aspect, 30 (`shape_library.oblate`)."""
+        from .shape_library import oblate
+
+        return oblate(aspect, spacing)
+
+    @classmethod
+    def tetrapod(cls, arm: float = 2.0) -> "Shape":
+        """Four arms along the tetrahedral directions (`shape_library.tetrapod`)."""
+        from .shape_library import tetrapod
+
+        return tetrapod(arm)
+
+    @classmethod
+    def helix(cls, turns: float = 2.0, radius: float = 60.0, pitch: float = 90.0) -> "Shape":
+        """Helical spring of spheres of diameter 60 (`shape_library.helix`)."""
+        from .shape_library import helix
+
+        return helix(turns, radius, pitch)
+
+    @classmethod
+    def dimer(cls, overlap: float = 0.5) -> "Shape":
+        """Two spheres, centre distance 60 (1 - overlap) (`shape_library.dimer`)."""
+        from .shape_library import dimer
+
+        return dimer(overlap)
+
+    @classmethod
+    def trimer(cls, overlap: float = 0.5, angle: float = 180.0) -> "Shape":
+        """Three bonded spheres, bond angle ``angle`` degrees (`shape_library.trimer`)."""
+        from .shape_library import trimer
+
+        return trimer(overlap, angle)
+
+    @classmethod
+    def from_mesh(cls, mesh, **options) -> "Shape":
+        """A cluster of overlapping spheres from a triangle mesh (path or trimesh.Trimesh), by
+        the multisphere package; options and the fit report in `engine.mesh.convert`."""
+        from .mesh import convert
+
+        return convert(mesh, **options).shape
+
     @classmethod
     def custom(
         cls,
@@ -251,6 +331,7 @@ class Shape:
         centre_of_mass: np.ndarray | None = None,
         jitter: bool = False,
         name: str = "custom",
+        jitter_size: float = EPS_SHAPE,
     ) -> "Shape":
         """A user shape: centres (K, 3) relative to its reference point (the drop puts the origin
         at the drop position), radii (K,).
@@ -260,7 +341,7 @@ class Shape:
         radius 29.994 this is exactly the reference's rule). Overlapping spheres need an explicit
         ``centre_of_mass`` (in the same frame); it is then not moved by the jitter.
         """
-        return cls(name, centres, radii, jitter=jitter, centre_of_mass=centre_of_mass)
+        return cls(name, centres, radii, jitter, centre_of_mass, jitter_size)
 
     @classmethod
     def from_file(
@@ -314,46 +395,36 @@ class Shape:
             raise ConfigError(where, "overlapping spheres", error.allowed) from None
 
     @classmethod
-    def from_name(cls, name: str | int, n: int) -> "Shape":
-        """A built-in shape by name ("sphere", "spiky", "cube") or by the original's particle code
-        (0, 1, 2, also as text). ``n`` is validated for every shape, used by spiky and cube.
+    def from_name(cls, name: str | int, n: int = 3, **parameters) -> "Shape":
+        """A built-in or library shape by name, or by the original's particle code (0, 1, 2).
+
+        ``name`` is a shape spec, ``NAME`` or ``NAME:key=value,key=value`` (e.g. ``rod:aspect=4``,
+        ``spiky:n=5``); ``parameters`` add to or override the spec's. ``n`` is the size parameter
+        of spiky and cube (a spec's ``n=`` wins) and is validated for every shape. The names are
+        those of `engine.shape_library.LIBRARY` (sphere, spiky, cube, rod, disc, prolate, oblate,
+        tetrapod, helix, dimer, trimer). Errors are ConfigErrors naming "shape" or the parameter.
         """
-        text = str(name).strip().lower()
-        if (isinstance(name, numbers.Integral) and not isinstance(name, bool)) or text.isdigit():
-            if not text.isdigit() or int(text) not in _CODES:
-                raise ConfigError("particle", name, "0 (sphere), 1 (spiky) or 2 (cube)")
-            text = _CODES[int(text)]
-        n = _check_n(n)
-        spheres = {"spiky": 6 * n - 5, "cube": n**3 - max(n - 2, 0) ** 3}.get(text, 1)
-        if spheres > MAX_CLUSTER_SPHERES:
-            raise ConfigError(
-                "n", n, f"a size with at most {MAX_CLUSTER_SPHERES} spheres per particle ({text} n = {n} has {spheres})"
-            )
-        if text == "sphere":
-            return cls.sphere()
-        if text == "spiky":
-            return cls.spiky(n)
-        if text == "cube":
-            return cls.cube(n)
-        raise ConfigError("shape", name, "one of sphere, spiky, cube")
+        from .shape_library import build
+
+        return build(name, n, parameters)
 
 
 @njit(cache=True, nogil=True)
 def _jittered(
-    centres: np.ndarray, radii: np.ndarray, state: np.ndarray
+    centres: np.ndarray, radii: np.ndarray, eps: float, state: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Per sphere in order: shifts drawn z, y, x (symmetric, times EPS_SHAPE), then the radius."""
+    """Per sphere in order: shifts drawn z, y, x (symmetric, times eps), then the radius."""
     count = len(radii)
     out_centres = np.empty((count, 3))
     out_radii = np.empty(count)
     for k in range(count):
-        dz = EPS_SHAPE * symmetric(state)
-        dy = EPS_SHAPE * symmetric(state)
-        dx = EPS_SHAPE * symmetric(state)
+        dz = eps * symmetric(state)
+        dy = eps * symmetric(state)
+        dx = eps * symmetric(state)
         out_centres[k, 0] = centres[k, 0] + dx
         out_centres[k, 1] = centres[k, 1] + dy
         out_centres[k, 2] = centres[k, 2] + dz
-        out_radii[k] = radii[k] - EPS_SHAPE * uniform(state)
+        out_radii[k] = radii[k] - eps * uniform(state)
     return out_centres, out_radii
 
 
@@ -368,4 +439,4 @@ def generate(shape: Shape, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """
     if not shape.jitter:
         return np.array(shape.centres), np.array(shape.radii)
-    return _jittered(shape.centres, shape.radii, state)
+    return _jittered(shape.centres, shape.radii, shape.jitter_size, state)
