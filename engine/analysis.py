@@ -661,7 +661,8 @@ def _audit_from(packing: Packing, near: NearPairs, tolerance: float) -> OverlapA
         deepest_pair = -near.smallest if near.smallest < -tolerance else 0.0
         return OverlapAudit(np.empty((0, 2), np.int64), np.empty(0), below, near.overlapping,
                             max(deepest_pair, deepest_floor), near.note())
-    bad = near.gap < -tolerance
+    same = (packing.particle[near.i] == packing.particle[near.j]) & (packing.particle[near.i] >= 0)
+    bad = (near.gap < -tolerance) & ~same  # a cluster's own spheres may overlap (rods, meshes)
     depths = -near.gap[bad]
     worst = max(float(depths.max(initial=0.0)), deepest_floor)
     return OverlapAudit(np.column_stack([near.i[bad], near.j[bad]]), depths, below, int(bad.sum()), worst)

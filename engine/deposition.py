@@ -28,6 +28,7 @@ from .descent.batch import GROW, REDROP, STOP, Outcomes, Particles, settle_many
 from .descent.settle import settle, start_height, wrapped_positions
 from .descent.state import COLLAPSED, STALLED, STATE, STATUS_NAMES, STOPPED, TRACE_EVENT, make_rules
 from .errors import ConfigError
+from .mixture import SizeDistribution, Species, check_species
 from .packing import Packing
 from .pile import Pile
 from .random_stream import RandomStream
@@ -67,6 +68,11 @@ class Config:
         Fixed spheres placed before deposition (a rough floor, walls).
     drop_position : callable, optional
         ``(stream, (Lx, Ly)) -> (x, y)`` replacing the uniform drop position.
+    size : SizeDistribution, optional
+        Scale factor of each particle of ``shape`` (polydispersity).
+    species : tuple of Species, optional
+        A mixture (shapes, number fractions, size distributions); replaces ``shape`` and ``size``.
+        The draw order of species and sizes is in `engine.mixture`.
     """
 
     shape: Shape = field(default_factory=lambda: Shape.spiky(3))
@@ -79,10 +85,19 @@ class Config:
     boundary: tuple[np.ndarray, np.ndarray] | None = None
     drop_position: Callable | None = None
     tolerances: Tolerances = TOLERANCES
+    size: SizeDistribution | None = None
+    species: tuple[Species, ...] = ()
 
     def __post_init__(self) -> None:
         if not isinstance(self.shape, Shape):
             raise ConfigError("shape", self.shape, "a Shape (sphere, spiky, cube or custom)")
+        if self.size is not None and not isinstance(self.size, SizeDistribution):
+            raise ConfigError("size", self.size, "a SizeDistribution")
+        object.__setattr__(self, "species", tuple(self.species))
+        if self.species:
+            if self.size is not None:
+                raise ConfigError("size", self.size.describe(), "a size per species (size=...) in a mixture")
+            check_species(self.species)
         if not _is_int(self.count) or self.count < 1:
             raise ConfigError("count", self.count, "a whole number >= 1 is allowed")
         if not (_is_real(self.dphi) and DPHI_MIN <= self.dphi < math.pi / 2):
@@ -100,21 +115,42 @@ class Config:
         if self.boundary is not None:
             _check_boundary(self.boundary, self.rmax)
         fixed = 0 if self.boundary is None else np.asarray(self.boundary[1]).size
-        check_memory(self.count, len(self.shape.radii), self.cell.box, self.rmax, fixed)
-        needed = 2.0 * (2.0 * self.shape.extent + 3.0 * self.rmax)
+        shapes = [self.shape] if self.mixture is None else [s.shape for s in self.mixture]
+        check_memory(self.count, max(len(s.radii) for s in shapes), self.cell.box, self.rmax, fixed)
+        needed = 2.0 * (2.0 * self.extent + 3.0 * self.rmax)
         side = min(self.cell.lx, self.cell.ly)
         if side <= needed:
             raise ConfigError(
                 "cell",
                 f"{self.cell.lx:g} x {self.cell.ly:g}",
                 f"a cell wider than {needed:g} for this particle (periodic images need twice "
-                f"(2 x extent {self.shape.extent:g} + 3 x search margin {self.rmax:g}))",
+                f"(2 x extent {self.extent:g} + 3 x search margin {self.rmax:g}))",
             )
+
+    @property
+    def mixture(self) -> tuple[Species, ...] | None:
+        """The species drawn per particle, or None for one shape at its own size (the original's
+        draws only)."""
+        if self.species:
+            return self.species
+        if self.size is not None:
+            return (Species(self.shape, 1.0, self.size),)
+        return None
+
+    @property
+    def extent(self) -> float:
+        """Largest distance of a sphere surface from its particle's centre of mass, over all
+        species and sizes."""
+        if self.mixture is None:
+            return self.shape.extent
+        return max(s.shape.extent * s.largest_factor for s in self.mixture)
 
     @property
     def rmax(self) -> float:
         """Search margin: the largest radius of any fixed sphere (derived from the data)."""
         radius = self.shape.max_radius
+        if self.mixture is not None:
+            radius = max(s.shape.max_radius * s.largest_factor for s in self.mixture)
         if self.boundary is not None and len(self.boundary[1]):
             radius = max(radius, float(np.max(self.boundary[1])))
         return radius
@@ -164,6 +200,7 @@ class Settled:
     status: int  # see engine.descent.state
     contacts: int
     redrops: int
+    species: int = 0  # index into the configuration's species (0 without a mixture)
 
     @property
     def status_name(self) -> str:
@@ -186,24 +223,32 @@ class Deposition:
         if config.boundary is not None and len(config.boundary[1]):
             self.pile.add(config.boundary[0], config.boundary[1], particle=-1)
         self.stream = RandomStream(config.seed, config.rng)
-        self.source = ParticleSource(config.shape, config.cell.box, self.stream, config.drop_position)
+        self.source = self._source(self.stream)
         drawn = self.source.draw_all(config.count)
-        # stacked by particle for the batch kernel; the Particle objects view the same memory
-        self._offsets = np.stack([p.offsets for p in drawn])
-        self._radii = np.stack([p.radii for p in drawn])
-        self._rotations = np.stack([p.rotation for p in drawn])
-        self._centres = np.stack([p.centre for p in drawn])
-        self.particles = [
-            Particle(self._offsets[i], self._radii[i], self._rotations[i], self._centres[i])
-            for i in range(config.count)
-        ]
-        self._single = len(self._radii[0]) == 1 and config.shape.name == "sphere"
+        self.species = np.array([p.species for p in drawn], dtype=np.int64)
+        # stacked by particle for the batch kernel (which needs one sphere count per particle,
+        # so a mixture of shapes of different sizes runs particle by particle, `run`); the
+        # Particle objects view the same memory
+        self._stacked = len({len(p.radii) for p in drawn}) == 1
+        if self._stacked:
+            self._offsets = np.stack([p.offsets for p in drawn])
+            self._radii = np.stack([p.radii for p in drawn])
+            self._rotations = np.stack([p.rotation for p in drawn])
+            self._centres = np.stack([p.centre for p in drawn])
+            self.particles = [
+                Particle(self._offsets[i], self._radii[i], self._rotations[i], self._centres[i], p.species)
+                for i, p in enumerate(drawn)
+            ]
+        else:
+            self.particles = drawn
+        shapes = [config.shape] if config.mixture is None else [s.shape for s in config.mixture]
+        self._single = all(len(s.radii) == 1 and s.name == "sphere" for s in shapes)
         self._events = np.zeros(config.count, dtype=np.int64)
         self._status = np.zeros(config.count, dtype=np.int64)
         self._contacts = np.zeros(config.count, dtype=np.int64)
         self._final_centre = np.zeros((config.count, 3))
         self._final_rotation = np.zeros((config.count, 3, 3))
-        self._particles = Particles(self._offsets, self._radii, self._rotations, self._centres)
+        self._particles = Particles(self._offsets, self._radii, self._rotations, self._centres) if self._stacked else None
         self._outcomes = Outcomes(self._events, self._status, self._contacts, self._final_centre, self._final_rotation)
         # stream state before particle i = that of the last mark at or before i (it changes only
         # when a descent draws: degenerate nudges, redrops)
@@ -236,6 +281,13 @@ class Deposition:
         the same result as as many `step` calls."""
         stop = self.config.count if count is None else min(self.config.count, self.settled + count)
         done: list[Settled] = []
+        if not self._stacked:
+            while self.settled < stop and not self.stop_flag[0]:
+                try:
+                    done.append(self.step())
+                except RunStopped:
+                    break
+            return done
         spheres = len(self._radii[0])
         while self.settled < stop and not self.stop_requested:
             self._mark_stream()
@@ -243,7 +295,7 @@ class Deposition:
             pile_size = np.array([self.pile.count, self.pile.top], dtype=np.float64)
             first, base = self.settled, self.pile.count
             upto, reason = settle_many(
-                self._particles, first, stop, self._single, self.config.redrop, self.config.shape.extent,
+                self._particles, first, stop, self._single, self.config.redrop, self.config.extent,
                 DROP_CLEARANCE, self.pile.kernel_arrays(), pile_size, self.rules, self.stream.state,
                 self.stop_flag, self._outcomes,
             )
@@ -254,7 +306,7 @@ class Deposition:
                 done.append(self._settled_from_batch(index, slice(start, start + spheres)))
             self.settled = upto
             if reason == GROW:
-                self.pile.reserve_height(self.pile.top + DROP_CLEARANCE + 3 * (self.config.shape.extent + self.config.rmax))
+                self.pile.reserve_height(self.pile.top + DROP_CLEARANCE + 3 * (self.config.extent + self.config.rmax))
             elif reason == REDROP:
                 try:
                     done.append(self.step())
@@ -280,6 +332,7 @@ class Deposition:
             status=int(self._status[index]),
             contacts=int(self._contacts[index]),
             redrops=0,
+            species=int(self.species[index]),
         )
 
     def step(self) -> Settled:
@@ -317,7 +370,8 @@ class Deposition:
         ``packing`` are taken as settled, in order."""
         deposited = packing.particle >= 0
         if self.settled or not np.array_equal(
-            packing.particle[deposited], np.repeat(np.arange(packing.n_particles), len(self.particles[0].radii))
+            packing.particle[deposited],
+            np.repeat(np.arange(packing.n_particles), [len(p.radii) for p in self.particles[: packing.n_particles]]),
         ) or packing.n_particles > self.config.count:
             raise ConfigError("checkpoint", "its particles", "the particles of this configuration")
         for k in range(packing.n_particles):
@@ -352,7 +406,7 @@ class Deposition:
         replay.stream = self.stream.copy()
         mark = bisect.bisect_right([i for i, _ in self._stream_marks], index) - 1
         replay.stream.set_state(self._stream_marks[mark][1])
-        replay.source = ParticleSource(self.config.shape, self.config.cell.box, replay.stream, self.config.drop_position)
+        replay.source = replay._source(replay.stream)
         _, trace = replay._settle(self.particles[index], index, max_events, np.zeros(1, np.int64))
         return trace
 
@@ -360,6 +414,16 @@ class Deposition:
         return self.pile.packing()
 
     # -- internals --
+    def _single_sphere(self, index: int) -> bool:
+        """Whether particle ``index`` is a single sphere (no collapse detection, spec §6.1)."""
+        mixture = self.config.mixture
+        shape = self.config.shape if mixture is None else mixture[self.species[index]].shape
+        return len(shape.radii) == 1 and shape.name == "sphere"
+
+    def _source(self, stream: RandomStream) -> ParticleSource:
+        config = self.config
+        return ParticleSource(config.shape, config.cell.box, stream, config.drop_position, config.mixture)
+
     def _settle(self, particle: Particle, index: int, trace_rows: int, stop_flag: np.ndarray):
         """Settle ``particle`` (redropped as needed) without adding it: ``(Settled, Trace or
         None)``, or ``(None, None)`` when ``stop_flag`` was raised."""
@@ -373,7 +437,7 @@ class Deposition:
             start_rotation, start_centre = rotation.copy(), centre.copy()
             trace_events = np.zeros(trace_rows, dtype=TRACE_EVENT)
             count = settle(
-                particle.offsets, particle.radii, rotation, centre, self._single, self.pile.kernel_arrays(),
+                particle.offsets, particle.radii, rotation, centre, self._single_sphere(index), self.pile.kernel_arrays(),
                 self.rules, self.stream.state, states, trace_events, stop_flag,
             )
             events += count
@@ -396,6 +460,7 @@ class Deposition:
             status=status,
             contacts=int(states[0]["contacts"]),
             redrops=redrops,
+            species=particle.species,
         )
         trace = None
         if trace_rows:

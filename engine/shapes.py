@@ -42,6 +42,10 @@ OVERLAP_TOLERANCE = 1e-9
 
 
 
+_DIRECTIVES = {"centre_of_mass": 3, "jitter": 1}
+"""Comment directives of a shape file and their number of values (`Shape.from_file`)."""
+
+
 def _readonly(array: np.ndarray) -> np.ndarray:
     array = np.array(array, dtype=np.float64)  # a private copy
     array.setflags(write=False)
@@ -352,6 +356,11 @@ class Shape:
     ) -> "Shape":
         """A custom shape from a text file of lines ``x y z R`` ('#' starts a comment; blank lines
         are ignored), named after the file. Errors name the file and the offending line(s).
+
+        Two comment lines are directives (``sdbd shape`` writes them for overlapping clusters):
+        ``# centre_of_mass: X Y Z`` sets the centre of mass (overlapping spheres need it) and
+        ``# jitter: EPS`` jitters every particle with that size (see `Shape.jitter_size`); the
+        arguments, when given, win.
         """
         path = Path(path)
         try:
@@ -361,7 +370,19 @@ class Shape:
             raise ConfigError("shape file", str(path), allowed) from None
         rows: list[list[float]] = []
         line_numbers: list[int] = []
+        directives: dict[str, np.ndarray] = {}
         for number, raw in enumerate(text, start=1):
+            key, sep, value = raw.strip().lstrip("#").partition(":")
+            if raw.strip().startswith("#") and sep and key.strip() in _DIRECTIVES:
+                size = _DIRECTIVES[key.strip()]
+                try:
+                    numbers_ = np.array([float(v) for v in value.split()])
+                except ValueError:
+                    numbers_ = np.array([])
+                if numbers_.shape != (size,) or not np.isfinite(numbers_).all():
+                    where = f"shape file {path} line {number}"
+                    raise ConfigError(where, raw, f"'# {key.strip()}:' and {size} finite number(s)")
+                directives[key.strip()] = numbers_
             fields = raw.split("#", 1)[0].split()
             if not fields:
                 continue
@@ -384,10 +405,15 @@ class Shape:
         if not rows:
             raise ConfigError(f"shape file {path}", "no spheres", "at least one line 'x y z R'")
         table = np.array(rows)
+        if centre_of_mass is None and "centre_of_mass" in directives:
+            centre_of_mass = directives["centre_of_mass"]
+        jitter_size = EPS_SHAPE
+        if "jitter" in directives:
+            jitter, jitter_size = True, float(directives["jitter"][0])
         try:
-            return cls(path.stem, table[:, :3], table[:, 3], jitter, centre_of_mass)
+            return cls(path.stem, table[:, :3], table[:, 3], jitter, centre_of_mass, jitter_size)
         except ConfigError as error:
-            pair = _first_overlap(table[:, :3], table[:, 3], jitter)
+            pair = _first_overlap(table[:, :3], table[:, 3], jitter, jitter_size)
             if error.parameter != "centres" or pair is None:
                 raise
             lines = f"lines {line_numbers[pair[0]]} and {line_numbers[pair[1]]}"

@@ -3,7 +3,9 @@
 The reference generates all N particles before depositing any, from one stream, per particle in
 the order: shape perturbations, drop position x then y, orientation. `ParticleSource` makes the
 same draws in the same order, so with `RandomStream(seed)` it yields the reference's particles;
-redrops (after a collapse) draw from the same stream later, during the deposition.
+redrops (after a collapse) draw from the same stream later, during the deposition. Mixtures and
+size distributions (`engine.mixture`) draw the species and the size factor first, and only when
+they are used.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ import numpy as np
 from numba import njit
 
 from .errors import ConfigError
+from .mixture import Species, SpeciesDraw
 from .random_stream import RandomStream, symmetric
 from .shapes import Shape, generate
 
@@ -76,6 +79,7 @@ class Particle:
     rotation : (3, 3) float64, columns e1, e2, e3 (see `random_rotation`).
     centre : (3,) float64, the centre of mass with z = 0 (x, y may lie slightly outside the cell;
         the engine wraps after the first event, as the reference does).
+    species : index of the particle's species in a mixture (0 without one).
     World sphere centres: ``centre + (0, 0, z_cm) + offsets @ rotation.T`` (`world`).
     """
 
@@ -83,6 +87,7 @@ class Particle:
     radii: np.ndarray
     rotation: np.ndarray
     centre: np.ndarray
+    species: int = 0
 
     def world(self, z: float) -> np.ndarray:
         """(K, 3) sphere centres with the centre of mass at height ``z``."""
@@ -95,7 +100,9 @@ class ParticleSource:
 
     ``drop_position``, if given, replaces the uniform draw of (ddx, ddy) = (Lx/2 + Lx/2 s,
     Ly/2 + Ly/2 s) ("changing the source of particles") both at the first drop and at redrops; its
-    result must be two finite numbers and is taken modulo the periods.
+    result must be two finite numbers and is taken modulo the periods. With ``species`` (a mixture,
+    or one shape with a size distribution) each particle's species and scale factor are drawn
+    first (`engine.mixture`), and ``shape`` is not used.
     """
 
     def __init__(
@@ -104,6 +111,7 @@ class ParticleSource:
         box: tuple[float, float],
         stream: RandomStream,
         drop_position: DropPosition | None = None,
+        species: tuple[Species, ...] | None = None,
     ) -> None:
         try:
             lx, ly = (float(side) for side in box)
@@ -119,6 +127,7 @@ class ParticleSource:
         self.box = (lx, ly)
         self.stream = stream
         self.drop_position = drop_position
+        self.species = None if species is None else SpeciesDraw(tuple(species))
 
     def _drop_xy(self) -> tuple[float, float]:
         """The next drop position (ddx, ddy): x drawn first, then y."""
@@ -142,10 +151,17 @@ class ParticleSource:
         """The next particle: perturbations, drop position, rotation, in the reference's order.
 
         The shape's reference point (template origin) goes to (ddx, ddy); the rotation is about
-        the centre of mass, so the centre is (ddx, ddy) + the jittered shape's cm (x, y).
+        the centre of mass, so the centre is (ddx, ddy) + the jittered shape's cm (x, y). A size
+        factor scales the jittered shape about its reference point.
         """
-        centres, radii = generate(self.shape, self.stream.state)
-        cm = self.shape.centre_of_mass_of(centres, radii)
+        species, factor, shape = 0, 1.0, self.shape
+        if self.species is not None:
+            species, factor = self.species.draw(self.stream)
+            shape = self.species.species[species].shape
+        centres, radii = generate(shape, self.stream.state)
+        cm = shape.centre_of_mass_of(centres, radii)
+        if factor != 1.0:
+            centres, radii, cm = centres * factor, radii * factor, cm * factor
         ddx, ddy = self._drop_xy()
         rotation = random_rotation(self.stream.state)
         return Particle(
@@ -153,6 +169,7 @@ class ParticleSource:
             radii=radii,
             rotation=rotation,
             centre=np.array([ddx + cm[0], ddy + cm[1], 0.0]),
+            species=species,
         )
 
     def draw_all(self, count: int) -> list[Particle]:
@@ -173,4 +190,5 @@ class ParticleSource:
             radii=particle.radii,
             rotation=rotation,
             centre=np.array([ddx, ddy, 0.0]),
+            species=particle.species,
         )
