@@ -1,9 +1,10 @@
 """The engine's sub-commands of ``sdbd``: one module each; bad input exits with code 2, no traceback.
 
-``deposit`` and ``verify`` reproduce and check the original program; ``analyze`` and ``export``
-read any pile; ``sweep`` runs many depositions on Dask. The full ``sdbd`` command (these plus the
-browser app's ``serve`` and ``screenshot``) is assembled in ``app/cli.py``, where both packages are
-visible: the engine never imports the app. ``python -m engine`` runs the engine's commands alone.
+``deposit`` and ``verify`` reproduce and check the original program; ``shape`` turns a mesh into
+a sphere cluster; ``analyze`` and ``export`` read any pile; ``sweep`` runs many depositions on Dask.
+The full ``sdbd`` command (these plus the browser app's ``serve`` and ``screenshot``) is assembled
+in ``app/cli.py``, where both packages are visible: the engine never imports the app.
+``python -m engine`` runs the engine's commands alone.
 """
 
 from __future__ import annotations
@@ -14,14 +15,17 @@ import sys
 
 from ..errors import ConfigError
 
-COMMANDS = ("deposit", "verify", "analyze", "export", "sweep")
+COMMANDS = ("deposit", "verify", "analyze", "export", "sweep", "shape")
 
 
 def _engine_commands() -> dict:
     """The sub-command modules (imported on first use: they bring numpy and numba)."""
-    from . import analyze, deposit, export, sweep, verify
+    from . import analyze, deposit, export, shape, sweep, verify
 
-    return {"deposit": deposit, "verify": verify, "analyze": analyze, "export": export, "sweep": sweep}
+    return {
+        "deposit": deposit, "verify": verify, "analyze": analyze, "export": export, "sweep": sweep,
+        "shape": shape,
+    }
 
 
 NUMBER = re.compile(r"^-(\d|\.\d|inf|nan)", re.IGNORECASE)

@@ -27,6 +27,8 @@ from ..checkpoint import load_checkpoint, save_checkpoint
 from ..config import default_input, parse_number
 from ..deposition import Config, Deposition
 from ..errors import ConfigError
+from ..mesh import convert
+from ..mixture import parse_size, parse_species
 from ..packing_files import read_positions, save_pile, write_positions
 from ..shapes import Shape
 from . import outputs
@@ -35,7 +37,7 @@ _POSITIONAL = (
     ("dphi", "Δφ step in radians, in (0, pi/2), e.g. 0.01"),
     ("seed", "seed of the random stream"),
     ("n", "size parameter: spheres per half-axis + 1 (spiky), per edge (cube); ignored for spheres"),
-    ("particle", "0 sphere, 1 spiky, 2 cube"),
+    ("particle", "0 sphere, 1 spiky, 2 cube, or a library shape spec (rod, rod:aspect=4, disc, prolate, oblate, tetrapod, helix, dimer, trimer; see docs/shapes.md)"),
     ("count", "number of particles"),
     ("redrop", "1: redrop collapsed particles, 0: freeze them"),
     ("tag", "suffix of the output file names"),
@@ -51,6 +53,15 @@ def add_parser(subparsers) -> None:
     for name, text in _POSITIONAL:
         parser.add_argument(name, metavar=name.upper(), help=text)
     parser.add_argument("--custom", metavar="FILE", help="cluster file of 'x y z R' lines (replaces PARTICLE and N)")
+    add_mesh_arguments(parser, "--mesh", "triangle mesh (STL, OBJ, PLY, ...) converted to a sphere cluster (replaces PARTICLE and N; needs sdbd[mesh])")
+    parser.add_argument(
+        "--size-distribution", metavar="DIST",
+        help="scale each particle by a factor from uniform(MEAN,SPREAD), normal(MEAN,SPREAD), lognormal(MEAN,SPREAD) or table(FILE of 'size fraction' lines); SPREAD is the standard deviation",
+    )
+    parser.add_argument(
+        "--species", nargs=2, action="append", metavar=("SHAPE", "FRACTION"),
+        help="a species of a mixture (repeat; number fractions sum to 1): SHAPE is a shape spec, e.g. 'spiky:n=3', 'cube:n=3,size=normal(1,0.1)', 'mesh:path=grain.stl,diameter=60' (replaces PARTICLE and N)",
+    )
     parser.add_argument(
         "--boundary", metavar="FILE",
         help="fixed spheres placed before deposition ('x y z R' lines: a rough floor, walls); written first in the positions file",
@@ -61,6 +72,80 @@ def add_parser(subparsers) -> None:
     parser.add_argument("--every", metavar="K", default="100", help="checkpoint interval in particles (default 100)")
     parser.add_argument("--resume", action="store_true", help="continue from --checkpoint FILE")
     parser.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
+
+
+def add_mesh_arguments(parser, flag: str, text: str) -> None:
+    """The mesh and its conversion options (shared by ``deposit --mesh`` and ``shape``)."""
+    parser.add_argument(flag, metavar="MESH", help=text)
+    group = parser.add_argument_group("mesh conversion (multisphere)")
+    group.add_argument("--size", metavar="D", help="diameter of the volume-equivalent sphere, in the cell's units (default: the mesh's own units)")
+    group.add_argument("--scale", metavar="F", help="scale the mesh's coordinates by F instead")
+    group.add_argument("--spheres", metavar="K", help="at most K spheres (the precision criterion is then off unless --precision is given)")
+    group.add_argument("--precision", metavar="P", help="voxel precision in (0, 1] at which to stop adding spheres (default 0.9)")
+    group.add_argument("--resolution", metavar="DIV", help="voxels across the mesh's shortest bounding-box edge (default 60)")
+    group.add_argument("--no-volume-match", action="store_true", help="keep multisphere's radii (by default they are offset so the union has the mesh's volume)")
+
+
+def mesh_options(args) -> dict:
+    """The conversion options given on the command line, validated (ConfigError)."""
+    options: dict = {}
+    for name, kind in (("size", float), ("scale", float), ("spheres", int), ("precision", float), ("resolution", int)):
+        text = getattr(args, name, None)
+        if text is not None:
+            options[name] = parse_number(name, text, kind)
+    if getattr(args, "no_volume_match", False):
+        options["match_volume"] = False
+    return options
+
+
+def _digest(path: str) -> str:
+    try:
+        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    except OSError as error:
+        raise ConfigError("file", path, f"a readable file ({error.strerror})") from None
+
+
+def particle_configuration(args) -> tuple[dict, str]:
+    """The shape keywords of `Config` (shape, size, species) and an id for checkpoints."""
+    options = mesh_options(args)
+    chosen = [flag for flag, value in (("--custom", args.custom), ("--mesh", args.mesh), ("--species", args.species)) if value]
+    if len(chosen) > 1:
+        raise ConfigError(chosen[1], "given with " + chosen[0], "one of --custom, --mesh, --species")
+    if options and not args.mesh:
+        raise ConfigError(next(iter(options)).replace("_", "-"), "without --mesh", "mesh conversion options only with --mesh")
+    keywords: dict = {}
+    if args.species:
+        n = parse_number("n", args.n, int)
+        keywords["species"] = tuple(parse_species(spec, fraction, n) for spec, fraction in args.species)
+        shape_id = "species:" + ";".join(f"{spec}@{fraction}" for spec, fraction in args.species)
+    elif args.mesh:
+        fit = convert(args.mesh, **options)
+        keywords["shape"] = fit.shape
+        shape_id = "mesh:" + _digest(args.mesh) + ":" + json_options(options)
+        if not args.quiet:
+            print("\n".join(f"mesh {args.mesh}: {line}" for line in fit.report.lines()), file=sys.stderr)
+    elif args.custom:
+        keywords["shape"] = Shape.from_file(args.custom)
+        shape_id = "custom:" + _digest(args.custom)
+    else:
+        n = parse_number("n", args.n, int)
+        text = str(args.particle).strip()
+        particle = parse_number("particle", text, int) if text.lstrip("+-").isdigit() else text
+        keywords["shape"] = Shape.from_name(particle, n)
+        shape_id = f"{keywords['shape'].name}:{len(keywords['shape'].radii)}"
+        if not isinstance(particle, int):
+            shape_id = f"{text}:{n}"
+    if args.size_distribution:
+        size = parse_size(args.size_distribution)
+        if args.species:
+            raise ConfigError("size-distribution", args.size_distribution, "a size per species in a mixture (SHAPE:...,size=DIST)")
+        keywords["size"] = size
+        shape_id += "|size:" + size.describe()
+    return keywords, shape_id
+
+
+def json_options(options: dict) -> str:
+    return ",".join(f"{key}={options[key]}" for key in sorted(options))
 
 
 @contextlib.contextmanager
@@ -156,13 +241,7 @@ def configuration(args: argparse.Namespace) -> tuple[Config, dict, object]:
     if redrop not in (0, 1):
         raise ConfigError("redrop", args.redrop, "0 (freeze) or 1 (redrop) is allowed")
     inputs = default_input(".")
-    if args.custom:
-        shape = Shape.from_file(args.custom)
-        shape_id = "custom:" + hashlib.sha256(Path(args.custom).read_bytes()).hexdigest()
-    else:
-        particle = parse_number("particle", args.particle, int)
-        shape = Shape.from_name(particle, parse_number("n", args.n, int))
-        shape_id = f"{shape.name}:{len(shape.radii)}"
+    keywords, shape_id = particle_configuration(args)
     boundary, boundary_id = None, None
     if args.boundary:
         fixed = read_positions(args.boundary, 1, inputs.cell.box)
@@ -170,8 +249,8 @@ def configuration(args: argparse.Namespace) -> tuple[Config, dict, object]:
         boundary_id = hashlib.sha256(Path(args.boundary).read_bytes()).hexdigest()
     try:
         config = Config(
-            shape=shape, count=count, dphi=dphi, seed=seed, redrop=bool(redrop), cell=inputs.cell,
-            rng=args.rng, boundary=boundary,
+            count=count, dphi=dphi, seed=seed, redrop=bool(redrop), cell=inputs.cell,
+            rng=args.rng, boundary=boundary, **keywords,
         )
     except ConfigError as error:
         if error.parameter != "cell":
@@ -192,6 +271,15 @@ def configuration(args: argparse.Namespace) -> tuple[Config, dict, object]:
         "cell": [inputs.cell.nx, inputs.cell.ny, inputs.cell.dx, inputs.cell.dy],
     }
     return config, fingerprint, inputs
+
+
+def species_metadata(run: Deposition) -> dict:
+    """The species' names and each settled particle's species, for the pile file (none without
+    a mixture)."""
+    mixture = run.config.mixture
+    if mixture is None:
+        return {}
+    return {"species": [s.name for s in mixture], "particle_species": run.species[: run.settled].tolist()}
 
 
 def output_names(inputs, tag: str, args: argparse.Namespace) -> dict[str, str]:
@@ -238,6 +326,7 @@ def write_outputs(run: Deposition, inputs, tag: str, pile_file: str | None) -> l
     attempt(cms, lambda: append_line(cms, format(packing.filling_height(), ".15g")))
     if pile_file:
         metadata = {"tag": tag, "dphi": run.config.dphi, "seed": run.config.seed}
+        metadata.update(species_metadata(run))
         attempt(pile_file, lambda: save_pile(pile_file, packing, metadata))
     return failures
 
