@@ -274,4 +274,4 @@ def parse_species(spec: str, fraction: str | float, n: int = 3, mesh_options: di
         shape = convert(path, **options).shape
     else:
         shape = build(label, n)
-    return Species(shape, value, size, label=label)
+    return Species(shape, value, size, label=text)

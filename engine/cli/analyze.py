@@ -14,7 +14,8 @@ from rich.table import Table
 from ..analysis import Analysis, analyse
 from ..atomic import atomic_write
 from ..errors import ConfigError
-from ..packing_files import read_packing
+from ..packing_files import load_pile, read_packing
+from ..segregation import SpeciesFigures, species_figures
 from . import outputs
 
 _LABELS = {
@@ -139,6 +140,51 @@ def write_plots(analysis: Analysis, directory: Path) -> list[Path]:
     return paths
 
 
+def read_species(path) -> SpeciesFigures | None:
+    """The species figures of a pile file written with a mixture (or a size distribution); None
+    for other files."""
+    try:
+        with open(path, "rb") as handle:
+            if handle.read(4) != b"PK\x03\x04":
+                return None
+    except OSError:
+        return None
+    packing, metadata = load_pile(path)
+    if "species" not in metadata:
+        return None
+    try:
+        return species_figures(packing, metadata["particle_species"], metadata["species"])
+    except (KeyError, TypeError, ValueError):
+        raise ConfigError("pile file", str(path), "species metadata written by sdbd deposit") from None
+
+
+def _species_table(figures: SpeciesFigures) -> Table:
+    table = Table(title="species")
+    for column in ("species", "count", "number fraction", "volume fraction", "contacts", "mean height"):
+        table.add_column(column)
+    for s, name in enumerate(figures.names):
+        table.add_row(
+            name, str(figures.counts[s]), f"{figures.number_fractions[s]:.4f}",
+            f"{figures.volume_fractions[s]:.4f}", _text(float(figures.mean_contacts[s])),
+            _text(float(figures.mean_height[s])),
+        )
+    return table
+
+
+def write_species_plots(figures: SpeciesFigures, directory: Path) -> list[Path]:
+    """The segregation profile (number fraction of each species against height) as a PNG."""
+    path = directory / "segregation.png"
+    figure = Figure(figsize=(6, 4), layout="constrained")
+    axes = figure.add_subplot()
+    middle = 0.5 * (figures.edges[1:] + figures.edges[:-1])
+    for s, name in enumerate(figures.names):
+        axes.plot(figures.composition[:, s], middle, marker="o", ms=3, label=f"{name} ({figures.number_fractions[s]:.2f})")
+    axes.set(xlabel="number fraction in the slab", ylabel="height z", title="composition against height", xlim=(0, 1))
+    axes.legend()
+    _save(figure, path)
+    return [path]
+
+
 def run(args: argparse.Namespace) -> int:
     """Read the packing, analyse it, print the table (or JSON) and write the plots (their folder
     is tried first; a failed write names the path)."""
@@ -147,14 +193,21 @@ def run(args: argparse.Namespace) -> int:
     packing = read_packing(args.file, args.per_particle, args.cell)
     analysis = analyse(packing)
     summary = analysis.summary()
+    species = read_species(args.file)
     console = Console(stderr=args.json)
     if args.json:
+        if species is not None:
+            summary.update(species.summary())
         print(json.dumps(summary, allow_nan=False))
     else:
         console.print(_table(summary, str(args.file)))
+        if species is not None:
+            console.print(_species_table(species))
     if args.plots:
         try:
             written = write_plots(analysis, Path(args.plots))
+            if species is not None:
+                written += write_species_plots(species, Path(args.plots))
         except OSError as error:
             name = error.filename or args.plots
             raise ConfigError("plots", args.plots, f"a folder the plots can be written to ({outputs.failure(str(name), error)})") from None
