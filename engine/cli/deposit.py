@@ -131,7 +131,12 @@ def particle_configuration(args) -> tuple[dict, str]:
         n = parse_number("n", args.n, int)
         text = str(args.particle).strip()
         particle = parse_number("particle", text, int) if text.lstrip("+-").isdigit() else text
-        keywords["shape"] = Shape.from_name(particle, n)
+        try:
+            keywords["shape"] = Shape.from_name(particle, n)
+        except ConfigError as error:
+            if error.parameter != "shape":
+                raise
+            raise ConfigError("particle", text, "0 (sphere), 1 (spiky), 2 (cube) or " + error.allowed) from None
         shape_id = f"{keywords['shape'].name}:{len(keywords['shape'].radii)}"
         if not isinstance(particle, int):
             shape_id = f"{text}:{n}"
