@@ -1,0 +1,36 @@
+"""Small piles of every library shape, a converted mesh, lognormal spheres and a spiky-cube
+mixture: no overlaps by a brute-force audit, every particle stable, mixture counts binomial.
+The 500-particle version is benchmarks/shape_piles.py."""
+
+from __future__ import annotations
+
+import pytest
+import trimesh
+
+from engine.mesh import convert, mesh_available
+
+from .shape_piles import check, configurations
+
+COUNT = 40
+
+
+def _mesh_shape():
+    if not mesh_available():
+        return None
+    mesh = trimesh.creation.icosphere(subdivisions=3)
+    mesh.apply_scale([60.0, 30.0, 24.0])  # a triaxial grain
+    return convert(mesh, resolution=30).shape
+
+
+CONFIGS = configurations(COUNT, _mesh_shape())
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", sorted(CONFIGS))
+def test_pile_has_no_overlaps_and_only_stable_particles(name):
+    result = check(CONFIGS[name])
+    assert result["particles"] == COUNT
+    assert result["overlaps"] == []
+    assert result["unstable"] == []
+    if "binomial_z" in result:
+        assert max(abs(z) for z in result["binomial_z"]) < 3.5
