@@ -3,7 +3,8 @@ ellipsoid (semi-axes 90, 45, 45) and a capsule (radius 30, length 180), both as 
 
 For each setting: the spheres placed, the union's volume error with multisphere's radii ("raw")
 and after the default common radius offset ("matched"), the largest error of the three principal
-moments (matched), the Dice coefficient (matched) and the conversion time. Figures are sampled on
+moments (matched), the Dice coefficient (matched) and the conversion's CPU seconds (the report
+included; sampling the matched radii takes a few of them). Figures are sampled on
 240 voxels per longest edge (`engine.voxels`); the mesh's own from trimesh.
 
     python benchmarks/mesh_convergence.py
@@ -43,13 +44,13 @@ def meshes() -> dict[str, trimesh.Trimesh]:
 
 
 def main() -> None:
-    print("| body | setting | spheres | volume raw | volume matched | moments (largest) | Dice | seconds |")
+    print("| body | setting | spheres | volume raw | volume matched | moments (largest) | Dice | CPU s |")
     print("| --- | --- | --- | --- | --- | --- | --- | --- |")
     for body, mesh in meshes().items():
         for label, options in SETTINGS:
-            began = time.perf_counter()
+            began = time.process_time()
             fit = convert(mesh, cells=240, **options)
-            seconds = time.perf_counter() - began
+            seconds = time.process_time() - began
             r = fit.report
             print(
                 f"| {body} | {label} | {r.spheres} | {r.raw_volume_error:+.1%} | {r.volume_error:+.1%} | "

@@ -1,6 +1,7 @@
 """sdbd engine: steepest descent ballistic deposition of rigid clusters of spheres.
 
-The public face: configure a run (`Config`, `Shape`, `Cell`), run it (`Deposition`), read what
+The public face: configure a run (`Config`, `Shape`, `Cell`; `Species` and `SizeDistribution` for
+mixtures and polydispersity), run it (`Deposition`), read what
 it made (`Packing`); bad input raises `ConfigError`. Analysis, exports and files live in
 `engine.analysis`, `engine.export` and `engine.packing_files`.
 """
@@ -13,7 +14,7 @@ from .errors import ConfigError
 # imported when first used: numpy and numba take a second, and ``sdbd`` (which imports this
 # package first) must already handle Ctrl-C by then
 _LAZY = {"Config": "deposition", "Deposition": "deposition", "Settled": "deposition", "Trace": "trace",
-         "Packing": "packing", "Shape": "shapes"}
+         "Packing": "packing", "Shape": "shapes", "SizeDistribution": "mixture", "Species": "mixture"}
 
 
 def __getattr__(name: str):
@@ -22,4 +23,7 @@ def __getattr__(name: str):
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
-__all__ = ["Cell", "Config", "ConfigError", "Deposition", "Packing", "Settled", "Shape", "Tolerances", "Trace"]
+__all__ = [
+    "Cell", "Config", "ConfigError", "Deposition", "Packing", "Settled", "Shape", "SizeDistribution",
+    "Species", "Tolerances", "Trace",
+]

@@ -166,3 +166,18 @@ def test_cli_mixture_writes_species_into_the_pile_and_analyze_reports_them(tmp_p
     composition = np.array(summary["segregation_composition"], dtype=float)
     filled = ~np.isnan(composition[:, 0])
     np.testing.assert_allclose(composition[filled].sum(axis=1), 1.0)
+
+
+def test_mixture_checkpoint_resumes_to_the_same_pile(tmp_path):
+    from engine.checkpoint import load_checkpoint, save_checkpoint
+
+    config = Config(species=(Species(Shape.spiky(3), 0.5), Species(Shape.from_name("dimer"), 0.5)), count=40, seed=8, cell=CELL)
+    whole = Deposition(config)
+    whole.run()
+    first = Deposition(config)
+    first.run(17)
+    save_checkpoint(tmp_path / "ck.npz", first, {"case": 1})
+    resumed = Deposition(config)
+    load_checkpoint(tmp_path / "ck.npz", resumed, {"case": 1})
+    resumed.run()
+    assert np.array_equal(resumed.packing().centres, whole.packing().centres)
