@@ -31,7 +31,7 @@ def main() -> None:
         ellipsoid.apply_scale([90.0, 45.0, 45.0])
         mesh_shape = convert(ellipsoid, size=60.0).shape
     configs = configurations(args.count, mesh_shape)
-    print(f"{'pile':20s} {'particles':>9s} {'spheres':>8s} {'overlaps':>8s} {'unstable':>8s} {'redrops':>7s} {'CPU s':>7s}  species")
+    print(f"{'pile':20s} {'particles':>9s} {'spheres':>8s} {'overlaps':>8s} {'unstable':>8s} {'redrops':>7s} {'on floor':>8s} {'H/2extent':>9s} {'CPU s':>7s}  species")
     for name, config in configs.items():
         if args.only and name not in args.only:
             continue
@@ -44,7 +44,8 @@ def main() -> None:
             species = f"counts {result['species_counts']} (z = {z})"
         print(
             f"{name:20s} {result['particles']:9d} {result['spheres']:8d} {len(result['overlaps']):8d} "
-            f"{len(result['unstable']):8d} {result['redrops']:7d} {seconds:7.1f}  {species}",
+            f"{len(result['unstable']):8d} {result['redrops']:7d} {result['on_floor']:8d} {result['layers']:9.2f} "
+            f"{seconds:7.1f}  {species}",
             flush=True,
         )
 

@@ -10,7 +10,7 @@ import numpy as np
 
 from engine.config import TOLERANCES, Cell
 from engine.deposition import Config, Deposition
-from engine.descent.state import COLLAPSED, STALLED
+from engine.descent.state import COLLAPSED, ON_GROUND, STALLED
 from engine.mixture import SizeDistribution, Species
 from engine.shapes import Shape
 
@@ -48,28 +48,30 @@ def unstable_particles(run, settled) -> list[tuple[int, str]]:
     return bad
 
 
-def cell_for(shape_extent: float, count: int, per_area: float = 4.0) -> Cell:
-    """A square cell wide enough for the periodic images and about ``per_area`` particles per
-    (2 extent)^2 of floor for the first layer."""
-    side = max(8.0 * shape_extent + 200.0, 2.0 * shape_extent * math.sqrt(count / per_area))
+def cell_for(extent: float, rmax: float, count: int, per_area: float = 16.0) -> Cell:
+    """A square cell just wide enough for the periodic images (`Config`: 2 (2 extent + 3 rmax)),
+    or holding ``per_area`` particles per (2 extent)^2 of floor, so that most particles rest on
+    others rather than on the floor."""
+    side = max(1.05 * 2.0 * (2.0 * extent + 3.0 * rmax), 2.0 * extent * math.sqrt(count / per_area))
     return Cell.square(side)
 
 
 def configurations(count: int, mesh_shape: Shape | None = None) -> dict[str, Config]:
     """The piles to check, ``count`` particles each."""
     configs = {}
-    for name in LIBRARY_SHAPES:
-        shape = Shape.from_name(name)
-        configs[name] = Config(shape=shape, count=count, cell=cell_for(shape.extent, count), seed=1)
+    shapes = {name: Shape.from_name(name) for name in LIBRARY_SHAPES}
     if mesh_shape is not None:
-        configs["mesh"] = Config(shape=mesh_shape, count=count, cell=cell_for(mesh_shape.extent, count), seed=1)
+        shapes["mesh"] = mesh_shape
+    for name, shape in shapes.items():
+        configs[name] = Config(shape=shape, count=count, cell=cell_for(shape.extent, shape.max_radius, count), seed=1)
     lognormal = SizeDistribution("lognormal", 1.0, 0.25)
+    largest = 30 * lognormal.upper
     configs["lognormal spheres"] = Config(
-        shape=Shape.sphere(), size=lognormal, count=count, cell=cell_for(30 * lognormal.upper, count), seed=1
+        shape=Shape.sphere(), size=lognormal, count=count, cell=cell_for(largest, largest, count), seed=1
     )
     mixture = (Species(Shape.spiky(3), 0.5), Species(Shape.cube(3), 0.5))
     configs["spiky-cube 50/50"] = Config(
-        species=mixture, count=count, cell=cell_for(Shape.spiky(3).extent, count), seed=1
+        species=mixture, count=count, cell=cell_for(Shape.spiky(3).extent, 30.0, count), seed=1
     )
     return configs
 
@@ -85,6 +87,8 @@ def check(config: Config) -> dict:
         "overlaps": brute_force_overlaps(packing),
         "unstable": unstable_particles(run, settled),
         "redrops": run.redrops,
+        "on_floor": sum(s.status == ON_GROUND for s in settled),
+        "layers": packing.filling_height() / (2.0 * config.extent),
     }
     if config.species:
         counts = np.bincount(run.species, minlength=len(config.species))

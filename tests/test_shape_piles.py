@@ -23,14 +23,17 @@ def _mesh_shape():
 
 
 CONFIGS = configurations(COUNT, _mesh_shape())
+CONFIGS["lognormal spheres"] = configurations(300)["lognormal spheres"]  # single spheres are cheap
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(CONFIGS))
 def test_pile_has_no_overlaps_and_only_stable_particles(name):
     result = check(CONFIGS[name])
-    assert result["particles"] == COUNT
+    count = CONFIGS[name].count
+    assert result["particles"] == count
     assert result["overlaps"] == []
     assert result["unstable"] == []
+    assert result["on_floor"] < 0.8 * count  # most particles rest on others, not on the floor
     if "binomial_z" in result:
         assert max(abs(z) for z in result["binomial_z"]) < 3.5
