@@ -28,6 +28,7 @@ from engine.deposition import Config
 from engine.errors import ConfigError
 from engine.packing import Packing
 from engine.packing_files import read_packing
+from engine.shape_library import LIBRARY
 from engine.shapes import Shape
 
 from . import assets
@@ -38,7 +39,11 @@ if TYPE_CHECKING:  # pragma: no cover
 
 log = logging.getLogger("sdbd.app")
 
-SHAPES = ("sphere", "spiky", "cube", "custom")
+BUILT_IN = tuple(LIBRARY)
+"""The library's shapes (engine.shape_library), chosen by name with their default parameters."""
+SHAPES = BUILT_IN + ("custom",)
+MESH_SUFFIXES = (".stl", ".obj", ".ply", ".off", ".glb", ".gltf")
+"""Uploads with these suffixes are meshes, converted to clusters by engine.mesh (sdbd[mesh])."""
 PAPER_URL = "https://doi.org/10.1016/j.jcp.2015.12.031"
 _COLOUR_BY_LABEL = {label: mode for mode, label in COLOUR_LABELS.items()}
 CAMERA_PRESETS = ("Top", "Side", "Isometric", "Follow")
@@ -115,9 +120,25 @@ def _uploaded(name: str, content: bytes, default: str) -> Iterator[Path]:
 
 
 def shape_from_upload(name: str, content: bytes) -> Shape:
-    """A custom shape from an uploaded file of lines ``x y z R``."""
+    """A custom shape from an uploaded file of lines ``x y z R``, or from a mesh (STL, OBJ, PLY,
+    ...; converted in its own units with the default settings of `engine.mesh.convert`)."""
     with _uploaded(name, content, "cluster.txt") as path:
+        if path.suffix.lower() in MESH_SUFFIXES:
+            from engine.mesh import convert
+
+            return convert(path).shape
         return Shape.from_file(path)
+
+
+def _library_shape(shape: Shape) -> bool:
+    """Whether ``shape`` is a library shape with its default parameters (spiky and cube: any n),
+    i.e. one the shape dropdown can make again."""
+    if shape.name not in BUILT_IN:
+        return False
+    if shape.name in ("spiky", "cube", "sphere"):
+        return True
+    default = Shape.from_name(shape.name)
+    return default.centres.shape == shape.centres.shape and np.allclose(default.centres, shape.centres)
 
 
 def packing_from_upload(name: str, content: bytes, per_particle: object) -> Packing:
@@ -142,7 +163,7 @@ class Gui:
     def __init__(self, app: App, config: Config) -> None:
         self.app = app
         self.server = server = app.server
-        self.custom_shape: Shape | None = config.shape if config.shape.name not in SHAPES[:3] else None
+        self.custom_shape: Shape | None = None if _library_shape(config.shape) else config.shape
         self._quiet = threading.local()  # set while the app changes a value (no callback then)
         self._toasts: dict[int, object] = {}  # one notification per client, replaced
         self._configure_theme()
@@ -150,13 +171,14 @@ class Gui:
         # ---- deposition ----
         with server.gui.add_folder("Deposition"):
             self.gui_message = server.gui.add_markdown("")
-            shape_name = config.shape.name if config.shape.name in SHAPES[:3] else "custom"
+            shape_name = config.shape.name if _library_shape(config.shape) else "custom"
             self.gui_shape = server.gui.add_dropdown("Shape", SHAPES, initial_value=shape_name,
-                                                     hint="particle: sphere, spiky hexapod, hollow cube, or a cluster you upload")
+                                                     hint="particle: the original's sphere, spiky hexapod, hollow cube, a library shape (docs/shapes.md), or a cluster or mesh you upload")
             n = _infer_n(config.shape)
             self.gui_n = server.gui.add_number("n", n, step=1, hint="spheres per half-axis (spiky) or per edge (cube)")
             self.gui_upload = server.gui.add_upload_button(
-                "Upload cluster file", icon=None, hint="text file, one sphere per line: x y z R ('#' comments)")
+                "Upload cluster file", icon=None,
+                hint="text file, one sphere per line: x y z R ('#' comments), or a mesh (STL, OBJ, PLY; needs sdbd[mesh])")
             self.gui_dphi = server.gui.add_number("Δφ (rad)", float(config.dphi), step=0.001,
                                                   hint="finite rotation step, 0 < Δφ < π/2")
             self.gui_seed = server.gui.add_number("Seed", int(config.seed), step=1)
