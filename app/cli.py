@@ -139,7 +139,8 @@ def add_screenshot_parser(subparsers) -> None:
     )
     parser.add_argument(
         "--colour", "--color", dest="colour", default="particle",
-        choices=["particle", "height", "contacts", "order"], help="colour mode (default particle)",
+        choices=["particle", "height", "contacts", "order", "species"],
+        help="colour mode (default particle; species: of a mixture's pile file, --load)",
     )
     _load_arguments(parser, "render")
     _add_pile_arguments(parser, count=1500)
@@ -177,6 +178,11 @@ def run_screenshot(args: argparse.Namespace) -> int:
         from engine.analysis import contacts as find_contacts
 
         contacts = find_contacts(packing).per_particle
+    species = None
+    if args.load and args.colour == "species":
+        from engine.packing_files import pile_species
+
+        species = pile_species(args.load)
     if export.chromium_path() is None:
         print("sdbd screenshot: error: needs Chromium at /usr/bin/chromium (Debian package 'chromium') "
               "or $SDBD_CHROMIUM", file=sys.stderr)
@@ -184,6 +190,7 @@ def run_screenshot(args: argparse.Namespace) -> int:
     timings = export.screenshot(
         args.out, packing.centres, packing.radii, packing.particle, packing.box,
         width=args.width, height=args.height, camera=camera, colour=args.colour, contacts=contacts,
+        species=species,
     )
     print(
         f"wrote {args.out} ({args.width} x {args.height}): {what}, {timings['spheres']} spheres; "

@@ -229,7 +229,7 @@ class Camera:
 
 
 def build_pile(server, centres, radii, particle, box, *, colour: str = "particle",
-               particle_count: int | None = None, contacts=None, colours=None,
+               particle_count: int | None = None, contacts=None, colours=None, species=None,
                chunk_size: int = 4096, material: str = "standard", lod: str = "off",
                unit: float = UNIT) -> SphereStreamer:
     """Add a whole pile to ``server``'s scene (chunks, cell outline, floor); ``colours`` (N, 3)
@@ -241,6 +241,7 @@ def build_pile(server, centres, radii, particle, box, *, colour: str = "particle
         height_scale=max(top, 1.0),
         particle_count=int(particle_count or (particle.max() + 1 if len(particle) else 1)),
         contacts=contacts,
+        species=species,
     )
     streamer.append(centres, radii, particle)
     if colours is not None:
@@ -262,6 +263,7 @@ def screenshot(
     camera: Camera | None = None,
     colour: str = "particle",
     contacts=None,
+    species=None,
     timeout: float = 600.0,
 ) -> dict:
     """Write a PNG of the pile; returns timings in seconds (``scene``, ``browser``, ``render``)."""
@@ -276,7 +278,7 @@ def screenshot(
     try:
         configure_for_export(server)
         build_pile(server, centres, radii, particle, box, colour=colour, contacts=contacts,
-                   material="standard", unit=unit)
+                   species=species, material="standard", unit=unit)
         set_camera_range(server.initial_camera, view, extent)
         server.initial_camera.position = view.position
         server.initial_camera.look_at = view.look_at

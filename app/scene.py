@@ -8,7 +8,8 @@ all per-instance arrays of one chunk change inside one ``server.atomic()`` block
 
 Colour modes (`COLOUR_MODES`): by particle (a categorical palette), by height (a colour map over
 ``[0, height_scale]``), by number of contacts (per particle, given by the caller), by deposition
-order (particle index over the run's particle count).
+order (particle index over the run's particle count), by species (of a mixture; per particle,
+given by the caller).
 """
 
 from __future__ import annotations
@@ -19,12 +20,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-COLOUR_MODES = ("particle", "height", "contacts", "order")
+COLOUR_MODES = ("particle", "height", "contacts", "order", "species")
 COLOUR_LABELS = {
     "particle": "by particle",
     "height": "by height",
     "contacts": "by number of contacts",
     "order": "by deposition order",
+    "species": "by species",
 }
 DEFAULT_CHUNK = 4096
 #: Spheres drawn as meshes (80 triangles each) at most: beyond, the oldest chunks (the bottom of
@@ -261,6 +263,7 @@ class Colouring:
     particle_count: int = 1  # particles of the run (the order colour map's range)
     contacts: np.ndarray | None = None  # (P,) contact counts of the particles analysed so far
     contacts_scale: float = 8.0
+    species: np.ndarray | None = None  # (P,) species index of each particle (a mixture's pile)
 
     def colours(self, centres: np.ndarray, radii: np.ndarray, particle: np.ndarray) -> np.ndarray:
         """(N, 3) uint8 colours of the spheres."""
@@ -278,7 +281,22 @@ class Colouring:
                 values = self.contacts[particle[known]]
                 out[known] = colour_map(values, 0.0, self.contacts_scale, "turbo")
             return out
+        if self.mode == "species":
+            return species_colours(particle, self.species)
         raise ValueError(f"colour mode {self.mode!r} is not one of {', '.join(COLOUR_MODES)}")
+
+
+def species_colours(particle: np.ndarray, species: np.ndarray | None) -> np.ndarray:
+    """Colour of each sphere by its particle's species (every other palette entry, so species
+    differ strongly); grey where the species is not known (no mixture, boundary spheres)."""
+    particle = np.asarray(particle, dtype=np.int64)
+    out = np.empty((len(particle), 3), dtype=np.uint8)
+    out[:] = UNKNOWN
+    if species is not None:
+        species = np.asarray(species, dtype=np.int64)
+        known = (particle >= 0) & (particle < len(species))
+        out[known] = PALETTE[(2 * species[particle[known]]) % len(PALETTE)]
+    return out
 
 
 def _hex(rgb) -> str:
@@ -320,6 +338,13 @@ def legend_html(colouring: Colouring, radius: float | None = None) -> str:
         known = "" if colouring.contacts is not None else "; grey until the first analysis"
         return _bar("turbo", 0.0, colouring.contacts_scale,
                     f"sphere contacts of each particle with other particles (floor not counted){known}", integer=True)
+    if colouring.mode == "species":
+        known = "" if colouring.species is not None else " (grey: no species known, only a mixture's pile file has them)"
+        swatches = "".join(
+            f'<span style="display:inline-block;width:10px;height:12px;background:{_hex(PALETTE[(2 * k) % len(PALETTE)])}"></span>'
+            for k in range(6))
+        return ('<div style="font-size:0.78em;line-height:1.3;margin:2px 0 6px 0">'
+                f"<div>{swatches}</div><div>one colour per species: the first, second, ... species{known}</div></div>")
     raise ValueError(f"colour mode {colouring.mode!r} is not one of {', '.join(COLOUR_MODES)}")
 
 

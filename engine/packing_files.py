@@ -267,6 +267,20 @@ def _pile_problem(packing: Packing) -> str:
     return ""
 
 
+def pile_species(path: str | os.PathLike) -> np.ndarray | None:
+    """The species index of each particle recorded in a pile file by ``sdbd deposit --pile``
+    (mixtures and size distributions), or None (no species, or not a pile file)."""
+    try:
+        with open(path, "rb") as handle:
+            if handle.read(4) != _ZIP_MAGIC:
+                return None
+    except OSError:
+        return None
+    _, metadata = load_pile(path)
+    species = metadata.get("particle_species")
+    return None if species is None else np.asarray(species, dtype=np.int64)
+
+
 def read_packing(
     path: str | os.PathLike, per_particle: int | None = None, box: tuple[float, float] | None = None
 ) -> Packing:

@@ -44,3 +44,28 @@ def test_a_mesh_upload_becomes_a_cluster_and_a_bad_one_names_the_file():
     with pytest.raises(ConfigError) as error:
         shape_from_upload("broken.stl", b"solid x\nnot a facet\n")
     assert "broken.stl" in str(error.value) and "/tmp" not in str(error.value)
+
+
+def test_colour_by_species():
+    from app.scene import UNKNOWN, Colouring, species_colours
+
+    particle = np.array([0, 0, 1, 1, 2, -1])
+    colours = species_colours(particle, np.array([0, 1, 0]))
+    assert (colours[0] == colours[1]).all() and (colours[0] == colours[4]).all()
+    assert not (colours[0] == colours[2]).all()
+    assert (colours[5] == UNKNOWN).all()
+    assert (species_colours(particle, None) == UNKNOWN).all()
+    colouring = Colouring(mode="species", species=np.array([1, 0, 1]))
+    np.testing.assert_array_equal(colouring.colours(np.zeros((6, 3)), np.ones(6), particle)[2], colours[0])
+
+
+def test_pile_species_from_a_mixture_pile_file(tmp_path, monkeypatch):
+    from engine.cli import main
+    from engine.packing_files import pile_species
+
+    monkeypatch.chdir(tmp_path)
+    assert main(["deposit", "0.01", "1", "3", "1", "30", "1", "m", "--quiet", "--pile", "m.npz",
+                 "--species", "sphere", "0.5", "--species", "dimer", "0.5"]) == 0
+    species = pile_species(tmp_path / "m.npz")
+    assert len(species) == 30 and set(species.tolist()) == {0, 1}
+    assert pile_species(tmp_path / "positions" / "positionsm") is None
