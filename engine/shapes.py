@@ -42,7 +42,6 @@ OVERLAP_TOLERANCE = 1e-9
 
 
 
-_DIRECTIVES = {"centre_of_mass": 3, "jitter": 1}
 """Comment directives of a shape file and their number of values (`Shape.from_file`)."""
 
 
