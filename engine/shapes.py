@@ -40,8 +40,7 @@ R_P = SPHERE_RADIUS - EPS_SHAPE
 OVERLAP_TOLERANCE = 1e-9
 """Two spheres of a shape overlap when their centres are closer than ``R_i + R_j - this``."""
 
-
-
+_DIRECTIVES = {"centre_of_mass": 3, "jitter": 1}
 """Comment directives of a shape file and their number of values (`Shape.from_file`)."""
 
 
