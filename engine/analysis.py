@@ -58,13 +58,17 @@ def _volume_below(t: np.ndarray | float, z: np.ndarray, r: np.ndarray) -> np.nda
 
 
 def _slab_volumes(
-    z: np.ndarray, r: np.ndarray, z0: float, dz: float, k: int, open_bottom: bool
+    z: np.ndarray, r: np.ndarray, z0: float, dz: float, k: int, open_bottom: bool,
+    weights: np.ndarray | None = None,
 ) -> np.ndarray:
     """Sphere volume inside each of the ``k`` slabs ``[z0 + i dz, z0 + (i+1) dz]``.
 
     With ``open_bottom`` the first slab also takes any volume below ``z0`` (so that the slabs of a
     profile from the floor sum to the total volume even for spheres a rounding error below it).
+    ``weights`` (per sphere) scale each sphere's volume (`sphere_volume_weights`).
     """
+    if weights is None:
+        weights = np.ones(len(r))
     volume = np.zeros(k)
     lo = np.clip(np.floor((z - r - z0) / dz), 0, k - 1).astype(np.int64)
     hi = np.clip(np.floor((z + r - z0) / dz), 0, k - 1).astype(np.int64)
@@ -76,8 +80,48 @@ def _slab_volumes(
         lower = _volume_below(z0 + s * dz, zs, rs)
         if open_bottom:
             lower[s == 0] = 0.0
-        volume += np.bincount(s, weights=upper - lower, minlength=k)
+        volume += np.bincount(s, weights=(upper - lower) * weights[inside], minlength=k)
     return volume
+
+
+UNION_CELLS = 64
+"""Voxels per particle length for the union volume of a particle whose spheres overlap."""
+
+
+def sphere_volume_weights(packing: Packing, near: NearPairs | None = None) -> np.ndarray:
+    """(M,) per sphere: its particle's volume (the union of its spheres) over its spheres' summed
+    volume; 1 where a particle's spheres do not overlap (the original's shapes, single spheres).
+
+    Packing fractions weight each sphere's volume by this, so that overlapping clusters (rods,
+    converted meshes) are not counted twice where their spheres overlap: each particle gets its
+    true volume, spread over height as its spheres are. The union is sampled on a voxel grid
+    (`engine.voxels`, UNION_CELLS per length, ~0.1 %); the ratio does not change with size, so
+    particles of one shape (up to the jitter) share one sampling. ``near``: sphere pairs from
+    `_near_pairs` with a margin >= 0, if found already.
+    """
+    from .voxels import union_properties
+
+    weights = np.ones(packing.n_spheres)
+    if packing.n_spheres < 2 or not np.any(np.diff(packing.particle) == 0):
+        return weights
+    near = _near_pairs(packing, 0.0) if near is None else near
+    i, j, g = near.i, near.j, near.gap  # empty when a degenerate pile has too many to list
+    own = (packing.particle[i] == packing.particle[j]) & (packing.particle[i] >= 0) & (g < 0)
+    starts = _particle_starts(packing)
+    lx, ly = packing.box
+    ratios: dict[tuple, float] = {}
+    for p in np.unique(packing.particle[i[own]]):
+        spheres = slice(starts[p], starts[p + 1])
+        centres, radii = packing.centres[spheres].copy(), packing.radii[spheres]
+        centres[:, :2] -= np.round((centres[:, :2] - centres[0, :2]) / (lx, ly)) * (lx, ly)
+        scale = float(radii.max())
+        distances = np.linalg.norm(centres[:, None] - centres[None], axis=-1)[np.triu_indices(len(radii), 1)]
+        key = (len(radii), tuple(np.round(np.sort(radii) / scale, 3)), tuple(np.round(np.sort(distances) / scale, 3)))
+        if key not in ratios:
+            union = union_properties(centres, radii, UNION_CELLS).volume
+            ratios[key] = union / float((4.0 / 3.0 * np.pi * radii**3).sum())
+        weights[spheres] = ratios[key]
+    return weights
 
 
 def _mean(values: np.ndarray) -> float:
@@ -305,7 +349,8 @@ def _near_pairs(packing: Packing, margin: float, overlap_margin: float | None = 
 
 
 def phi_profile(
-    packing: Packing, dz: float | None = None, z_max: float | None = None
+    packing: Packing, dz: float | None = None, z_max: float | None = None,
+    weights: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Packing fraction of horizontal slabs of thickness ``dz`` from the floor up.
 
@@ -316,6 +361,7 @@ def phi_profile(
     ----------
     dz : slab thickness; default a third of the largest radius (10 for R = 30).
     z_max : top of the profile; default the highest sphere top ``max(z + R)``.
+    weights : per-sphere volume weights, default `sphere_volume_weights` (particle volumes).
 
     Returns
     -------
@@ -332,7 +378,8 @@ def phi_profile(
         dz = z_max / MAX_BINS
     k = max(1, math.ceil(z_max / dz))
     lx, ly = packing.box
-    phi = _slab_volumes(z, r, 0.0, dz, k, open_bottom=True) / (lx * ly * dz)
+    weights = sphere_volume_weights(packing) if weights is None else weights
+    phi = _slab_volumes(z, r, 0.0, dz, k, open_bottom=True, weights=weights) / (lx * ly * dz)
     return np.arange(k + 1) * dz, phi
 
 
@@ -376,11 +423,13 @@ def bulk_phi(
     *,
     lower: float | None = None,
     upper: float | None = None,
+    weights: np.ndarray | None = None,
 ) -> BulkPhi:
     """Sphere volume inside the slab ``[lower, upper]`` over the slab volume ``Lx Ly (upper - lower)``.
 
     Defaults as the reference: ``lower = 2 sizes``, ``upper = H - 3 sizes``, with H the filling
-    height and the size `particle_diameter` unless ``particle_size`` is given.
+    height and the size `particle_diameter` unless ``particle_size`` is given; ``weights`` as in
+    `phi_profile`.
     """
     if particle_size is None:
         size = particle_diameter(packing)
@@ -399,7 +448,8 @@ def bulk_phi(
     blocks = max(1, int(min(thickness / size, MAX_BINS)))
     lx, ly = packing.box
     z, r = packing.centres[:, 2], packing.radii
-    volumes = _slab_volumes(z, r, lower, thickness / blocks, blocks, open_bottom=False)
+    weights = sphere_volume_weights(packing) if weights is None else weights
+    volumes = _slab_volumes(z, r, lower, thickness / blocks, blocks, open_bottom=False, weights=weights)
     value = float(volumes.sum() / (lx * ly * thickness))
     if blocks < 4:
         return BulkPhi(
@@ -695,13 +745,15 @@ class Analysis:
     orientation: Orientation
     surface: HeightMap
     overlaps: OverlapAudit
+    weights: np.ndarray | None = None  # per-sphere volume weights (`sphere_volume_weights`)
 
     def summary(self) -> dict:
         """The figures as a JSON-serialisable dict; nan values become None (``null``)."""
         packing = self.packing
         lx, ly = packing.box
         height = packing.filling_height()
-        volume = float((4.0 / 3.0 * np.pi * packing.radii**3).sum())
+        weights = np.ones(packing.n_spheres) if self.weights is None else self.weights
+        volume = float((4.0 / 3.0 * np.pi * packing.radii**3 * weights).sum())
         figures = {
             "particles": packing.n_particles,
             "spheres": packing.n_spheres,
@@ -737,18 +789,20 @@ def analyse(packing: Packing, particle_size: float | None = None) -> Analysis:
     """
     gap, tolerance = TOLERANCES.eps_contact, TOLERANCES.overlap
     near = _near_pairs(packing, max(gap, -tolerance), -tolerance)
+    weights = sphere_volume_weights(packing, near)
     r_max = float(packing.radii.max()) if packing.n_spheres else 1.0
     nx, ny = (max(1.0, min(side / r_max, MAX_COLUMNS)) for side in packing.box)
     shrink = max(1.0, math.sqrt(nx * ny / MAX_COLUMNS))
     bins = (max(1, round(nx / shrink)), max(1, round(ny / shrink)))
     return Analysis(
         packing=packing,
-        bulk=bulk_phi(packing, particle_size),
-        profile=phi_profile(packing),
+        bulk=bulk_phi(packing, particle_size, weights=weights),
+        profile=phi_profile(packing, weights=weights),
         contacts=_contacts_from(packing, near, gap),
         orientation=orientation_order(packing),
         surface=height_map(packing, bins),
         overlaps=_audit_from(packing, near, tolerance),
+        weights=weights,
     )
 
 

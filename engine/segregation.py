@@ -2,8 +2,8 @@
 height (the segregation profile).
 
 A particle's volume is its spheres' summed volume when they do not overlap, else the sampled volume
-of their union (`engine.voxels`, 64 voxels per particle length: about 0.1 % error); its height is
-the volume-weighted mean height of its spheres. The profile counts particles by the height of
+of their union (`engine.analysis.sphere_volume_weights`); its height is the volume-weighted mean
+height of its spheres. The profile counts particles by the height of
 their centres in slabs about one particle diameter thick.
 """
 
@@ -14,13 +14,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .analysis import _particle_starts, contacts, particle_diameter
+from .analysis import contacts, particle_diameter, sphere_volume_weights
 from .errors import ConfigError
 from .packing import Packing
-from .voxels import union_properties
-
-VOLUME_CELLS = 64
-"""Voxels per particle length for the volume of a particle whose spheres overlap."""
 
 
 @dataclass(frozen=True)
@@ -65,23 +61,15 @@ class SpeciesFigures:
 
 
 def particle_volumes_and_heights(packing: Packing) -> tuple[np.ndarray, np.ndarray]:
-    """(P,) volume and (P,) height of each deposited particle."""
-    starts = _particle_starts(packing)
-    lx, ly = packing.box
-    volumes = np.empty(packing.n_particles)
-    heights = np.empty(packing.n_particles)
-    for p in range(packing.n_particles):
-        centres = packing.centres[starts[p] : starts[p + 1]].copy()
-        radii = packing.radii[starts[p] : starts[p + 1]]
-        delta = centres - centres[0]
-        centres[:, 0] -= lx * np.round(delta[:, 0] / lx)  # the pile wraps sphere by sphere
-        centres[:, 1] -= ly * np.round(delta[:, 1] / ly)
-        sphere_volumes = 4.0 / 3.0 * math.pi * radii**3
-        distance = np.linalg.norm(centres[:, None] - centres[None], axis=-1)
-        np.fill_diagonal(distance, np.inf)
-        overlapping = np.any(distance < radii[:, None] + radii[None, :])
-        volumes[p] = union_properties(centres, radii, VOLUME_CELLS).volume if overlapping else sphere_volumes.sum()
-        heights[p] = float(sphere_volumes @ centres[:, 2] / sphere_volumes.sum())
+    """(P,) volume (of the union of its spheres) and (P,) height of each deposited particle."""
+    deposited = packing.particle >= 0
+    particle = packing.particle[deposited]
+    sphere_volumes = (4.0 / 3.0 * math.pi * packing.radii**3)[deposited]
+    weighted = sphere_volumes * sphere_volume_weights(packing)[deposited]
+    count = packing.n_particles
+    volumes = np.bincount(particle, weights=weighted, minlength=count)
+    moment = np.bincount(particle, weights=sphere_volumes * packing.centres[deposited, 2], minlength=count)
+    heights = moment / np.bincount(particle, weights=sphere_volumes, minlength=count)
     return volumes, heights
 
 

@@ -54,3 +54,30 @@ def test_dice_of_a_sphere_with_itself_and_with_a_far_one():
     assert dice(mesh.vertices, mesh.faces, [[100, 0, 0]], [30.0]) == 0.0
     # half the sphere's radius: |M ∩ U| = |U| = |M| / 8, Dice = 2/9
     assert dice(mesh.vertices, mesh.faces, [[0, 0, 0]], [15.0]) == pytest.approx(2 / 9, rel=5e-3)
+
+
+def test_packing_fractions_count_a_clusters_overlap_once():
+    """A pile of overlapping dimers: phi(z) integrates to the particles' union volumes, not to
+    their spheres' summed volume (checked with the exact lens formula)."""
+    from engine.analysis import analyse, phi_profile, sphere_volume_weights
+    from engine.config import Cell
+    from engine.deposition import Config, Deposition
+    from engine.shapes import Shape
+
+    run = Deposition(Config(shape=Shape.dimer(0.5), count=60, cell=Cell.square(600.0), seed=3))
+    run.run()
+    packing = run.packing()
+    weights = sphere_volume_weights(packing)
+    r = packing.radii.reshape(-1, 2)
+    delta = packing.centres[1::2] - packing.centres[0::2]
+    delta[:, :2] -= 600.0 * np.round(delta[:, :2] / 600.0)  # spheres are stored wrapped
+    d = np.linalg.norm(delta, axis=1)
+    exact = (4 / 3 * math.pi * (r**3).sum(axis=1) - np.array([lens_volume(ri.mean(), di) for ri, di in zip(r, d)])).sum()
+    edges, phi = phi_profile(packing)
+    assert phi.sum() * 600.0**2 * (edges[1] - edges[0]) == pytest.approx(exact, rel=2e-3)
+    assert weights.min() < 0.9
+    summary = analyse(packing).summary()
+    assert summary["phi_total"] * 600.0**2 * summary["filling_height"] == pytest.approx(exact, rel=2e-3)
+    spiky = Deposition(Config(shape=Shape.spiky(3), count=5, cell=Cell.square(900.0)))
+    spiky.run()
+    assert (sphere_volume_weights(spiky.packing()) == 1.0).all()

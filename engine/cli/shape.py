@@ -22,7 +22,8 @@ def add_parser(subparsers) -> None:
     parser = subparsers.add_parser(
         "shape",
         help="convert a mesh (STL, OBJ, PLY, ...) into a sphere cluster file for --custom, with a fit report",
-        description=__doc__.split("\n\n")[0],
+        description="Convert a triangle mesh into a cluster of overlapping spheres (multisphere) for "
+        "sdbd deposit --custom, and print how well it fits the mesh.",
     )
     add_mesh_arguments(parser, "mesh", "mesh file (needs sdbd[mesh]), or a library shape spec such as rod:aspect=4")
     parser.add_argument("--out", metavar="CLUSTER.txt", required=True, help="cluster file to write ('x y z R' lines)")
