@@ -63,30 +63,34 @@ def _first_overlap(
     """
     if len(radii) < 2:
         return None
-    reach = 2.0 * math.sqrt(3.0) * EPS_SHAPE if jitter else 0.0  # the largest approach, |u|_1 <= sqrt(3)
+    reach = 2.0 * math.sqrt(3.0) * jitter_size if jitter else 0.0  # the largest approach, |u|_1 <= sqrt(3)
     low = centres.min(axis=0)
     span = centres.max(axis=0) - low + 4.0 * float(radii.max()) + 1.0
     packing = Packing(centres - low * [1.0, 1.0, 0.0], radii, np.zeros(len(radii), np.int64),
                       (float(2.0 * span[0]), float(2.0 * span[1])))  # wide: no periodic image is near
     near = _near_pairs(packing, reach - OVERLAP_TOLERANCE + 1e-9)  # a superset; checked below
     if not near.listed:  # more close pairs than a valid cluster has: massive overlaps
-        return _first_overlap_of_all_pairs(centres, radii, jitter)
+        return _first_overlap_of_all_pairs(centres, radii, jitter, jitter_size)
     for i, j in sorted(zip(near.i.tolist(), near.j.tolist())):
-        if _pair_overlaps(centres, radii, jitter, i, j):
+        if _pair_overlaps(centres, radii, jitter, i, j, jitter_size):
             return i, j
     return None
 
 
-def _pair_overlaps(centres: np.ndarray, radii: np.ndarray, jitter: bool, i: int, j: int) -> bool:
+def _pair_overlaps(
+    centres: np.ndarray, radii: np.ndarray, jitter: bool, i: int, j: int, jitter_size: float = EPS_SHAPE
+) -> bool:
     delta = centres[j] - centres[i]
     distance = math.sqrt(float(delta[0] ** 2 + delta[1] ** 2 + delta[2] ** 2))
     gap = distance - (radii[i] + radii[j]) + OVERLAP_TOLERANCE
     if jitter and distance > 0:
-        gap -= 2.0 * EPS_SHAPE * float(np.abs(delta).sum()) / distance
+        gap -= 2.0 * jitter_size * float(np.abs(delta).sum()) / distance
     return gap < 0
 
 
-def _first_overlap_of_all_pairs(centres: np.ndarray, radii: np.ndarray, jitter: bool) -> tuple[int, int] | None:
+def _first_overlap_of_all_pairs(
+    centres: np.ndarray, radii: np.ndarray, jitter: bool, jitter_size: float = EPS_SHAPE
+) -> tuple[int, int] | None:
     """`_first_overlap` by comparing every pair (O(K^2), K <= MAX_CLUSTER_SPHERES)."""
     for i in range(len(radii) - 1):
         delta = centres[i + 1 :] - centres[i]
