@@ -8,8 +8,8 @@ all per-instance arrays of one chunk change inside one ``server.atomic()`` block
 
 Colour modes (`COLOUR_MODES`): by particle (a categorical palette), by height (a colour map over
 ``[0, height_scale]``), by number of contacts (per particle, given by the caller), by deposition
-order (particle index over the run's particle count), by species (of a mixture; per particle,
-given by the caller).
+order (particle index over the run's particle count); and, for ``sdbd screenshot`` of a
+mixture's pile file, by species (per particle, given by the caller).
 """
 
 from __future__ import annotations
@@ -20,13 +20,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-COLOUR_MODES = ("particle", "height", "contacts", "order", "species")
+COLOUR_MODES = ("particle", "height", "contacts", "order")
 COLOUR_LABELS = {
     "particle": "by particle",
     "height": "by height",
     "contacts": "by number of contacts",
     "order": "by deposition order",
-    "species": "by species",
 }
 DEFAULT_CHUNK = 4096
 #: Spheres drawn as meshes (80 triangles each) at most: beyond, the oldest chunks (the bottom of
@@ -338,13 +337,6 @@ def legend_html(colouring: Colouring, radius: float | None = None) -> str:
         known = "" if colouring.contacts is not None else "; grey until the first analysis"
         return _bar("turbo", 0.0, colouring.contacts_scale,
                     f"sphere contacts of each particle with other particles (floor not counted){known}", integer=True)
-    if colouring.mode == "species":
-        known = "" if colouring.species is not None else " (grey: no species known, only a mixture's pile file has them)"
-        swatches = "".join(
-            f'<span style="display:inline-block;width:10px;height:12px;background:{_hex(PALETTE[(2 * k) % len(PALETTE)])}"></span>'
-            for k in range(6))
-        return ('<div style="font-size:0.78em;line-height:1.3;margin:2px 0 6px 0">'
-                f"<div>{swatches}</div><div>one colour per species: the first, second, ... species{known}</div></div>")
     raise ValueError(f"colour mode {colouring.mode!r} is not one of {', '.join(COLOUR_MODES)}")
 
 
