@@ -8,7 +8,8 @@ all per-instance arrays of one chunk change inside one ``server.atomic()`` block
 
 Colour modes (`COLOUR_MODES`): by particle (a categorical palette), by height (a colour map over
 ``[0, height_scale]``), by number of contacts (per particle, given by the caller), by deposition
-order (particle index over the run's particle count).
+order (particle index over the run's particle count); and, for ``sdbd screenshot`` of a
+mixture's pile file, by species (per particle, given by the caller).
 """
 
 from __future__ import annotations
@@ -261,6 +262,7 @@ class Colouring:
     particle_count: int = 1  # particles of the run (the order colour map's range)
     contacts: np.ndarray | None = None  # (P,) contact counts of the particles analysed so far
     contacts_scale: float = 8.0
+    species: np.ndarray | None = None  # (P,) species index of each particle (a mixture's pile)
 
     def colours(self, centres: np.ndarray, radii: np.ndarray, particle: np.ndarray) -> np.ndarray:
         """(N, 3) uint8 colours of the spheres."""
@@ -278,7 +280,22 @@ class Colouring:
                 values = self.contacts[particle[known]]
                 out[known] = colour_map(values, 0.0, self.contacts_scale, "turbo")
             return out
+        if self.mode == "species":
+            return species_colours(particle, self.species)
         raise ValueError(f"colour mode {self.mode!r} is not one of {', '.join(COLOUR_MODES)}")
+
+
+def species_colours(particle: np.ndarray, species: np.ndarray | None) -> np.ndarray:
+    """Colour of each sphere by its particle's species (every other palette entry, so species
+    differ strongly); grey where the species is not known (no mixture, boundary spheres)."""
+    particle = np.asarray(particle, dtype=np.int64)
+    out = np.empty((len(particle), 3), dtype=np.uint8)
+    out[:] = UNKNOWN
+    if species is not None:
+        species = np.asarray(species, dtype=np.int64)
+        known = (particle >= 0) & (particle < len(species))
+        out[known] = PALETTE[(2 * species[particle[known]]) % len(PALETTE)]
+    return out
 
 
 def _hex(rgb) -> str:

@@ -30,6 +30,7 @@ from .descent.batch import GROW, REDROP, STOP, Outcomes, Particles, settle_many
 from .descent.settle import settle, start_height, wrapped_positions
 from .descent.state import COLLAPSED, STALLED, STATE, STATUS_NAMES, STOPPED, TRACE_EVENT, make_rules
 from .errors import ConfigError
+from .mixture import SizeDistribution, Species, check_species
 from .packing import Packing
 from .pile import Pile
 from .random_stream import RandomStream
@@ -69,6 +70,11 @@ class Config:
         Fixed spheres placed before deposition (a rough floor, walls).
     drop_position : callable, optional
         ``(stream, (Lx, Ly)) -> (x, y)`` replacing the uniform drop position.
+    size : SizeDistribution, optional
+        Scale factor of each particle of ``shape`` (polydispersity).
+    species : tuple of Species, optional
+        A mixture (shapes, number fractions, size distributions); replaces ``shape`` and ``size``.
+        The draw order of species and sizes is in `engine.mixture`.
     """
 
     shape: Shape = field(default_factory=lambda: Shape.spiky(3))
@@ -81,10 +87,19 @@ class Config:
     boundary: tuple[np.ndarray, np.ndarray] | None = None
     drop_position: Callable | None = None
     tolerances: Tolerances = TOLERANCES
+    size: SizeDistribution | None = None
+    species: tuple[Species, ...] = ()
 
     def __post_init__(self) -> None:
         if not isinstance(self.shape, Shape):
             raise ConfigError("shape", self.shape, "a Shape (sphere, spiky, cube or custom)")
+        if self.size is not None and not isinstance(self.size, SizeDistribution):
+            raise ConfigError("size", self.size, "a SizeDistribution")
+        object.__setattr__(self, "species", tuple(self.species))
+        if self.species:
+            if self.size is not None:
+                raise ConfigError("size", self.size.describe(), "a size per species (size=...) in a mixture")
+            check_species(self.species)
         if not _is_int(self.count) or self.count < 1:
             raise ConfigError("count", self.count, "a whole number >= 1 is allowed")
         if not (_is_real(self.dphi) and DPHI_MIN <= self.dphi < math.pi / 2):
@@ -102,21 +117,42 @@ class Config:
         if self.boundary is not None:
             _check_boundary(self.boundary, self.rmax)
         fixed = 0 if self.boundary is None else np.asarray(self.boundary[1]).size
-        check_memory(self.count, len(self.shape.radii), self.cell.box, self.rmax, fixed)
-        needed = 2.0 * (2.0 * self.shape.extent + 3.0 * self.rmax)
+        shapes = [self.shape] if self.mixture is None else [s.shape for s in self.mixture]
+        check_memory(self.count, max(len(s.radii) for s in shapes), self.cell.box, self.rmax, fixed)
+        needed = 2.0 * (2.0 * self.extent + 3.0 * self.rmax)
         side = min(self.cell.lx, self.cell.ly)
         if side <= needed:
             raise ConfigError(
                 "cell",
                 f"{self.cell.lx:g} x {self.cell.ly:g}",
                 f"a cell wider than {needed:g} for this particle (periodic images need twice "
-                f"(2 x extent {self.shape.extent:g} + 3 x search margin {self.rmax:g}))",
+                f"(2 x extent {self.extent:g} + 3 x search margin {self.rmax:g}))",
             )
+
+    @property
+    def mixture(self) -> tuple[Species, ...] | None:
+        """The species drawn per particle, or None for one shape at its own size (the original's
+        draws only)."""
+        if self.species:
+            return self.species
+        if self.size is not None:
+            return (Species(self.shape, 1.0, self.size),)
+        return None
+
+    @property
+    def extent(self) -> float:
+        """Largest distance of a sphere surface from its particle's centre of mass, over all
+        species and sizes."""
+        if self.mixture is None:
+            return self.shape.extent
+        return max(s.shape.extent * s.largest_factor for s in self.mixture)
 
     @property
     def rmax(self) -> float:
         """Search margin: the largest radius of any fixed sphere (derived from the data)."""
         radius = self.shape.max_radius
+        if self.mixture is not None:
+            radius = max(s.shape.max_radius * s.largest_factor for s in self.mixture)
         if self.boundary is not None and len(self.boundary[1]):
             radius = max(radius, float(np.max(self.boundary[1])))
         return radius
@@ -166,6 +202,7 @@ class Settled:
     status: int  # see engine.descent.state
     contacts: int
     redrops: int
+    species: int = 0  # index into the configuration's species (0 without a mixture)
 
     @property
     def status_name(self) -> str:
@@ -224,6 +261,7 @@ class SettledParticles(Sequence):
             status=int(run._status[index]),
             contacts=int(run._contacts[index]),
             redrops=int(run._redrops[index]),
+            species=int(run.species[index]),
         )
 
 
@@ -247,13 +285,21 @@ class Deposition:
         if config.boundary is not None and len(config.boundary[1]):
             self.pile.add(config.boundary[0], config.boundary[1], particle=-1)
         self._first_sphere = self.pile.count
-        self._spheres = len(config.shape.radii)
-        # the whole pile at once (Config checked it fits): pages are taken only as spheres are added
-        self.pile.reserve(self._first_sphere + config.count * self._spheres)
         self.stream = RandomStream(config.seed, config.rng)
-        self.source = ParticleSource(config.shape, config.cell.box, self.stream, config.drop_position)
+        self.source = self._source(self.stream)
         self.particles = DrawnParticles(self.source, config.count)
-        self._single = self._spheres == 1 and config.shape.name == "sphere"
+        self.species = self.particles.species
+        # where each particle's spheres start in the pile: K each for one shape, counted for a
+        # mixture (whose particles differ in sphere count)
+        self._spheres = len(config.shape.radii)
+        self._sphere_starts = None
+        if not self.particles.uniform:
+            self._sphere_starts = self._first_sphere + np.concatenate(
+                ([0], np.cumsum(self.particles.sphere_counts, dtype=np.int64)))
+        # the whole pile at once (Config checked it fits): pages are taken only as spheres are added
+        self.pile.reserve(self._first_sphere + int(self.particles.sphere_counts.sum(dtype=np.int64)))
+        shapes = [config.shape] if config.mixture is None else [s.shape for s in config.mixture]
+        self._single = all(len(s.radii) == 1 and s.name == "sphere" for s in shapes)
         self._events = np.full(config.count, -1, dtype=np.int64)
         self._status = np.full(config.count, -1, dtype=np.int8)
         self._contacts = np.full(config.count, -1, dtype=np.int8)
@@ -303,6 +349,16 @@ class Deposition:
         start = self.settled
         centres_of_mass = np.empty((stop - start, 3))
         rotations = np.empty((stop - start, 3, 3))
+        if not self.particles.uniform:  # the batch kernel takes blocks of one shape
+            while self.settled < stop and not self.stop_requested:
+                try:
+                    settled = self.step()
+                except RunStopped:
+                    break
+                centres_of_mass[settled.index - start] = settled.centre_of_mass
+                rotations[settled.index - start] = settled.rotation
+            done = self.settled - start
+            return SettledParticles(self, start, centres_of_mass[:done], rotations[:done])
         while self.settled < stop and not self.stop_requested:
             self._mark_stream()
             block = self.particles.block_of(self.settled)
@@ -319,7 +375,7 @@ class Deposition:
             local, reason = settle_many(
                 Particles(block.offsets, block.radii, block.rotations, block.centres),
                 first - block.start, min(stop, block.stop) - block.start,
-                self._single, self.config.redrop, self.config.shape.extent, DROP_CLEARANCE,
+                self._single, self.config.redrop, self.config.extent, DROP_CLEARANCE,
                 pile, pile_size, self.rules, self.stream.state, self.stop_flag, Outcomes(*self._batch_out),
             )
             self.pile.count = int(pile_size[0])
@@ -336,7 +392,7 @@ class Deposition:
             self.total_events += int(out_events[mine].sum())
             self.settled = upto
             if reason == GROW:
-                self.pile.reserve_height(self.pile.top + DROP_CLEARANCE + 3 * (self.config.shape.extent + self.config.rmax))
+                self.pile.reserve_height(self.pile.top + DROP_CLEARANCE + 3 * (self.config.extent + self.config.rmax))
             elif reason == REDROP:
                 try:
                     settled = self.step()
@@ -354,9 +410,12 @@ class Deposition:
             self._stream_marks.append((self.settled, self.stream.get_state()))
 
     def _spheres_of(self, index: int) -> slice:
-        """Where the spheres of particle ``index`` are in the pile (boundary first, then K each)."""
-        first = self._first_sphere + index * self._spheres
-        return slice(first, first + self._spheres)
+        """Where the spheres of particle ``index`` are in the pile (boundary first, then each
+        particle's in order: K each for one shape, counted for a mixture)."""
+        if self._sphere_starts is None:
+            first = self._first_sphere + index * self._spheres
+            return slice(first, first + self._spheres)
+        return slice(int(self._sphere_starts[index]), int(self._sphere_starts[index + 1]))
 
     def step(self) -> Settled:
         """Settle the next particle and add it to the pile (`RunStopped` after `request_stop`)."""
@@ -391,9 +450,9 @@ class Deposition:
         own = self.particles[self.settled].radii
         radii = own if radii is None else np.asarray(radii, dtype=np.float64).reshape(-1)
         centres = np.asarray(centres, dtype=np.float64).reshape(-1, 3)
-        if len(centres) != self._spheres or len(radii) != self._spheres:
+        if len(centres) != len(own) or len(radii) != len(own):
             raise ConfigError(
-                "spheres", f"{len(centres)} centres, {len(radii)} radii", f"{self._spheres} of each (the particle's)"
+                "spheres", f"{len(centres)} centres, {len(radii)} radii", f"{len(own)} of each (the particle's)"
             )
         self.pile.add(centres, radii, particle=self.settled)
         self.settled += 1
@@ -403,10 +462,11 @@ class Deposition:
         ``packing`` are taken as settled, in order."""
         first = self._first_sphere  # the boundary's spheres come first, as in this pile
         deposited = slice(first, None)
+        counts = self.particles.sphere_counts[: packing.n_particles]
         if self.settled or not (
-            np.all(packing.particle[:first] == -1)
-            and np.array_equal(packing.particle[deposited], np.repeat(np.arange(packing.n_particles), self._spheres))
-            and packing.n_particles <= self.config.count
+            packing.n_particles <= self.config.count
+            and np.all(packing.particle[:first] == -1)
+            and np.array_equal(packing.particle[deposited], np.repeat(np.arange(packing.n_particles), counts))
         ):
             raise ConfigError("checkpoint", "its particles", "the particles of this configuration")
         # all at once (views, no copies): the same arrays and grid as placing them one by one
@@ -442,7 +502,7 @@ class Deposition:
         replay.stream = self.stream.copy()
         mark = bisect.bisect_right([i for i, _ in self._stream_marks], index) - 1
         replay.stream.set_state(self._stream_marks[mark][1])
-        replay.source = ParticleSource(self.config.shape, self.config.cell.box, replay.stream, self.config.drop_position)
+        replay.source = replay._source(replay.stream)
         _, trace = replay._settle(self.particles[index], index, max_events, np.zeros(1, np.int64))
         return trace
 
@@ -450,6 +510,16 @@ class Deposition:
         return self.pile.packing()
 
     # -- internals --
+    def _single_sphere(self, index: int) -> bool:
+        """Whether particle ``index`` is a single sphere (no collapse detection, spec §6.1)."""
+        mixture = self.config.mixture
+        shape = self.config.shape if mixture is None else mixture[self.species[index]].shape
+        return len(shape.radii) == 1 and shape.name == "sphere"
+
+    def _source(self, stream: RandomStream) -> ParticleSource:
+        config = self.config
+        return ParticleSource(config.shape, config.cell.box, stream, config.drop_position, config.mixture)
+
     def _settle(self, particle: Particle, index: int, trace_rows: int, stop_flag: np.ndarray):
         """Settle ``particle`` (redropped as needed) without adding it: ``(Settled, Trace or
         None)``, or ``(None, None)`` when ``stop_flag`` was raised."""
@@ -463,7 +533,7 @@ class Deposition:
             start_rotation, start_centre = rotation.copy(), centre.copy()
             trace_events = np.zeros(trace_rows, dtype=TRACE_EVENT)
             count = settle(
-                particle.offsets, particle.radii, rotation, centre, self._single, self.pile.kernel_arrays(),
+                particle.offsets, particle.radii, rotation, centre, self._single_sphere(index), self.pile.kernel_arrays(),
                 self.rules, self.stream.state, states, trace_events, stop_flag,
             )
             events += count
@@ -486,6 +556,7 @@ class Deposition:
             status=status,
             contacts=int(states[0]["contacts"]),
             redrops=redrops,
+            species=particle.species,
         )
         trace = None
         if trace_rows:

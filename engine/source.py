@@ -3,11 +3,14 @@
 The reference generates all N particles before depositing any, from one stream, per particle in
 the order: shape perturbations, drop position x then y, orientation. `ParticleSource` makes the
 same draws in the same order, so with `RandomStream(seed)` it yields the reference's particles;
-redrops (after a collapse) draw from the same stream later, during the deposition.
+redrops (after a collapse) draw from the same stream later, during the deposition. Mixtures and
+size distributions (`engine.mixture`) draw the species and the size factor first, and only when
+they are used.
 
 `DrawnParticles` makes all N draws up front too, but keeps only the stream state at the start of
 each block of particles and redraws a block when it is needed (the same draws give the same
-particles): a few bytes per particle instead of a rotation, a centre and K offsets.
+particles): a few bytes per particle instead of a rotation, a centre and K offsets. Particles of
+a mixture or a size distribution are kept as drawn (their sphere counts and sizes differ).
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ import numpy as np
 from numba import njit
 
 from .errors import ConfigError
+from .mixture import Species, SpeciesDraw
 from .random_stream import STATE_SIZE, RandomStream, symmetric
 from .shapes import Shape, _jittered, generate
 
@@ -83,6 +87,7 @@ class Particle:
     rotation : (3, 3) float64, columns e1, e2, e3 (see `random_rotation`).
     centre : (3,) float64, the centre of mass with z = 0 (x, y may lie slightly outside the cell;
         the engine wraps after the first event, as the reference does).
+    species : index of the particle's species in a mixture (0 without one).
     World sphere centres: ``centre + (0, 0, z_cm) + offsets @ rotation.T`` (`world`).
     """
 
@@ -90,6 +95,7 @@ class Particle:
     radii: np.ndarray
     rotation: np.ndarray
     centre: np.ndarray
+    species: int = 0
 
     def world(self, z: float) -> np.ndarray:
         """(K, 3) sphere centres with the centre of mass at height ``z``."""
@@ -127,13 +133,13 @@ class ParticleBlock:
 
 
 @njit(cache=True, nogil=True)
-def _draw_block(template_centres, template_radii, jitter, lx, ly, state, centres, radii, drops, rotations):
+def _draw_block(template_centres, template_radii, jitter, eps, lx, ly, state, centres, radii, drops, rotations):
     """Draw ``len(rotations)`` particles from ``state`` in the reference's order: perturbations
-    (when ``jitter``; into ``centres`` (B, K, 3) and ``radii`` (B, K)), the drop position
+    (when ``jitter``, of size ``eps``; into ``centres`` (B, K, 3) and ``radii`` (B, K)), the drop position
     ``(ddx, ddy)`` (into ``drops`` (B, 2)), the rotation (into ``rotations`` (B, 3, 3))."""
     for i in range(len(rotations)):
         if jitter:
-            jittered_centres, jittered_radii = _jittered(template_centres, template_radii, state)
+            jittered_centres, jittered_radii = _jittered(template_centres, template_radii, eps, state)
             centres[i] = jittered_centres
             radii[i] = jittered_radii
         drops[i, 0] = lx / 2 + lx / 2 * symmetric(state)
@@ -146,7 +152,9 @@ class ParticleSource:
 
     ``drop_position``, if given, replaces the uniform draw of (ddx, ddy) = (Lx/2 + Lx/2 s,
     Ly/2 + Ly/2 s) ("changing the source of particles") both at the first drop and at redrops; its
-    result must be two finite numbers and is taken modulo the periods.
+    result must be two finite numbers and is taken modulo the periods. With ``species`` (a mixture,
+    or one shape with a size distribution) each particle's species and scale factor are drawn
+    first (`engine.mixture`), and ``shape`` is not used.
     """
 
     def __init__(
@@ -155,6 +163,7 @@ class ParticleSource:
         box: tuple[float, float],
         stream: RandomStream,
         drop_position: DropPosition | None = None,
+        species: tuple[Species, ...] | None = None,
     ) -> None:
         try:
             lx, ly = (float(side) for side in box)
@@ -170,6 +179,7 @@ class ParticleSource:
         self.box = (lx, ly)
         self.stream = stream
         self.drop_position = drop_position
+        self.species = None if species is None else SpeciesDraw(tuple(species))
 
     def _drop_xy(self) -> tuple[float, float]:
         """The next drop position (ddx, ddy): x drawn first, then y."""
@@ -193,10 +203,17 @@ class ParticleSource:
         """The next particle: perturbations, drop position, rotation, in the reference's order.
 
         The shape's reference point (template origin) goes to (ddx, ddy); the rotation is about
-        the centre of mass, so the centre is (ddx, ddy) + the jittered shape's cm (x, y).
+        the centre of mass, so the centre is (ddx, ddy) + the jittered shape's cm (x, y). A size
+        factor scales the jittered shape about its reference point.
         """
-        centres, radii = generate(self.shape, self.stream.state)
-        cm = self.shape.centre_of_mass_of(centres, radii)
+        species, factor, shape = 0, 1.0, self.shape
+        if self.species is not None:
+            species, factor = self.species.draw(self.stream)
+            shape = self.species.species[species].shape
+        centres, radii = generate(shape, self.stream.state)
+        cm = shape.centre_of_mass_of(centres, radii)
+        if factor != 1.0:
+            centres, radii, cm = centres * factor, radii * factor, cm * factor
         ddx, ddy = self._drop_xy()
         rotation = random_rotation(self.stream.state)
         return Particle(
@@ -204,6 +221,7 @@ class ParticleSource:
             radii=radii,
             rotation=rotation,
             centre=np.array([ddx + cm[0], ddy + cm[1], 0.0]),
+            species=species,
         )
 
     def draw_all(self, count: int) -> list[Particle]:
@@ -213,6 +231,8 @@ class ParticleSource:
     def draw_block(self, start: int, count: int) -> ParticleBlock:
         """The next ``count`` particles, numbered from ``start``, stacked: the same particles as
         ``count`` `draw` calls (the same draws, the same arithmetic), in one kernel call."""
+        if self.species is not None:
+            raise ValueError("particles of a mixture or a size distribution are drawn one by one (draw)")
         if self.drop_position is not None:  # a Python callable draws: one particle at a time
             drawn = self.draw_all(count)
             return ParticleBlock(
@@ -231,7 +251,7 @@ class ParticleSource:
         template_centres = np.ascontiguousarray(shape.centres, dtype=np.float64)
         template_radii = np.ascontiguousarray(shape.radii, dtype=np.float64)
         _draw_block(
-            template_centres, template_radii, bool(shape.jitter), self.box[0], self.box[1],
+            template_centres, template_radii, bool(shape.jitter), float(shape.jitter_size), self.box[0], self.box[1],
             self.stream.state, centres, radii, drops, rotations,
         )
         if shape.jitter:
@@ -262,6 +282,7 @@ class ParticleSource:
             radii=particle.radii,
             rotation=rotation,
             centre=np.array([ddx, ddy, 0.0]),
+            species=particle.species,
         )
 
 
@@ -272,12 +293,28 @@ class DrawnParticles(Sequence):
     Only the stream state at the start of each block of particles is stored; a block is redrawn
     from it when asked for (the same draws: the same particles, bit for bit), and the last block
     asked for is kept. A user ``drop_position`` may keep state of its own, so then every block
-    is kept as drawn instead.
+    is kept as drawn instead. A mixture's or size distribution's particles (``source.species``)
+    differ in sphere count and size: they are kept as drawn, one `Particle` each (``uniform`` is
+    then False and there are no blocks).
+
+    Attributes
+    ----------
+    uniform : whether every particle has the shape's spheres (blocks for the batch kernel).
+    species : (count,) int32, each particle's species (zeros without a mixture).
+    sphere_counts : (count,) int32, spheres per particle.
     """
 
     def __init__(self, source: ParticleSource, count: int) -> None:
         self._source = source
         self._count = int(count)
+        self.uniform = source.species is None
+        if not self.uniform:
+            self._drawn = source.draw_all(self._count)
+            self.species = np.array([p.species for p in self._drawn], dtype=np.int32)
+            self.sphere_counts = np.array([len(p.radii) for p in self._drawn], dtype=np.int32)
+            return
+        self.species = np.zeros(self._count, dtype=np.int32)
+        self.sphere_counts = np.full(self._count, len(source.shape.radii), dtype=np.int32)
         self.block_size = max(1, BLOCK_SPHERES // len(source.shape.radii))
         blocks = -(-self._count // self.block_size)
         self._keep_all = source.drop_position is not None
@@ -299,6 +336,8 @@ class DrawnParticles(Sequence):
         """The block holding particle ``index``, redrawn from its saved stream state if needed."""
         if not 0 <= index < self._count:
             raise IndexError(f"particle {index} of {self._count}")
+        if not self.uniform:
+            raise ValueError("a mixture's particles have no blocks")
         b = index // self.block_size
         block = self._kept.get(b)
         if block is None:
@@ -315,4 +354,6 @@ class DrawnParticles(Sequence):
         index = int(index)
         if index < 0:
             index += self._count
+        if not self.uniform:
+            return self._drawn[index]
         return self.block_of(index).particle(index)
