@@ -22,6 +22,7 @@ from distributed import WorkerPlugin
 from engine.cli import main
 from engine.errors import ConfigError
 from engine.sweep.spec import expand, load_spec
+from engine.sweep.table import build_table
 
 REQUIRED_COLUMNS = (
     "shape n dphi seed count bulk_phi bulk_phi_error filling_height mean_contacts events_per_particle "
@@ -473,3 +474,142 @@ def numba_cache_stats(dask_worker=None) -> tuple[int, int, int]:
     hits = sum(sum(k.stats.cache_hits.values()) for k in kernels.values())
     misses = sum(sum(k.stats.cache_misses.values()) for k in kernels.values())
     return hits, misses, sum(settle_many.stats.cache_hits.values())
+
+
+# ---- the particles of the shapes work: library shapes, mixtures, size distributions, meshes -------
+
+
+def deposit_with(directory: Path, particle: str, options: list[str], monkeypatch, capsys, count=30, n=3) -> bytes:
+    """The positions file of ``sdbd deposit 0.01 1 N PARTICLE COUNT 1 t OPTIONS`` on the 900 cell."""
+    directory.mkdir(parents=True, exist_ok=True)
+    (directory / "input").write_text(INPUT_900)
+    monkeypatch.chdir(directory)
+    args = ["deposit", "0.01", "1", str(n), particle, str(count), "1", "t", "--quiet", *options]
+    assert main(args) == 0, capsys.readouterr().err
+    return (directory / "positions" / "positionst").read_bytes()
+
+
+def sphere_radii(path: Path):
+    import numpy as np
+
+    return np.loadtxt(path, ndmin=2)[:, 3]
+
+
+def sweep_in_process(spec: dict, base: Path, out: Path) -> pd.DataFrame:
+    """``run_sweep`` on one worker thread of this process (no worker processes to start)."""
+    from distributed import Client, LocalCluster
+
+    from engine.sweep import run_sweep
+
+    cases = expand(spec, base)
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+        with Client(cluster) as client:
+            return run_sweep(cases, out, client=client, progress=False, echo=lambda text: None)
+
+
+def test_library_shapes_mixtures_and_sizes_expand_with_their_own_columns(tmp_path):
+    (tmp_path / "sizes.txt").write_text("0.9 0.5\n1.1 0.5\n")
+    cases = expand(
+        {
+            "defaults": {"count": 5},
+            "grid": {"shape": ["rod:aspect=4", "rod"], "n": [2, 3]},  # rods ignore n: one case each
+            "cases": [
+                {"species": [[["spiky:n=3", 0.5], ["cube:n=3", 0.5]], [["spiky", 0.3], {"shape": "cube", "fraction": 0.7, "size": "normal(1,0.05)"}]]},
+                {"shape": "sphere", "size": ["lognormal(1,0.2)", "table(sizes.txt)"]},
+            ],
+        },
+        tmp_path,
+    )
+    assert [c.parameters["shape"] for c in cases] == ["rod:aspect=4", "rod", "mixture", "mixture", "sphere", "sphere"]
+    assert cases[0].config.shape.name == "rod" and cases[0].parameters["n"] is None
+    assert len(cases[0].config.shape.radii) != len(cases[1].config.shape.radii)  # aspect 4 is longer
+    first, second = cases[2].config.species, cases[3].config.species
+    assert [(s.shape.name, s.fraction, s.size) for s in first] == [("spiky", 0.5, None), ("cube", 0.5, None)]
+    assert cases[2].parameters["species"] == "spiky:n=3 0.5; cube:n=3 0.5" and cases[2].parameters["n"] is None
+    assert second[1].size.kind == "normal" and second[1].size.spread == 0.05
+    assert cases[3].parameters["n"] == 3  # "spiky" and "cube" without n= take the sweep's n
+    assert cases[4].config.size.kind == "lognormal" and cases[4].parameters["size"] == "lognormal(1,0.2)"
+    assert cases[5].config.size.sizes == (0.9, 1.1)  # the table file is relative to the spec
+    assert len({c.folder for c in cases}) == 6
+    assert all(len(c.folder) <= 200 and "/" not in c.folder and " " not in c.folder for c in cases)
+    # a size table's content is the identity, not its name
+    (tmp_path / "sizes.txt").write_text("0.8 0.5\n1.2 0.5\n")
+    again = expand({"cases": [{"shape": "sphere", "size": "table(sizes.txt)", "count": 5}]}, tmp_path)
+    assert again[0].folder != cases[5].folder
+    table = build_table(cases, {})
+    assert table["species"].tolist()[2] == "spiky:n=3 0.5; cube:n=3 0.5"
+    assert table["size"].tolist()[4] == "lognormal(1,0.2)" and pd.isna(table["mesh"]).all()
+
+
+@pytest.mark.slow
+def test_library_shape_mixture_and_size_cases_equal_sdbd_deposit(tmp_path, monkeypatch, capsys, warm_numba):
+    spec = {
+        "defaults": {"count": 30, "cell": 900, "dphi": 0.01, "seed": 1},
+        "cases": [
+            {"shape": "rod:aspect=4"},
+            {"species": [["spiky:n=2", 0.5], ["cube:n=2", 0.5]]},
+            {"shape": "sphere", "size": "lognormal(1,0.2)"},
+        ],
+    }
+    table = sweep_in_process(spec, tmp_path, tmp_path / "out")
+    assert table["status"].tolist() == ["done"] * 3, table["error"].tolist()
+    expected = [
+        deposit_with(tmp_path / "rod", "rod:aspect=4", [], monkeypatch, capsys),
+        deposit_with(tmp_path / "mix", "1", ["--species", "spiky:n=2", "0.5", "--species", "cube:n=2", "0.5"], monkeypatch, capsys),
+        deposit_with(tmp_path / "poly", "0", ["--size-distribution", "lognormal(1,0.2)"], monkeypatch, capsys),
+    ]
+    for (_, row), positions in zip(table.iterrows(), expected):
+        assert (tmp_path / "out" / row["folder"] / "positions").read_bytes() == positions, row["folder"]
+    spheres = [len(sphere_radii(tmp_path / "out" / folder / "positions")) for folder in table["folder"]]
+    assert 30 * 7 < spheres[1] < 30 * 8  # both species: spiky n = 2 has 7 spheres, cube n = 2 has 8
+    radii = sphere_radii(tmp_path / "out" / table["folder"][2] / "positions")
+    assert radii.std() > 1.0  # the size distribution was applied: not 30 spheres of radius 30
+    csv = pd.read_csv(tmp_path / "out" / "results.csv")
+    assert csv["species"].tolist()[1] == "spiky:n=2 0.5; cube:n=2 0.5" and csv["size"].tolist()[2] == "lognormal(1,0.2)"
+
+
+@pytest.mark.slow
+def test_a_mesh_case_equals_sdbd_deposit_mesh_and_its_identity_is_the_file_and_options(tmp_path, monkeypatch, capsys, warm_numba):
+    from engine.mesh import mesh_available
+
+    if not mesh_available():
+        pytest.skip("the optional multisphere package ([mesh] extra) is not installed")
+    import trimesh
+
+    trimesh.creation.capsule(height=60, radius=30).export(tmp_path / "capsule.stl")
+    mesh = {"path": "capsule.stl", "resolution": 30, "spheres": 4}
+    spec = {"cases": [{"mesh": mesh, "count": 30, "cell": 900}]}
+    table = sweep_in_process(spec, tmp_path, tmp_path / "out")
+    row = table.iloc[0]
+    assert row["status"] == "done", row["error"]
+    assert row["mesh"] == "capsule.stl" and row["mesh_options"] == "resolution=30,spheres=4"
+    expected = deposit_with(tmp_path / "deposit", "1", ["--mesh", str(tmp_path / "capsule.stl"), "--resolution", "30", "--spheres", "4"], monkeypatch, capsys)
+    assert (tmp_path / "out" / row["folder"] / "positions").read_bytes() == expected
+    case = expand(spec, tmp_path)[0]
+    assert row["folder"] == f"cases/{case.folder}" and len(case.config.shape.radii) == 4
+    other_options = expand({"cases": [{"mesh": {**mesh, "spheres": 3}, "count": 30, "cell": 900}]}, tmp_path)[0]
+    assert other_options.folder != case.folder
+    trimesh.creation.capsule(height=90, radius=30).export(tmp_path / "capsule.stl")  # same name, other content
+    assert expand(spec, tmp_path)[0].folder != case.folder
+
+
+@pytest.mark.parametrize(
+    "line, named",
+    [
+        ('shape = "rod:aspect=0.5"', ["grid.shape", "rod:aspect=0.5", "aspect"]),
+        ('shape = "sphere"\nsize = ["lognormal(1,0.2)", "gauss(1,0.1)"]', ["grid.size", "gauss(1,0.1)", "lognormal(MEAN,SPREAD)"]),
+        ('shape = "sphere"\nsize = "normal(-1,0.1)"', ["grid.size", "normal(-1,0.1)", "> 0"]),
+        ('species = [["spiky", 0.5], ["cube", 0.4]]', ["grid.species", "sum 0.9", "summing to 1"]),
+        ('species = [["spikey", 0.5], ["cube", 0.5]]', ["grid.species", "spikey", "one of sphere"]),
+        ('species = "spiky"', ["grid.species", "spiky", "[SHAPE, FRACTION]"]),
+        ('species = [["spiky", 0.5], ["cube", 0.5]]\nsize = "normal(1,0.1)"', ["grid.size", "per species"]),
+        ('mesh = "missing.stl"', ["grid.mesh", "missing.stl", "existing mesh file"]),
+        ('mesh = {path = "missing.stl", colour = 1}', ["grid.mesh", "colour", "no-volume-match"]),
+        ('shape = "sphere"\nmesh = "missing.stl"', ["grid.mesh", "either shape or mesh"]),
+    ],
+)
+def test_bad_shape_size_species_and_mesh_values_exit_2_with_one_line(line, named, tmp_path, capsys, tools):
+    spec = write_spec(tmp_path, f"[grid]\n{line}\ncount = 5\n")
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "out")]) == 2
+    tools.assert_clean_error(capsys.readouterr().err, *named)
+    assert not (tmp_path / "out").exists()

@@ -23,7 +23,10 @@ FIGURES = {
     "mean_contacts": "mean contacts per particle",
     "events_per_particle": "events per particle",
 }
-SWEEPABLE = ("shape", "n", "dphi", "count", "lx", "ly", "redrop", "rng", "custom", "boundary")
+SWEEPABLE = (
+    "shape", "n", "dphi", "count", "lx", "ly", "redrop", "rng", "custom", "boundary", "mesh", "mesh_options",
+    "size", "species",
+)
 _LABELS = {"dphi": "Δφ (rad)", "lx": "cell Lx", "ly": "cell Ly", "particle": "particle"}
 
 
@@ -83,6 +86,10 @@ def _plot(done: pd.DataFrame, x: str, others: list[str], figure: str, label: str
         if numeric and done[x].min() > 0 and done[x].max() / done[x].min() >= 10:
             ax.set_xscale("log")
         ax.set_xlabel(_LABELS.get(x, x))
+        if not numeric and done[x].astype(str).str.len().max() > 12:  # mixtures, distributions
+            ax.tick_params(axis="x", labelrotation=20, labelsize=7)
+            for tick in ax.get_xticklabels():
+                tick.set_horizontalalignment("right")
         if others:
             ax.legend(fontsize=8)  # a legend even for one line: it names the particle
         ax.grid(alpha=0.3)

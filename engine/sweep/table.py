@@ -9,7 +9,10 @@ import pandas as pd
 from ..atomic import atomic_write
 from .spec import Case
 
-PARAMETER_COLUMNS = ("shape", "n", "dphi", "seed", "count", "redrop", "lx", "ly", "rng", "custom", "boundary")
+PARAMETER_COLUMNS = (
+    "shape", "n", "dphi", "seed", "count", "redrop", "lx", "ly", "rng", "custom", "boundary",
+    "mesh", "mesh_options", "size", "species",
+)
 FIGURE_COLUMNS = (
     "bulk_phi", "bulk_phi_error", "filling_height", "mean_contacts", "phi_total", "floor_fraction",
     "orientation_s2", "surface_roughness", "overlaps", "bulk_phi_note",
@@ -17,7 +20,10 @@ FIGURE_COLUMNS = (
 RUN_COLUMNS = ("events_per_particle", "redrops", "cpu_seconds", "wall_seconds", "sdbd_version")
 COLUMNS = PARAMETER_COLUMNS + FIGURE_COLUMNS + RUN_COLUMNS + ("status", "error", "folder")
 _INTEGER_COLUMNS = ("n", "seed", "count", "redrop", "overlaps", "redrops")
-_TEXT_COLUMNS = ("shape", "rng", "custom", "boundary", "bulk_phi_note", "sdbd_version", "status", "error", "folder")
+_TEXT_COLUMNS = (
+    "shape", "rng", "custom", "boundary", "mesh", "mesh_options", "size", "species", "bulk_phi_note",
+    "sdbd_version", "status", "error", "folder",
+)
 
 
 def build_table(cases: list[Case], records: dict[str, dict]) -> pd.DataFrame:
