@@ -76,8 +76,6 @@ _SPECIES_ALLOWED = (
 )
 DEFAULTS = {"n": 3, "dphi": 0.01, "count": 1000, "cell": 3000.0, "redrop": 1, "rng": "reference", "seed": 1}
 """Values of the keys a block leaves out (the engine's defaults; n = 3 as the default spiky)."""
-SIZELESS_SHAPES = ("sphere",)
-"""Shapes that ignore n: their cases do not depend on it (n is blank in the table)."""
 _RANGE_KEYS = {"n", "dphi", "count", "cell", "seed"}
 _TABLES = ("defaults", "grid", "cases")
 
@@ -319,7 +317,8 @@ def _particle(where: str, values: dict, files: "_FileCache") -> _Particle:
 
 
 def _uses_n(spec) -> bool:
-    """Whether the shape of ``spec`` takes its size from the sweep's n (spiky and cube without n=)."""
+    """Whether the shape of ``spec`` takes its size from the sweep's n (spiky and cube without n=);
+    the cases of the other shapes do not depend on n (n is blank in the table)."""
     if isinstance(spec, int) and not isinstance(spec, bool):
         return spec in (1, 2)
     name, _, rest = str(spec).strip().partition(":")
@@ -518,7 +517,7 @@ class _FileCache:
                 shape = convert(path, **options).shape
                 self.meshes[cache_key] = (shape, hashlib.sha256(path.read_bytes()).hexdigest())
         except ConfigError as error:
-            raise ConfigError(f"{where}.mesh", value, f"{error.parameter}: {error.allowed}") from None
+            raise ConfigError(f"{where}.mesh", value, _allowed(error, "")) from None
         shape, digest = self.meshes[cache_key]
         return shape, table["path"], options, digest
 
