@@ -514,7 +514,10 @@ def test_library_shapes_mixtures_and_sizes_expand_with_their_own_columns(tmp_pat
             "defaults": {"count": 5},
             "grid": {"shape": ["rod:aspect=4", "rod"], "n": [2, 3]},  # rods ignore n: one case each
             "cases": [
-                {"species": [[["spiky:n=3", 0.5], ["cube:n=3", 0.5]], [["spiky", 0.3], {"shape": "cube", "fraction": 0.7, "size": "normal(1,0.05)"}]]},
+                {"species": [
+                    [["spiky:n=3", 0.5], ["cube:n=3", 0.5]],
+                    [["spiky", 0.3], {"shape": "cube", "fraction": 0.7, "size": "normal(1,0.05)"}],
+                ]},
                 {"shape": "sphere", "size": ["lognormal(1,0.2)", "table(sizes.txt)"]},
             ],
         },
@@ -555,7 +558,9 @@ def test_library_shape_mixture_and_size_cases_equal_sdbd_deposit(tmp_path, monke
     assert table["status"].tolist() == ["done"] * 3, table["error"].tolist()
     expected = [
         deposit_with(tmp_path / "rod", "rod:aspect=4", [], monkeypatch, capsys),
-        deposit_with(tmp_path / "mix", "1", ["--species", "spiky:n=2", "0.5", "--species", "cube:n=2", "0.5"], monkeypatch, capsys),
+        deposit_with(
+            tmp_path / "mix", "1", ["--species", "spiky:n=2", "0.5", "--species", "cube:n=2", "0.5"], monkeypatch, capsys
+        ),
         deposit_with(tmp_path / "poly", "0", ["--size-distribution", "lognormal(1,0.2)"], monkeypatch, capsys),
     ]
     for (_, row), positions in zip(table.iterrows(), expected):
@@ -569,7 +574,9 @@ def test_library_shape_mixture_and_size_cases_equal_sdbd_deposit(tmp_path, monke
 
 
 @pytest.mark.slow
-def test_a_mesh_case_equals_sdbd_deposit_mesh_and_its_identity_is_the_file_and_options(tmp_path, monkeypatch, capsys, warm_numba):
+def test_a_mesh_case_equals_sdbd_deposit_mesh_and_its_identity_is_the_file_and_options(
+    tmp_path, monkeypatch, capsys, warm_numba
+):
     from engine.mesh import mesh_available
 
     if not mesh_available():
@@ -583,7 +590,8 @@ def test_a_mesh_case_equals_sdbd_deposit_mesh_and_its_identity_is_the_file_and_o
     row = table.iloc[0]
     assert row["status"] == "done", row["error"]
     assert row["mesh"] == "capsule.stl" and row["mesh_options"] == "resolution=30,spheres=4"
-    expected = deposit_with(tmp_path / "deposit", "1", ["--mesh", str(tmp_path / "capsule.stl"), "--resolution", "30", "--spheres", "4"], monkeypatch, capsys)
+    options = ["--mesh", str(tmp_path / "capsule.stl"), "--resolution", "30", "--spheres", "4"]
+    expected = deposit_with(tmp_path / "deposit", "1", options, monkeypatch, capsys)
     assert (tmp_path / "out" / row["folder"] / "positions").read_bytes() == expected
     case = expand(spec, tmp_path)[0]
     assert row["folder"] == f"cases/{case.folder}" and len(case.config.shape.radii) == 4

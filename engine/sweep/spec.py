@@ -290,7 +290,8 @@ def _particle(where: str, values: dict, files: "_FileCache") -> _Particle:
     """The particle of one combination of values: a shape, a custom file, a mesh or a mixture."""
     if "custom" in values:
         shape, custom_hash = files.shape(where, values["custom"])
-        return _Particle({"shape": shape}, shape.name, None, {}, {"custom": custom_hash, "geometry": shape_digest(shape)})
+        identity = {"custom": custom_hash, "geometry": shape_digest(shape)}
+        return _Particle({"shape": shape}, shape.name, None, {}, identity)
     if "mesh" in values:
         shape, path, options, digest = files.mesh(where, values["mesh"])
         text = ",".join(f"{key}={options[key]}" for key in sorted(options))
@@ -300,7 +301,8 @@ def _particle(where: str, values: dict, files: "_FileCache") -> _Particle:
         species = files.species(where, values["species"], values["n"])
         uses_n = any(_uses_n(s.label) for s in species)
         identity = [
-            {"species": s.label, "fraction": s.fraction, "geometry": shape_digest(s.shape), "size": _size_identity(s.size)}
+            {"species": s.label, "fraction": s.fraction, "geometry": shape_digest(s.shape),
+             "size": _size_identity(s.size)}
             for s in species
         ]
         text = "; ".join(f"{s.label} {s.fraction:g}" for s in species)
@@ -310,7 +312,7 @@ def _particle(where: str, values: dict, files: "_FileCache") -> _Particle:
         shape = Shape.from_name(values["shape"], values["n"])
     except ConfigError as error:
         key = "n" if error.parameter == "n" else "shape"
-        allowed = error.allowed if error.parameter in ("n", "shape", "particle") else f"{error.parameter}: {error.allowed}"
+        allowed = error.allowed if error.parameter in ("n", "shape", "particle") else _allowed(error, "")
         raise ConfigError(f"{where}.{key}", values.get(key), allowed) from None
     n = int(values["n"]) if _uses_n(values["shape"]) else None
     return _Particle({"shape": shape}, _shape_label(values["shape"], shape), n, {}, {"geometry": shape_digest(shape)})
@@ -524,7 +526,8 @@ class _FileCache:
     def size(self, where: str, value) -> tuple[SizeDistribution, dict]:
         """A size distribution as ``--size-distribution`` takes it (a table file relative to the spec)."""
         if not isinstance(value, str):
-            raise ConfigError(f"{where}.size", value, "a size distribution: uniform(MEAN,SPREAD), normal(MEAN,SPREAD), lognormal(MEAN,SPREAD) or table(FILE)")
+            allowed = "a size distribution: uniform(MEAN,SPREAD), normal(MEAN,SPREAD), lognormal(MEAN,SPREAD) or table(FILE)"
+            raise ConfigError(f"{where}.size", value, allowed)
         if value not in self.sizes:
             try:
                 size = parse_size(_relative_to(self.base, value))
@@ -539,7 +542,8 @@ class _FileCache:
         for item in mixture:
             if isinstance(item, dict):
                 if set(item) - set(SPECIES_KEYS) or not {"shape", "fraction"} <= set(item):
-                    raise ConfigError(f"{where}.species", item, "a species table {shape, fraction} with an optional size")
+                    allowed = "a species table {shape, fraction} with an optional size"
+                    raise ConfigError(f"{where}.species", item, allowed)
                 spec = item["shape"]
                 if "size" in item:
                     spec = f"{spec}{',' if ':' in str(spec) else ':'}size={item['size']}"
@@ -551,7 +555,8 @@ class _FileCache:
             species = []
             for spec, fraction in pairs:
                 if not isinstance(spec, str) or isinstance(fraction, bool) or not isinstance(fraction, numbers.Real):
-                    raise ConfigError(f"{where}.species", [spec, fraction], "a species [SHAPE, FRACTION]: a shape spec (text) and a number")
+                    allowed = "a species [SHAPE, FRACTION]: a shape spec (text) and a number"
+                    raise ConfigError(f"{where}.species", [spec, fraction], allowed)
                 try:
                     parsed = parse_species(_relative_to(self.base, spec), fraction, n)
                 except ConfigError as error:
