@@ -36,9 +36,25 @@ from pathlib import Path
 
 import numpy as np
 
+from .config import parse_number
 from .errors import ConfigError
 from .shapes import Shape
 from .voxels import DEFAULT_CELLS, dice, union_properties
+
+
+def conversion_options(given) -> dict:
+    """The conversion options of ``given`` (attributes ``size``, ``scale``, ``spheres``,
+    ``precision``, ``resolution`` as text or numbers, ``no_volume_match``: the command line's
+    names), validated (`ConfigError`), as keywords of `convert`."""
+    options: dict = {}
+    for name, kind in (("size", float), ("scale", float), ("spheres", int), ("precision", float), ("resolution", int)):
+        text = getattr(given, name, None)
+        if text is not None:
+            options[name] = parse_number(name, text, kind)
+    if getattr(given, "no_volume_match", False):
+        options["match_volume"] = False
+    return options
+
 
 INSTALL_HINT = "pip install 'sdbd[mesh]'"
 RESOLUTION = 60

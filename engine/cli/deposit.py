@@ -26,6 +26,7 @@ from ..checkpoint import load_checkpoint, save_checkpoint
 from ..config import default_input, parse_number
 from ..deposition import Config, Deposition
 from ..errors import ConfigError
+from ..mesh import conversion_options as mesh_options
 from ..mesh import convert
 from ..mixture import parse_size, parse_species
 from ..packing_files import read_positions, save_pile, write_positions
@@ -83,18 +84,6 @@ def add_mesh_arguments(parser, flag: str, text: str) -> None:
     group.add_argument("--precision", metavar="P", help="voxel precision in (0, 1] at which to stop adding spheres (default 0.9)")
     group.add_argument("--resolution", metavar="DIV", help="voxels across the mesh's shortest bounding-box edge (default 60)")
     group.add_argument("--no-volume-match", action="store_true", help="keep multisphere's radii (by default they are offset so the union has the mesh's volume)")
-
-
-def mesh_options(args) -> dict:
-    """The conversion options given on the command line, validated (ConfigError)."""
-    options: dict = {}
-    for name, kind in (("size", float), ("scale", float), ("spheres", int), ("precision", float), ("resolution", int)):
-        text = getattr(args, name, None)
-        if text is not None:
-            options[name] = parse_number(name, text, kind)
-    if getattr(args, "no_volume_match", False):
-        options["match_volume"] = False
-    return options
 
 
 def _digest(path: str) -> str:

@@ -13,9 +13,10 @@ import sys
 from pathlib import Path
 
 from ..errors import ConfigError
+from ..mesh import conversion_options as mesh_options
 from ..mesh import convert, write_cluster
 from ..shapes import Shape
-from .deposit import add_mesh_arguments, mesh_options
+from .deposit import add_mesh_arguments
 
 
 def add_parser(subparsers) -> None:

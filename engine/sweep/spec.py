@@ -498,7 +498,7 @@ class _FileCache:
         """The converted shape of ``mesh = FILE`` or ``mesh = {path = FILE, OPTION = ...}``, the
         path as given, the conversion options (as ``sdbd deposit --mesh`` parses them) and the
         file's SHA-256."""
-        from ..cli.deposit import mesh_options  # the deposit command's parser of these options
+        from ..mesh import conversion_options  # as the deposit command parses them
 
         table = value if isinstance(value, dict) else {"path": value}
         for key in table:
@@ -511,7 +511,7 @@ class _FileCache:
             raise ConfigError(f"{where}.mesh", value, "no-volume-match = true or false")
         given = SimpleNamespace(**{k.replace("-", "_"): table.get(k) for k in MESH_OPTIONS[:-1]}, no_volume_match=flag)
         try:
-            options = mesh_options(given)
+            options = conversion_options(given)
             cache_key = (str(path), json.dumps(options, sort_keys=True))
             if cache_key not in self.meshes:
                 from ..mesh import convert
