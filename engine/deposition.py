@@ -351,12 +351,8 @@ class Deposition:
         rotations = np.empty((stop - start, 3, 3))
         if not self.particles.uniform:  # the batch kernel takes blocks of one shape
             while self.settled < stop and not self.stop_requested:
-                try:
-                    settled = self.step()
-                except RunStopped:
+                if not self._step_kept(start, centres_of_mass, rotations):
                     break
-                centres_of_mass[settled.index - start] = settled.centre_of_mass
-                rotations[settled.index - start] = settled.rotation
             done = self.settled - start
             return SettledParticles(self, start, centres_of_mass[:done], rotations[:done])
         while self.settled < stop and not self.stop_requested:
@@ -394,16 +390,23 @@ class Deposition:
             if reason == GROW:
                 self.pile.reserve_height(self.pile.top + DROP_CLEARANCE + 3 * (self.config.extent + self.config.rmax))
             elif reason == REDROP:
-                try:
-                    settled = self.step()
-                except RunStopped:
+                if not self._step_kept(start, centres_of_mass, rotations):
                     break
-                centres_of_mass[settled.index - start] = settled.centre_of_mass
-                rotations[settled.index - start] = settled.rotation
             elif reason == STOP:
                 break
         done = self.settled - start
         return SettledParticles(self, start, centres_of_mass[:done], rotations[:done])
+
+    def _step_kept(self, start: int, centres_of_mass: np.ndarray, rotations: np.ndarray) -> bool:
+        """`step`, with the particle's final pose kept in the arrays of the `run` call that began
+        at particle ``start``; False when `request_stop` stopped it."""
+        try:
+            settled = self.step()
+        except RunStopped:
+            return False
+        centres_of_mass[settled.index - start] = settled.centre_of_mass
+        rotations[settled.index - start] = settled.rotation
+        return True
 
     def _mark_stream(self) -> None:
         if not np.array_equal(self._stream_marks[-1][1], self.stream.state):
