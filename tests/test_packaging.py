@@ -47,6 +47,9 @@ def test_every_runtime_import_is_a_declared_dependency():
     for path in _sources("engine") + _sources("app"):
         for module in _imported_modules(path) - OWN - set(sys.stdlib_module_names):
             distributions = {name.lower().replace("_", "-") for name in providers.get(module, [])}
+            # not installed here: a requirement for another Python (tomli before 3.11) is
+            # declared under the module's own name
+            distributions = distributions or {module.lower().replace("_", "-")}
             if not distributions & declared:
                 missing.append(f"{path.relative_to(ROOT)} imports {module} ({sorted(distributions) or 'not installed'})")
     assert not missing, "undeclared runtime imports:\n" + "\n".join(missing)
