@@ -27,7 +27,7 @@ from engine.config import Cell
 from engine.deposition import Config
 from engine.errors import ConfigError
 from engine.packing import Packing
-from engine.packing_files import read_packing
+from engine.packing_files import load_pile, read_packing
 from engine.shape_library import LIBRARY
 from engine.shapes import Shape
 
@@ -119,15 +119,23 @@ def _uploaded(name: str, content: bytes, default: str) -> Iterator[Path]:
             raise ConfigError(rename(str(error.parameter)), rename(error.value), rename(error.allowed)) from None
 
 
-def shape_from_upload(name: str, content: bytes) -> Shape:
+def custom_from_upload(name: str, content: bytes):
     """A custom shape from an uploaded file of lines ``x y z R``, or from a mesh (STL, OBJ, PLY,
-    ...; converted in its own units with the default settings of `engine.mesh.convert`)."""
+    ...; converted in its own units with the default settings of `engine.mesh.convert`):
+    ``(shape, fit)``, with ``fit`` the `engine.mesh.MeshFit` of a mesh (its report and the scaled
+    mesh, for the preview) or None."""
     with _uploaded(name, content, "cluster.txt") as path:
         if path.suffix.lower() in MESH_SUFFIXES:
             from engine.mesh import convert
 
-            return convert(path).shape
-        return Shape.from_file(path)
+            fit = convert(path)
+            return fit.shape, fit
+        return Shape.from_file(path), None
+
+
+def shape_from_upload(name: str, content: bytes) -> Shape:
+    """The shape of `custom_from_upload`."""
+    return custom_from_upload(name, content)[0]
 
 
 def _library_shape(shape: Shape) -> bool:
@@ -148,6 +156,19 @@ def packing_from_upload(name: str, content: bytes, per_particle: object) -> Pack
     with _uploaded(name, content, "pile.txt") as path:
         pile_file = content[:4] == b"PK\x03\x04" or path.suffix == ".npz"  # as read_packing tells
         return read_packing(path, None if pile_file else _number(per_particle))
+
+
+def species_from_upload(name: str, content: bytes) -> tuple[np.ndarray, tuple[str, ...]] | None:
+    """The species index of each particle and the species' names recorded in an uploaded pile
+    file by ``sdbd deposit --pile`` (a mixture or a size distribution), or None."""
+    if content[:4] != b"PK\x03\x04":
+        return None
+    with _uploaded(name, content, "pile.npz") as path:
+        _, metadata = load_pile(path)
+    if "particle_species" not in metadata or "species" not in metadata:
+        return None
+    return (np.asarray(metadata["particle_species"], dtype=np.int64),
+            tuple(str(n) for n in metadata["species"]))
 
 
 def describe_config(config: Config) -> str:

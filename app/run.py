@@ -19,7 +19,7 @@ from engine.deposition import Config
 from engine.errors import ConfigError
 
 from .figures import Figures, RunLine, status_markdown
-from .gui import describe_config, packing_from_upload, shape_from_upload, upload_name
+from .gui import custom_from_upload, describe_config, packing_from_upload, species_from_upload, upload_name
 from .worker import DONE, ERROR, IDLE, PAUSED, PAUSING, RUNNING, STARTING, STOPPED
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -59,7 +59,11 @@ class RunControl:
             app.worker.stop()
             app.config = config
             app.opened = None
+            app.preview.clear()
             app.new_scene(config.cell.box, config.count)
+            mixture = config.mixture
+            names = tuple(s.name for s in mixture) if mixture is not None else ()
+            app.streamer.set_colouring(species=np.zeros(0, dtype=np.int64) if names else None, species_names=names)
             self._error_shown = None
             self.run_id = app.worker.start(config)
             app.gui.show_message(f"Depositing {describe_config(config)}.")
@@ -86,7 +90,9 @@ class RunControl:
             app.worker.stop()
             self.run_id = -1
             app.opened = pile
+            app.preview.clear()
             app.new_scene(packing.box, max(packing.n_particles, 1))
+            app.streamer.set_colouring(species=pile.species, species_names=pile.species_names)
             app.add_spheres(packing.centres, packing.radii, packing.particle)
             if app.streamer.colouring.mode == "height":
                 app.streamer.set_colouring(height_scale=max(app.top, 1.0))
@@ -108,7 +114,8 @@ class RunControl:
             return False
         from .server import OpenedPile
 
-        self.view(OpenedPile(upload_name(name, "pile.txt"), packing))
+        species, names = species_from_upload(name, content) or (None, ())
+        self.view(OpenedPile(upload_name(name, "pile.txt"), packing, species, names))
         return True
 
     def _note_viewing(self) -> None:
@@ -173,16 +180,23 @@ class RunControl:
             "spheres are drawn as spheres, older ones as points (View and export).")
 
     def load_custom_shape(self, name: str, content: bytes) -> None:
+        """A cluster file or a mesh becomes the custom shape; it is shown beside the cell (a
+        mesh: its spheres inside the translucent mesh, and the fit report) until a pile starts."""
         try:
-            shape = shape_from_upload(name, content)
+            shape, fit = custom_from_upload(name, content)
         except ConfigError as error:  # the engine's message, nothing changes
             self.app.gui.show_message(str(error), "error")
             return
-        with self.app.lock:
-            self.app.gui.set_custom_shape(shape)
-        self.app.gui.show_message(
-            f"Loaded cluster **{shape.name}**: {len(shape.radii)} spheres, extent {shape.extent:.4g}. "
-            "Press **Start new pile** to deposit it.")
+        app = self.app
+        with app.lock:
+            app.gui.set_custom_shape(shape)
+            mesh = None if fit is None else fit.mesh
+            scale = app.preview.show(shape.centres, shape.radii, app.box,
+                                     None if mesh is None else mesh.vertices, None if mesh is None else mesh.faces)
+        report = "" if fit is None else "\n\nConverted from the mesh: " + "; ".join(fit.report.lines()[:5]) + "."
+        app.gui.show_message(
+            f"Loaded cluster **{shape.name}**: {len(shape.radii)} spheres, extent {shape.extent:.4g} "
+            f"(shown left of the cell, magnified x{scale:.3g}).{report}\n\nPress **Start new pile** to deposit it.")
 
     def set_colour_mode(self, mode: str) -> None:
         app = self.app
@@ -217,6 +231,7 @@ class RunControl:
             if items:
                 for settled in items:
                     app.records.add(settled)
+                self._record_species(items)
                 centres = np.concatenate([s.centres for s in items])
                 radii = np.concatenate([s.radii for s in items])
                 particle = np.concatenate([np.full(len(s.radii), s.index, dtype=np.int64) for s in items])
@@ -232,6 +247,20 @@ class RunControl:
         app.streamer.flush()
         self.refresh_status()
         return len(items)
+
+    def _record_species(self, items) -> None:
+        """Keep the species of the settled particles of a mixture for the species colour mode
+        (before their spheres reach the streamer, which colours them)."""
+        colouring = self.app.streamer.colouring
+        if colouring.species is None or self.app.opened is not None:
+            return
+        top = max(s.index for s in items) + 1
+        if top > len(colouring.species):
+            grown = np.full(max(top, 2 * len(colouring.species)), -1, dtype=np.int64)
+            grown[: len(colouring.species)] = colouring.species
+            colouring.species = grown
+        for settled in items:
+            colouring.species[settled.index] = settled.species
 
     # ---- the status panel ---------------------------------------------------------------------
 

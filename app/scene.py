@@ -8,24 +8,29 @@ all per-instance arrays of one chunk change inside one ``server.atomic()`` block
 
 Colour modes (`COLOUR_MODES`): by particle (a categorical palette), by height (a colour map over
 ``[0, height_scale]``), by number of contacts (per particle, given by the caller), by deposition
-order (particle index over the run's particle count); and, for ``sdbd screenshot`` of a
-mixture's pile file, by species (per particle, given by the caller).
+order (particle index over the run's particle count), by species (a mixture's species index of
+each particle, given by the caller, with the species' names for the legend).
+
+`ParticlePreview` shows an uploaded particle (its spheres, and the mesh it came from) beside the
+cell before it is deposited.
 """
 
 from __future__ import annotations
 
+import html
 import math
 import threading
 from dataclasses import dataclass, field
 
 import numpy as np
 
-COLOUR_MODES = ("particle", "height", "contacts", "order")
+COLOUR_MODES = ("particle", "height", "contacts", "order", "species")
 COLOUR_LABELS = {
     "particle": "by particle",
     "height": "by height",
     "contacts": "by number of contacts",
     "order": "by deposition order",
+    "species": "by species",
 }
 DEFAULT_CHUNK = 4096
 #: Spheres drawn as meshes (80 triangles each) at most: beyond, the oldest chunks (the bottom of
@@ -263,6 +268,7 @@ class Colouring:
     contacts: np.ndarray | None = None  # (P,) contact counts of the particles analysed so far
     contacts_scale: float = 8.0
     species: np.ndarray | None = None  # (P,) species index of each particle (a mixture's pile)
+    species_names: tuple[str, ...] = ()  # name of each species index (the legend)
 
     def colours(self, centres: np.ndarray, radii: np.ndarray, particle: np.ndarray) -> np.ndarray:
         """(N, 3) uint8 colours of the spheres."""
@@ -294,7 +300,8 @@ def species_colours(particle: np.ndarray, species: np.ndarray | None) -> np.ndar
     if species is not None:
         species = np.asarray(species, dtype=np.int64)
         known = (particle >= 0) & (particle < len(species))
-        out[known] = PALETTE[(2 * species[particle[known]]) % len(PALETTE)]
+        known[known] = species[particle[known]] >= 0  # -1: not settled yet
+        out[known] = species_colour(species[particle[known]])
     return out
 
 
@@ -337,7 +344,71 @@ def legend_html(colouring: Colouring, radius: float | None = None) -> str:
         known = "" if colouring.contacts is not None else "; grey until the first analysis"
         return _bar("turbo", 0.0, colouring.contacts_scale,
                     f"sphere contacts of each particle with other particles (floor not counted){known}", integer=True)
+    if colouring.mode == "species":
+        return _species_legend(colouring)
     raise ValueError(f"colour mode {colouring.mode!r} is not one of {', '.join(COLOUR_MODES)}")
+
+
+def species_colour(index) -> np.ndarray:
+    """The colour of species ``index`` (an int or an array of them): every other palette entry,
+    so that species differ strongly."""
+    return PALETTE[(2 * index) % len(PALETTE)]
+
+
+def _species_legend(colouring: Colouring) -> str:
+    names = colouring.species_names
+    if colouring.species is None or not names:
+        return ('<div style="font-size:0.78em;line-height:1.3;margin:2px 0 6px 0">'
+                "grey: this pile has no species (species are known for a mixture or a size "
+                "distribution deposited here, or a pile file written by sdbd deposit --pile with one)</div>")
+    rows = "".join(
+        f'<div><span style="display:inline-block;width:10px;height:12px;margin-right:4px;'
+        f'background:{_hex(species_colour(k))}"></span>{html.escape(name)}</div>'
+        for k, name in enumerate(names))
+    return f'<div style="font-size:0.78em;line-height:1.3;margin:2px 0 6px 0">{rows}<div>species of each particle</div></div>'
+
+
+# --------------------------------------------------------------------------- particle preview
+
+
+class ParticlePreview:
+    """An uploaded particle shown beside the cell before it is deposited, magnified to a tenth of
+    the cell's width: its spheres, inside the mesh it was converted from (translucent) when there
+    is one, and a label. The App removes it when a pile starts."""
+
+    def __init__(self, server, unit: float = UNIT) -> None:
+        self.server = server
+        self.unit = unit
+        self.handles: list = []
+
+    def show(self, centres, radii, box: tuple[float, float], vertices=None, faces=None) -> float:
+        """Replace the preview; returns the magnification."""
+        self.clear()
+        centres = np.asarray(centres, dtype=np.float64).reshape(-1, 3)
+        radii = np.asarray(radii, dtype=np.float64).reshape(-1)
+        reach = float(np.max(np.linalg.norm(centres, axis=1) + radii))
+        scale = 0.1 * min(box) / reach
+        place = np.array([-1.5 * reach * scale, 0.5 * box[1], reach * scale])  # left of the cell
+        with self.server.atomic():
+            for k, (centre, radius) in enumerate(zip(centres, radii)):
+                self.handles.append(self.server.scene.add_icosphere(
+                    f"/preview/sphere_{k}", radius=float(radius * scale * self.unit),
+                    color=tuple(int(c) for c in PALETTE[(2 * k) % len(PALETTE)]), subdivisions=2,
+                    position=tuple((place + scale * centre) * self.unit)))
+            if vertices is not None:
+                points = (place + scale * np.asarray(vertices, dtype=np.float64)) * self.unit
+                self.handles.append(self.server.scene.add_mesh_simple(
+                    "/preview/mesh", points.astype(np.float32), np.asarray(faces, dtype=np.uint32),
+                    color=(200, 200, 210), opacity=0.35, side="double"))
+            self.handles.append(self.server.scene.add_label(
+                "/preview/label", f"uploaded particle, x{scale:.3g}",
+                position=tuple((place + np.array([0.0, 0.0, 1.3 * reach * scale])) * self.unit)))
+        return scale
+
+    def clear(self) -> None:
+        for handle in self.handles:
+            handle.remove()
+        self.handles = []
 
 
 # --------------------------------------------------------------------------- streaming

@@ -43,7 +43,7 @@ from .figures import Figures, compute
 from .gui import Gui
 from .replay_control import ReplayControl
 from .run import RunControl
-from .scene import DEFAULT_CHUNK, CellOutline, SphereStreamer, legend_html
+from .scene import DEFAULT_CHUNK, CellOutline, ParticlePreview, SphereStreamer, legend_html
 from .selection import ParticleRecords, Selection
 from .uploads import UploadGuard
 from .worker import DONE, Worker
@@ -66,6 +66,8 @@ class OpenedPile:
 
     name: str
     packing: Packing
+    species: np.ndarray | None = None  # (P,) species index of each particle (a mixture's pile file)
+    species_names: tuple[str, ...] = ()
 
 
 @contextlib.contextmanager
@@ -128,6 +130,7 @@ class App:
         self._last_status = 0.0
         self.outline: CellOutline | None = None
         self.streamer = SphereStreamer(self.server, "/pile", chunk_size)
+        self.preview = ParticlePreview(self.server)  # an uploaded particle, until a pile starts
         kwargs = {} if deposition_factory is None else {"deposition_factory": deposition_factory}
         self.run = RunControl(self)
         self.worker = Worker(on_error=self._worker_failed, **kwargs)

@@ -57,6 +57,11 @@ def test_every_colour_mode_has_a_legend_with_numbers_and_units(mode):
     if mode == "particle":
         assert html.count("background:#") == 18 and "one colour per particle" in words
         return
+    if mode == "species":  # a swatch per named species; without species, says so
+        assert "no species" in words
+        named = legend_html(Colouring(mode=mode, species=np.array([0, 1]), species_names=("sphere", "rod")))
+        assert named.count("background:#") == 2 and "sphere" in named and "rod" in named
+        return
     assert "linear-gradient" in html
     top = {"height": "4,000", "order": "3,999", "contacts": "8"}[mode]
     assert "0" in words.split() and top in words.split(), words

@@ -69,3 +69,122 @@ def test_pile_species_from_a_mixture_pile_file(tmp_path, monkeypatch):
     species = pile_species(tmp_path / "m.npz")
     assert len(species) == 30 and set(species.tolist()) == {0, 1}
     assert pile_species(tmp_path / "positions" / "positionsm") is None
+
+
+def _capsule_stl() -> bytes:
+    """A low-resolution trimesh capsule (radius 30, 60 between the cap centres) as STL bytes."""
+    mesh = trimesh.creation.capsule(height=60.0, radius=30.0, count=[8, 8])
+    data = io.BytesIO()
+    mesh.export(data, file_type="stl")
+    return data.getvalue()
+
+
+@pytest.mark.skipif(not mesh_available(), reason="needs sdbd[mesh]")
+def test_app_shows_an_uploaded_mesh_and_its_cluster_until_a_pile_starts(warm_numba):
+    from app.server import App
+    from engine.deposition import Config
+
+    from .test_app_server import click, upload
+
+    app = App(Config(shape=Shape.spiky(3), count=5, seed=1), port=0, quiet=True, tick=0.05, start=False)
+    try:
+        scene = app.server.scene
+        upload(app.gui.gui_upload, "capsule.stl", _capsule_stl())
+        spheres = len(app.gui.custom_shape.radii)
+        assert app.gui.gui_shape.value == "custom" and spheres >= 1
+        assert scene.get_handle_by_name("/preview/mesh") is not None
+        assert all(scene.get_handle_by_name(f"/preview/sphere_{k}") is not None for k in range(spheres))
+        assert scene.get_handle_by_name(f"/preview/sphere_{spheres}") is None
+        message = app.gui.gui_message.content
+        for words in ("capsule", f"spheres: {spheres}", "mesh volume", "cluster volume", "Dice coefficient",
+                      "principal moments"):
+            assert words in message, words
+        click(app.gui.gui_start)
+        assert app.config.shape is app.gui.custom_shape
+        assert scene.get_handle_by_name("/preview/mesh") is None
+        assert scene.get_handle_by_name("/preview/sphere_0") is None and app.preview.handles == []
+    finally:
+        app.close()
+
+
+def test_a_cluster_upload_is_previewed_without_a_mesh():
+    from app.server import App
+    from engine.deposition import Config
+
+    from .test_app_server import upload
+
+    app = App(Config(shape=Shape.spiky(3), count=5, seed=1), port=0, quiet=True, tick=0.05, start=False)
+    try:
+        upload(app.gui.gui_upload, "dimer.txt", b"0 0 0 30\n60 0 0 30\n")
+        scene = app.server.scene
+        assert scene.get_handle_by_name("/preview/sphere_1") is not None
+        assert scene.get_handle_by_name("/preview/mesh") is None
+        assert "Converted from the mesh" not in app.gui.gui_message.content
+    finally:
+        app.close()
+
+
+def _colours_by_particle(app) -> dict[int, set]:
+    """Colours the streamer sent, per particle."""
+    colours = np.concatenate([chunk.handle.batched_colors for chunk in app.streamer._chunks])
+    _, _, particle, _ = app.streamer.arrays()
+    out: dict[int, set] = {}
+    for p, c in zip(particle, colours):
+        out.setdefault(int(p), set()).add(tuple(int(v) for v in c))
+    return out
+
+
+def test_the_live_app_colours_a_mixture_by_species_with_a_legend(warm_numba):
+    from app.scene import COLOUR_LABELS, UNKNOWN
+    from app.server import App
+    from app.worker import DONE
+    from engine.deposition import Config
+    from engine.mixture import Species
+
+    from .waiting import wait_for
+
+    species = (Species(Shape.from_name("sphere"), 0.5), Species(Shape.from_name("dimer"), 0.5))
+    config = Config(shape=species[0].shape, species=species, count=24, seed=3)
+    app = App(config, port=0, quiet=True, tick=0.05)
+    try:
+        wait_for(lambda: app.worker.status().state == DONE and app.particles_shown == 24, timeout=120)
+        app.gui.gui_colour.value = COLOUR_LABELS["species"]
+        app.streamer.flush()
+        drawn = app.worker.with_deposition(lambda d: np.array(d.species[:24]))
+        assert set(drawn.tolist()) == {0, 1}
+        colours = _colours_by_particle(app)
+        assert all(len(c) == 1 for c in colours.values())
+        by_species = {k: {next(iter(colours[p])) for p in range(24) if drawn[p] == k} for k in (0, 1)}
+        assert len(by_species[0]) == 1 and len(by_species[1]) == 1 and by_species[0] != by_species[1]
+        assert tuple(int(v) for v in UNKNOWN) not in by_species[0] | by_species[1]
+        legend = app.gui.gui_legend.content
+        assert "sphere" in legend and "dimer" in legend
+    finally:
+        app.close()
+
+
+def test_an_opened_mixture_pile_file_is_coloured_by_its_species(tmp_path, monkeypatch, warm_numba):
+    from app.scene import COLOUR_LABELS
+    from app.server import App
+    from engine.cli import main
+    from engine.deposition import Config
+    from engine.packing_files import pile_species
+
+    from .test_app_server import upload
+
+    monkeypatch.chdir(tmp_path)
+    assert main(["deposit", "0.01", "1", "3", "1", "20", "1", "m", "--quiet", "--pile", "m.npz",
+                 "--species", "sphere", "0.5", "--species", "dimer", "0.5"]) == 0
+    species = pile_species(tmp_path / "m.npz")
+    app = App(Config(shape=Shape.spiky(3), count=5, seed=1), port=0, quiet=True, tick=0.05, start=False)
+    try:
+        upload(app.gui.gui_open, "m.npz", (tmp_path / "m.npz").read_bytes())
+        assert app.opened is not None and app.opened.name == "m.npz"
+        app.gui.gui_colour.value = COLOUR_LABELS["species"]
+        colours = _colours_by_particle(app)
+        shown = {k: {next(iter(colours[p])) for p in range(len(species)) if species[p] == k} for k in (0, 1)}
+        assert len(shown[0]) == 1 and len(shown[1]) == 1 and shown[0] != shown[1]
+        legend = app.gui.gui_legend.content
+        assert "sphere" in legend and "dimer" in legend
+    finally:
+        app.close()
