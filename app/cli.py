@@ -86,9 +86,12 @@ def pile_from_args(args: argparse.Namespace) -> OpenedPile | None:
         return None
     from engine.packing_files import read_packing
 
+    from .gui import pile_file_species
     from .server import OpenedPile
 
-    return OpenedPile(args.load, read_packing(args.load, args.per_particle, cell_from_args(args)))
+    packing = read_packing(args.load, args.per_particle, cell_from_args(args))
+    species, names = pile_file_species(args.load) or (None, ())
+    return OpenedPile(args.load, packing, species, names)
 
 
 # ---- serve ------------------------------------------------------------------------------------

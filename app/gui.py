@@ -158,17 +158,24 @@ def packing_from_upload(name: str, content: bytes, per_particle: object) -> Pack
         return read_packing(path, None if pile_file else _number(per_particle))
 
 
-def species_from_upload(name: str, content: bytes) -> tuple[np.ndarray, tuple[str, ...]] | None:
-    """The species index of each particle and the species' names recorded in an uploaded pile
-    file by ``sdbd deposit --pile`` (a mixture or a size distribution), or None."""
-    if content[:4] != b"PK\x03\x04":
-        return None
-    with _uploaded(name, content, "pile.npz") as path:
-        _, metadata = load_pile(path)
+def pile_file_species(path) -> tuple[np.ndarray, tuple[str, ...]] | None:
+    """The species index of each particle and the species' names recorded in a pile file by
+    ``sdbd deposit --pile`` (a mixture or a size distribution), or None (none recorded, or a
+    positions file)."""
+    with open(path, "rb") as handle:
+        if handle.read(4) != b"PK\x03\x04":
+            return None
+    _, metadata = load_pile(path)
     if "particle_species" not in metadata or "species" not in metadata:
         return None
     return (np.asarray(metadata["particle_species"], dtype=np.int64),
             tuple(str(n) for n in metadata["species"]))
+
+
+def species_from_upload(name: str, content: bytes) -> tuple[np.ndarray, tuple[str, ...]] | None:
+    """`pile_file_species` of an uploaded file."""
+    with _uploaded(name, content, "pile.npz") as path:
+        return pile_file_species(path)
 
 
 def describe_config(config: Config) -> str:

@@ -188,3 +188,8 @@ def test_an_opened_mixture_pile_file_is_coloured_by_its_species(tmp_path, monkey
         assert "sphere" in legend and "dimer" in legend
     finally:
         app.close()
+    from app.cli import build_parser, pile_from_args
+
+    loaded = pile_from_args(build_parser().parse_args(["serve", "--load", str(tmp_path / "m.npz")]))
+    np.testing.assert_array_equal(loaded.species, species)
+    assert loaded.species_names == ("sphere", "dimer")
