@@ -399,7 +399,7 @@ class ParticlePreview:
                 points = (place + scale * np.asarray(vertices, dtype=np.float64)) * self.unit
                 self.handles.append(self.server.scene.add_mesh_simple(
                     "/preview/mesh", points.astype(np.float32), np.asarray(faces, dtype=np.uint32),
-                    color=(200, 200, 210), opacity=0.35, side="double"))
+                    color=(235, 235, 240), wireframe=True))  # the spheres stay visible inside
             self.handles.append(self.server.scene.add_label(
                 "/preview/label", f"uploaded particle, x{scale:.3g}",
                 position=tuple((place + np.array([0.0, 0.0, 1.3 * reach * scale])) * self.unit)))
