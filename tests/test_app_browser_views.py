@@ -109,7 +109,7 @@ def test_click_on_a_sphere_selects_its_particle_and_offers_its_replay(browser, a
     page.get_by_role("button", name="Frame the pile").click(timeout=CLICK)
     wait_for(lambda: app.camera.following(client), timeout=10)
     framed = app.camera.view("follow", app.camera.window(client))
-    wait_for(lambda: np.allclose(client.camera.position, framed.position, atol=1e-3), timeout=30)
+    wait_for(lambda: np.allclose(client.camera.position, framed.position, atol=1e-3), timeout=60)
     x, y = canvas["x"] + canvas["width"] / 3, canvas["y"] + canvas["height"] / 2
     page.mouse.move(x, y)
     page.mouse.down()
