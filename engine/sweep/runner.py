@@ -9,10 +9,12 @@ before anything is submitted, and once on each worker when it joins (`WarmNumba`
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import logging
 import os
 import signal
 import sys
+import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -194,7 +196,7 @@ def _run_on(client: Client, todo, out, records, progress, echo) -> None:
     futures = {
         client.submit(run_case, case.config, key=(TASK_PREFIX, case.key), pure=False): case for case in todo
     }
-    with Reporter(len(todo), enabled=progress, echo=echo) as report:
+    with _interrupt_flag() as interrupted, Reporter(len(todo), enabled=progress, echo=echo) as report:
         for future in as_completed(futures):
             case = futures.pop(future)
             if future.status == "error":
@@ -208,7 +210,30 @@ def _run_on(client: Client, todo, out, records, progress, echo) -> None:
             except OSError as error:
                 raise ConfigError("out", str(out), f"a folder the sweep can write ({error})") from None
             report(case.folder, outcome.status, outcome.error)
+            if interrupted.is_set():  # a Ctrl-C that Python swallowed (it came in a gc callback)
+                raise KeyboardInterrupt
     echo(f"ran {_count(len(todo), 'case')} in {time.perf_counter() - began:.2f} s on {_count(len(warm), 'worker')}")
+
+
+@contextlib.contextmanager
+def _interrupt_flag():
+    """An event set by Ctrl-C while the cases run, besides the usual KeyboardInterrupt: Python
+    swallows that exception when the signal lands in a callback it cannot raise from (Dask's
+    garbage-collection hook), and the flag then stops the sweep at the next finished case."""
+    interrupted = threading.Event()
+    if threading.current_thread() is not threading.main_thread():
+        yield interrupted
+        return
+
+    def on_interrupt(signum, frame):
+        interrupted.set()
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGINT, on_interrupt)
+    try:
+        yield interrupted
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def _count(number: int, noun: str) -> str:
