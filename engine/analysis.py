@@ -178,12 +178,16 @@ def _near_pairs_kernel(
         cy = int(np.floor(centres[i, 1] / wy)) % ncy
         cz = min(int((centres[i, 2] - zmin) / wz), ncz - 1)
         cell[i] = (cz * ncy + cy) * ncx + cx
-    order = np.argsort(cell, kind="mergesort")
     start = np.zeros(ncx * ncy * ncz + 1, np.int64)
     for i in range(m):
         start[cell[i] + 1] += 1
     for c in range(1, len(start)):
         start[c] += start[c - 1]
+    order = np.empty(m, np.int64)  # spheres by cell, in index order within a cell (a counting sort)
+    filled = start[:-1].copy()
+    for i in range(m):
+        order[filled[cell[i]]] = i
+        filled[cell[i]] += 1
     xs = np.arange(-1, 2) if ncx >= 3 else np.arange(ncx)
     ys = np.arange(-1, 2) if ncy >= 3 else np.arange(ncy)
     count = 0

@@ -40,6 +40,10 @@ R_P = SPHERE_RADIUS - EPS_SHAPE
 OVERLAP_TOLERANCE = 1e-9
 """Two spheres of a shape overlap when their centres are closer than ``R_i + R_j - this``."""
 
+ALL_PAIRS_SPHERES = 1000
+"""Clusters up to this size are checked pair by pair in numpy (~30 ms at 1000 spheres); larger
+ones through the analysis' cell list, whose kernel costs seconds to compile on a fresh machine."""
+
 _DIRECTIVES = {"centre_of_mass": 3, "jitter": 1}
 """Comment directives of a shape file and their number of values (`Shape.from_file`)."""
 
@@ -58,11 +62,20 @@ def _first_overlap(
     With jitter a pair must stay apart for every shift in the cube [-eps, eps)^3 of both centres:
     along the unit line of centres u the centres can approach by at most 2*eps*|u|_1 (exactly 2*eps
     for axis-aligned neighbours, where the reference's own shapes reach exact touching). The
-    candidates come from the analysis' cell list (O(K) for spheres that do not overlap), so
-    even the largest clusters are checked in well under a second.
+    candidates of clusters above `ALL_PAIRS_SPHERES` come from the analysis' cell list (O(K) for
+    spheres that do not overlap), so even the largest clusters are checked in well under a second.
     """
     if len(radii) < 2:
         return None
+    if len(radii) <= ALL_PAIRS_SPHERES:
+        return _first_overlap_of_all_pairs(centres, radii, jitter, jitter_size)
+    return _first_overlap_by_cells(centres, radii, jitter, jitter_size)
+
+
+def _first_overlap_by_cells(
+    centres: np.ndarray, radii: np.ndarray, jitter: bool, jitter_size: float = EPS_SHAPE
+) -> tuple[int, int] | None:
+    """`_first_overlap` with candidates from the analysis' cell list, each tested exactly."""
     reach = 2.0 * math.sqrt(3.0) * jitter_size if jitter else 0.0  # the largest approach, |u|_1 <= sqrt(3)
     low = centres.min(axis=0)
     span = centres.max(axis=0) - low + 4.0 * float(radii.max()) + 1.0

@@ -35,16 +35,15 @@ DropPosition = Callable[[RandomStream, tuple[float, float]], tuple[float, float]
 
 
 @njit(cache=True, nogil=True)
-def _draw_vector(state: np.ndarray) -> np.ndarray:
+def _draw_vector(state: np.ndarray) -> tuple[float, float, float]:
     """Symmetric draws (x, y, z in draw order) until 0.5 <= |a| <= 1."""
-    a = np.empty(3)
     while True:
-        a[0] = symmetric(state)
-        a[1] = symmetric(state)
-        a[2] = symmetric(state)
-        norm = math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
+        x = symmetric(state)
+        y = symmetric(state)
+        z = symmetric(state)
+        norm = math.sqrt(x * x + y * y + z * z)
         if 0.5 <= norm <= 1.0:
-            return a
+            return x, y, z
 
 
 @njit(cache=True, nogil=True)
@@ -57,21 +56,23 @@ def random_rotation(state: np.ndarray) -> np.ndarray:
     (= r_x e1 + r_y e2 + r_z e3). e1 = unit(a); e2 = unit(b - (b.e1) e1) with b redrawn until
     also |b.e1| >= 0.1; e3 = e1 x e2.
     """
-    e1 = _draw_vector(state)
-    e1 /= math.sqrt(e1[0] * e1[0] + e1[1] * e1[1] + e1[2] * e1[2])
+    ax, ay, az = _draw_vector(state)
+    norm = math.sqrt(ax * ax + ay * ay + az * az)
+    e1 = (ax / norm, ay / norm, az / norm)
     while True:
         b = _draw_vector(state)
         along = b[0] * e1[0] + b[1] * e1[1] + b[2] * e1[2]
         if abs(along) >= 0.1:
             break
-    e2 = b - along * e1
-    e2 /= math.sqrt(e2[0] * e2[0] + e2[1] * e2[1] + e2[2] * e2[2])
+    e2x, e2y, e2z = b[0] - along * e1[0], b[1] - along * e1[1], b[2] - along * e1[2]
+    norm = math.sqrt(e2x * e2x + e2y * e2y + e2z * e2z)
+    e2 = (e2x / norm, e2y / norm, e2z / norm)
+    e3 = (e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2], e1[0] * e2[1] - e1[1] * e2[0])
     rotation = np.empty((3, 3))
-    rotation[:, 0] = e1
-    rotation[:, 1] = e2
-    rotation[0, 2] = e1[1] * e2[2] - e1[2] * e2[1]
-    rotation[1, 2] = e1[2] * e2[0] - e1[0] * e2[2]
-    rotation[2, 2] = e1[0] * e2[1] - e1[1] * e2[0]
+    for i in range(3):  # element by element: numba's array-slice assignment costs seconds to compile
+        rotation[i, 0] = e1[i]
+        rotation[i, 1] = e2[i]
+        rotation[i, 2] = e3[i]
     return rotation
 
 
@@ -140,11 +141,16 @@ def _draw_block(template_centres, template_radii, jitter, eps, lx, ly, state, ce
     for i in range(len(rotations)):
         if jitter:
             jittered_centres, jittered_radii = _jittered(template_centres, template_radii, eps, state)
-            centres[i] = jittered_centres
-            radii[i] = jittered_radii
+            for k in range(len(jittered_radii)):
+                for x in range(3):
+                    centres[i, k, x] = jittered_centres[k, x]
+                radii[i, k] = jittered_radii[k]
         drops[i, 0] = lx / 2 + lx / 2 * symmetric(state)
         drops[i, 1] = ly / 2 + ly / 2 * symmetric(state)
-        rotations[i] = random_rotation(state)
+        rotation = random_rotation(state)
+        for a in range(3):
+            for b in range(3):
+                rotations[i, a, b] = rotation[a, b]
 
 
 class ParticleSource:

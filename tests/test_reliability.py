@@ -429,6 +429,7 @@ def test_cluster_overlap_check_by_cell_list_matches_all_pairs():
         radii = np.full(k, shapes.R_P) if rng.random() < 0.3 else rng.uniform(5, 35, k)
         jitter = bool(rng.random() < 0.5)
         expected = shapes._first_overlap_of_all_pairs(centres, radii, jitter)
+        assert shapes._first_overlap_by_cells(centres, radii, jitter) == expected
         assert shapes._first_overlap(centres, radii, jitter) == expected
         found += expected is not None
     assert 100 < found < 1400  # both outcomes are exercised

@@ -98,14 +98,17 @@ def settle_many(particles, first, last, single, redrop, reach, clearance, pile, 
             pile_size[0] = count
             pile_size[1] = top
             return i, GROW
-        rotation[:] = particles.rotations[i]
-        c[:] = particles.centres[i]
+        for a in range(3):  # element by element: array-slice assignment costs seconds to compile
+            c[a] = particles.centres[i, a]
+            for b in range(3):
+                rotation[a, b] = particles.rotations[i, a, b]
         offsets = particles.offsets[i]
         radii = particles.radii[i]
         c[2] = start_height(offsets, radii, rotation, c, top, clearance)
         events = descend(offsets, radii, rotation, c, single, pile, rules, rng, states, no_trace, stop_flag, scratch)
         if state.status == STOPPED or (redrop and (state.status == COLLAPSED or state.status == STALLED)):
-            rng[:] = before
+            for s in range(len(rng)):
+                rng[s] = before[s]
             pile_size[0] = count
             pile_size[1] = top
             return i, STOP if state.status == STOPPED else REDROP
@@ -121,8 +124,10 @@ def settle_many(particles, first, last, single, redrop, reach, clearance, pile, 
         out.events[i] = events
         out.status[i] = state.status
         out.contacts[i] = state.contacts
-        out.centre[i] = c
-        out.rotation[i] = rotation
+        for a in range(3):
+            out.centre[i, a] = c[a]
+            for b in range(3):
+                out.rotation[i, a, b] = rotation[a, b]
         if state.draws > 0:
             pile_size[0] = count
             pile_size[1] = top
