@@ -17,50 +17,56 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from .jit import helper
+
 #: Below this length a vector is treated as zero when normalising.
 TINY = 1e-300
 
 ZERO = (0.0, 0.0, 0.0)
 
+#: `solve_sinusoid`'s ``strict``: a tangent solution is no root (STRICT) or a double root (TANGENT_ROOTS).
+#: numpy booleans, not the literals True/False, for which numba would compile the solver once each.
+STRICT, TANGENT_ROOTS = np.bool_(True), np.bool_(False)
 
-@njit(cache=True)
+
+@helper
 def row(array, k):
     """Row ``k`` of an (M, 3) array as a vector."""
     return (array[k, 0], array[k, 1], array[k, 2])
 
 
-@njit(cache=True)
+@helper
 def add(a, b):
     return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
 
 
-@njit(cache=True)
+@helper
 def sub(a, b):
     return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
 
 
-@njit(cache=True)
+@helper
 def scale(s, a):
     """``s * a`` for a scalar ``s``."""
     return (s * a[0], s * a[1], s * a[2])
 
 
-@njit(cache=True)
+@helper
 def dot(a, b):
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
-@njit(cache=True)
+@helper
 def cross(a, b):
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
-@njit(cache=True)
+@helper
 def norm(a):
     return math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
 
 
-@njit(cache=True)
+@helper
 def unit(a):
     """``a/|a|``, or the zero vector when ``|a|`` vanishes (callers test for that)."""
     length = norm(a)
@@ -69,13 +75,13 @@ def unit(a):
     return (a[0] / length, a[1] / length, a[2] / length)
 
 
-@njit(cache=True)
+@helper
 def horizontal_axis(c, p):
     """Unit axis ``e_z x (c - p)`` of the one-contact rotation (spec §3.2); zero if c is above p."""
     return unit((-(c[1] - p[1]), c[0] - p[0], 0.0))
 
 
-@njit(cache=True)
+@helper
 def wrap_angle(phi):
     """Map an angle into (-pi, pi]."""
     while phi > math.pi:
@@ -118,7 +124,7 @@ def rotation_matrix(n, phi) -> np.ndarray:
     return matrix
 
 
-@njit(cache=True)
+@helper
 def rotate_point(x, a, n, phi):
     """Rotate point ``x`` by ``phi`` about the axis through ``a`` with unit direction ``n``."""
     r = sub(x, a)
@@ -142,7 +148,7 @@ class Circle(NamedTuple):
     w: tuple
 
 
-@njit(cache=True)
+@helper
 def circle_frame(x, a, n):
     """`Circle` of point ``x`` about the axis ``(a, n)``; for a point on the axis ``rho`` is 0 and
     ``u = w = 0``."""
@@ -156,7 +162,7 @@ def circle_frame(x, a, n):
     return Circle(foot, rho, u, cross(n, u))
 
 
-@njit(cache=True)
+@helper
 def point_on_circle(circle, phi):
     cp = math.cos(phi)
     sp = math.sin(phi)
@@ -168,7 +174,7 @@ def point_on_circle(circle, phi):
     )
 
 
-@njit(cache=True)
+@helper
 def solve_sinusoid(alpha, beta, gamma, strict, min_amplitude):
     """Roots of ``alpha cos(phi) + beta sin(phi) = gamma`` in (-pi, pi].
 
@@ -189,7 +195,7 @@ def solve_sinusoid(alpha, beta, gamma, strict, min_amplitude):
     return 2, wrap_angle(base - half), wrap_angle(base + half)
 
 
-@njit(cache=True)
+@helper
 def distance_roots(circle, q, reach, eps):
     """(E-dist): angles at which the circle point is at distance ``reach`` from ``q``.
 
@@ -203,17 +209,17 @@ def distance_roots(circle, q, reach, eps):
     alpha = dot(u, d)
     beta = dot(w, d)
     gamma = (dot(d, d) + rho * rho - reach * reach) / (2.0 * rho)
-    return solve_sinusoid(alpha, beta, gamma, True, eps)
+    return solve_sinusoid(alpha, beta, gamma, STRICT, eps)
 
 
-@njit(cache=True)
+@helper
 def height_roots(circle, height):
     """(E-height): angles at which the circle point reaches ``height``."""
     foot, rho, u, w = circle
-    return solve_sinusoid(rho * u[2], rho * w[2], height - foot[2], False, 0.0)
+    return solve_sinusoid(rho * u[2], rho * w[2], height - foot[2], TANGENT_ROOTS, 0.0)
 
 
-@njit(cache=True)
+@helper
 def signed_angle(v, target, n):
     """Signed angle about ``n`` that turns ``v`` onto ``target`` (both perpendicular to ``n``)."""
     return math.atan2(dot(n, cross(v, target)), dot(v, target))

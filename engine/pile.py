@@ -17,6 +17,7 @@ import numpy as np
 from numba import njit
 
 from .errors import ConfigError
+from .jit import helper
 from .packing import Packing
 
 
@@ -50,7 +51,7 @@ class PileArrays(NamedTuple):
     grid: Grid
 
 
-@njit(cache=True)
+@helper
 def wrap_coordinate(x, period):
     """``x`` mod ``period`` in [0, period) (also for -1e-17, which plain mod rounds to period)."""
     w = x - period * math.floor(x / period)

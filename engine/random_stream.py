@@ -15,6 +15,7 @@ import numpy as np
 from numba import njit
 
 from .errors import ConfigError
+from .jit import helper
 
 N_WORDS = 624
 """Words of the MT19937 key; ``state[N_WORDS]`` is the position of the next word."""
@@ -56,7 +57,7 @@ def numpy_state(seed: int) -> np.ndarray:
     return _pack(np.random.MT19937(seed))
 
 
-@njit(cache=True, nogil=True)
+@helper
 def _regenerate(state: np.ndarray) -> None:
     """Replace the 624-word key by the next block (the MT19937 twist), in place."""
     for i in range(N_WORDS):

@@ -23,6 +23,7 @@ import numpy as np
 from numba import njit
 
 from .errors import ConfigError
+from .jit import helper
 from .mixture import Species, SpeciesDraw
 from .random_stream import STATE_SIZE, RandomStream, symmetric
 from .shapes import Shape, _jittered, generate
@@ -34,7 +35,7 @@ DropPosition = Callable[[RandomStream, tuple[float, float]], tuple[float, float]
 """``(stream, (Lx, Ly)) -> (x, y)``: a user source replacing the uniform drop-position draw."""
 
 
-@njit(cache=True, nogil=True)
+@helper
 def _draw_vector(state: np.ndarray) -> tuple[float, float, float]:
     """Symmetric draws (x, y, z in draw order) until 0.5 <= |a| <= 1."""
     while True:

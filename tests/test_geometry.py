@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from engine import geometry as g
+from engine import geometry
 from engine.descent.modes import (
     contact_list,
     opening_rate_one,
@@ -18,6 +18,13 @@ from engine.descent.modes import (
 from engine.descent.two_contacts import disconnect_roots
 
 from . import naive
+from .compiled import from_python, python_view
+
+g = python_view(geometry)  # the inner kernels, callable from the tests
+contact_list, opening_rate_one, pair_axis, put_contact, select_mode, steepness_one, steepness_two, disconnect_roots = (
+    from_python(f) for f in (contact_list, opening_rate_one, pair_axis, put_contact, select_mode, steepness_one,
+                             steepness_two, disconnect_roots)
+)
 
 RNG = np.random.default_rng(20261213)
 

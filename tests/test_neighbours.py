@@ -18,6 +18,11 @@ from engine.geometry import horizontal_axis
 from engine.pile import Pile
 
 from . import naive
+from .compiled import from_python
+
+fall, earliest_collision, no_candidate, rotation_frame, horizontal_axis = (  # inner kernels, callable here
+    from_python(f) for f in (fall, earliest_collision, no_candidate, rotation_frame, horizontal_axis)
+)
 
 BOX = 400.0
 RNG = np.random.default_rng(88)

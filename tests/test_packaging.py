@@ -1,7 +1,8 @@
 """What a user's install needs is declared and shipped (the fresh-venv run of `.ci/smoke` checks
 the same from a wheel): every third-party module that engine/ and app/ import is a declared runtime
 dependency, no numba kernel calls BLAS/LAPACK (numba takes it from scipy, which users lack), and
-every static file the app reads is package data. The engine never imports the app."""
+every static file the app reads is package data. The engine never imports the app, and no Python
+code calls an inner kernel (`engine.jit.helper`, compiled without a Python entry point)."""
 
 from __future__ import annotations
 
@@ -66,7 +67,7 @@ _BLAS_CALLS = {"dot", "vdot", "inner", "matmul", "outer", "kron", "trace"}
 def _is_njit(decorator: ast.expr) -> bool:
     target = decorator.func if isinstance(decorator, ast.Call) else decorator
     name = target.attr if isinstance(target, ast.Attribute) else getattr(target, "id", "")
-    return name in {"njit", "jit", "generated_jit", "vectorize", "guvectorize", "cfunc"}
+    return name in {"njit", "jit", "generated_jit", "vectorize", "guvectorize", "cfunc", "helper"}
 
 
 def _blas_uses(function: ast.FunctionDef) -> list[str]:
@@ -93,6 +94,81 @@ def test_no_numba_kernel_calls_blas():
 def test_the_blas_check_sees_a_matrix_product():
     tree = ast.parse("@njit(cache=True)\ndef f(a, b):\n    return np.dot(a, b) + a @ b\n")
     assert len(_blas_uses(tree.body[0])) == 2
+
+
+def _module_name(path: Path) -> str:
+    return ".".join(path.relative_to(ROOT).with_suffix("").parts).removesuffix(".__init__")
+
+
+def _helpers() -> dict[str, set[str]]:
+    """Module -> names of its `engine.jit.helper` functions (no Python entry point)."""
+    found = {}
+    for path in _sources("engine"):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.FunctionDef) and any(ast.unparse(d) == "helper" for d in node.decorator_list):
+                found.setdefault(_module_name(path), set()).add(node.name)
+    return found
+
+
+def _python_uses_of_helpers(tree: ast.Module, module: str, helpers: dict[str, set[str]]) -> list[str]:
+    """Lines where Python code (outside any kernel) of ``module`` names a helper."""
+    names = {name: name for name in helpers.get(module, ())}  # local name -> helper
+    modules = {}  # local alias -> module holding helpers
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                parts = module.split(".")[: len(module.split(".")) - node.level]
+                base = ".".join(parts + ([base] if base else []))
+            for alias in node.names:
+                if alias.name in helpers.get(base, ()):
+                    names[alias.asname or alias.name] = alias.name
+                elif f"{base}.{alias.name}" in helpers:
+                    modules[alias.asname or alias.name] = f"{base}.{alias.name}"
+        elif isinstance(node, ast.Import):
+            for alias in node.names:
+                if alias.name in helpers and alias.asname:
+                    modules[alias.asname] = alias.name
+    uses = []
+
+    def visit(node, in_kernel):
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            in_kernel = any(_is_njit(d) for d in node.decorator_list)
+        if isinstance(node, (ast.Import, ast.ImportFrom)):
+            return
+        if not in_kernel:
+            if isinstance(node, ast.Name) and isinstance(node.ctx, ast.Load) and node.id in names:
+                uses.append(f"{module} line {node.lineno}: {node.id}")
+            elif (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name)
+                  and node.value.id in modules and node.attr in helpers[modules[node.value.id]]):
+                uses.append(f"{module} line {node.lineno}: {node.value.id}.{node.attr}")
+        for child in ast.iter_child_nodes(node):
+            visit(child, in_kernel)
+
+    visit(tree, False)
+    return uses
+
+
+def test_no_python_code_calls_an_inner_kernel():
+    """A helper has no Python entry point (it raises if called from Python): only kernels call it."""
+    helpers = _helpers()
+    assert sum(len(names) for names in helpers.values()) > 40  # the descent's helpers are found
+    offenders = []
+    for path in _sources("engine") + _sources("app"):
+        offenders += _python_uses_of_helpers(ast.parse(path.read_text(encoding="utf-8")), _module_name(path), helpers)
+    assert not offenders, "Python code names an inner kernel (make it an @njit entry point):\n" + "\n".join(offenders)
+
+
+def test_the_inner_kernel_check_sees_a_python_call():
+    helpers = {"engine.geometry": {"unit", "dot"}, "engine.descent.rolling": {"cm_at"}}
+    source = (
+        "from ..geometry import unit\nfrom .. import geometry as g\nfrom .rolling import cm_at\n"
+        "@njit(cache=True)\ndef kernel(a):\n    return unit(a)\n"
+        "def python(a):\n    return unit(a), g.dot(a, a), cm_at\n"
+    )
+    uses = _python_uses_of_helpers(ast.parse(source), "engine.descent.settle", helpers)
+    assert uses == ["engine.descent.settle line 8: unit", "engine.descent.settle line 8: g.dot",
+                    "engine.descent.settle line 8: cm_at"]
 
 
 def test_every_static_file_the_app_reads_is_package_data():

@@ -8,13 +8,13 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
 
+from ..jit import helper
 from .neighbours import wrapped_cell
-from .state import FALL_ON_GROUND, FALL_ON_SPHERE, FIRST, GROUND, ON_GROUND, clear_tabu, set_contact, set_event
+from .state import FALL_ON_GROUND, FALL_ON_SPHERE, FIRST, GROUND, NONE, ON_GROUND, clear_tabu, set_contact, set_event
 
 
-@njit(cache=True)
+@helper
 def fall(world, radii, pile, state, eps_z):
     """Find the end of a free fall; update ``state`` and return the drop distance.
 
@@ -34,8 +34,8 @@ def fall(world, radii, pile, state, eps_z):
     head = pile.head
     next_in_cell = pile.next_in_cell
     best = math.inf
-    best_k = -1
-    best_j = -1
+    best_k = NONE  # NONE, not -1: numba would compile the callees again for a literal -1
+    best_j = NONE
     tabu_sphere = state.tabu_sphere
     tabu_fixed = state.tabu_fixed
     for k in range(len(radii)):
@@ -71,7 +71,7 @@ def fall(world, radii, pile, state, eps_z):
                                     best_k = k
                                     best_j = j
                         j = next_in_cell[j]
-    ground_k = -1
+    ground_k = NONE
     for k in range(len(radii)):
         drop = world[k, 2] - radii[k]
         if drop > -eps_z and drop < best:

@@ -12,9 +12,9 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 
 from ..geometry import cross, dot, horizontal_axis, norm, row, sub, unit
+from ..jit import helper
 from .state import FIRST, LOCKED, SECOND, set_contact
 
 FALL, SINGLE, PAIR, NO_MOTION = (np.int64(mode) for mode in range(4))
@@ -31,7 +31,7 @@ class ContactList(NamedTuple):
     moving: np.ndarray  # (capacity, 3)
 
 
-@njit(cache=True)
+@helper
 def contact_list(capacity):
     return ContactList(
         np.empty(capacity, dtype=np.int64),
@@ -41,7 +41,7 @@ def contact_list(capacity):
     )
 
 
-@njit(cache=True)
+@helper
 def put_contact(contacts, i, sphere, fixed_sphere, fixed, moving):
     """Entry ``i`` of a `ContactList`: vectors ``fixed`` and ``moving``."""
     contacts.contact_sphere[i] = sphere
@@ -51,7 +51,7 @@ def put_contact(contacts, i, sphere, fixed_sphere, fixed, moving):
         contacts.moving[i, x] = moving[x]
 
 
-@njit(cache=True)
+@helper
 def opening_rate_one(p_axis, c, d, p):
     """g1: opening rate of contact (d, p) under rotation on the contact with fixed centre
     ``p_axis`` (spec §3.5); positive = the gap grows."""
@@ -64,7 +64,7 @@ def opening_rate_one(p_axis, c, d, p):
     return dot(cross(axis, lever), normal) / denominator
 
 
-@njit(cache=True)
+@helper
 def pair_axis(p_a, p_b, c):
     """Direction of the two-contact rotation: along p_b - p_a, oriented so the cm descends."""
     m = unit(sub(p_b, p_a))
@@ -73,7 +73,7 @@ def pair_axis(p_a, p_b, c):
     return m
 
 
-@njit(cache=True)
+@helper
 def opening_rate_two(p_a, m, d, p):
     """g2: cosine between the velocity of ``d`` under rotation about (p_a, m) and the outward
     normal of contact (d, p)."""
@@ -85,19 +85,19 @@ def opening_rate_two(p_a, m, d, p):
     return dot(velocity, normal) / length
 
 
-@njit(cache=True)
+@helper
 def steepness_one(c, p):
     """gamma_1 = -(horizontal distance of c from p) / |c - p|."""
     r = sub(c, p)
     return -math.hypot(r[0], r[1]) / norm(r)
 
 
-@njit(cache=True)
+@helper
 def steepness_two(p_a, m, c):
     return unit(cross(m, sub(c, p_a)))[2]
 
 
-@njit(cache=True)
+@helper
 def select_mode(contacts, count, c, eps_t):
     """Steepest feasible motion on the first ``count`` entries of the `ContactList` for the
     centre of mass ``c``.
@@ -147,7 +147,7 @@ def select_mode(contacts, count, c, eps_t):
     return best_mode, best_first, best_second
 
 
-@njit(cache=True)
+@helper
 def adopt_mode(state, mode, first, second, contacts, count):
     """Set the motion state from a mode selection on the first ``count`` entries of the
     `ContactList`: fall, one contact, a pair, or locked on (up to three of) them (stable)."""

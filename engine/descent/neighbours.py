@@ -23,10 +23,11 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
+from ..jit import helper
 
 
-@njit(cache=True)
+
+@helper
 def nearest_image(centres, j, c, grid):
     """Image of fixed centre ``centres[j]`` closest to ``c`` in x and y (spec §1.3)."""
     lx = grid.period_x
@@ -40,14 +41,14 @@ def nearest_image(centres, j, c, grid):
     )
 
 
-@njit(cache=True)
+@helper
 def wrapped_cell(index, cells, period):
     """``(wrapped index, shift of the image)`` of an unwrapped cell index."""
     periods = index // cells
     return index - periods * cells, periods * period
 
 
-@njit(cache=True)
+@helper
 def box_cells(lo, hi, grid, layers):
     """Unwrapped cell ranges ``(ix0, ix1, iy0, iy1, iz0, iz1)`` of the box [lo, hi]; at most one
     period in x and y, z clamped to the ``layers`` of the grid (an empty range when the box is
@@ -65,7 +66,7 @@ def box_cells(lo, hi, grid, layers):
     return ix0, ix1, iy0, iy1, iz0, iz1
 
 
-@njit(cache=True)
+@helper
 def _arc_range(foot, a, b, ce, se, end, margin):
     """Range of ``foot + a cos t + b sin t`` over t in [0, end], inflated by ``margin``."""
     v1 = a * ce + b * se
@@ -81,7 +82,7 @@ def _arc_range(foot, a, b, ce, se, end, margin):
     return foot + low - margin, foot + high + margin
 
 
-@njit(cache=True)
+@helper
 def arc_box(circle, end, margin):
     """Bounding box ``(lo, hi)`` of the arc ``t`` in [0, end] of the `Circle`, inflated by
     ``margin``: exact per coordinate (end points and the extremes that fall inside the arc)."""

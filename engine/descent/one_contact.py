@@ -10,9 +10,9 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
 
 from ..geometry import ZERO, cross, dot, horizontal_axis, row, signed_angle, sub, unit
+from ..jit import helper
 from ..random_stream import symmetric
 from .modes import adopt_mode, put_contact, select_mode
 from .neighbours import nearest_image
@@ -49,7 +49,7 @@ from .state import (
 )
 
 
-@njit(cache=True)
+@helper
 def roll_on_one(world, radii, c, pile, state, rules, rng, contacts):
     """Find the end of the rotation on the contact of cluster sphere ``state.contact_sphere[0]``
     with fixed sphere ``state.fixed_sphere[0]``; update ``state``.

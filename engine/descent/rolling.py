@@ -14,9 +14,9 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 
 from ..geometry import ZERO, Circle, circle_frame, cross, distance_roots, dot, height_roots, point_on_circle, row, sub
+from ..jit import helper
 from .neighbours import arc_box, box_cells, wrapped_cell
 from .state import NONE
 
@@ -57,49 +57,49 @@ class Candidate(NamedTuple):
     image: tuple
 
 
-@njit(cache=True)
+@helper
 def no_candidate():
     return Candidate(-math.inf, 0.0, -1, -1, -1, -1, -1, -1, ZERO)
 
 
-@njit(cache=True)
+@helper
 def rotation_frame(c, a, n):
     """`Frame` of the rotation about (a, n) for the centre of mass ``c``."""
     h = (-n[1], n[0], 0.0)  # e_z x n: normal of the vertical plane through the axis
     return Frame(a, n, circle_frame(c, a, n), h, dot(h, sub(c, a)), c[2])
 
 
-@njit(cache=True)
+@helper
 def cm_at(frame, phi):
     """Centre of mass after rotating by ``phi``."""
     return point_on_circle(frame.cm, phi)
 
 
-@njit(cache=True)
+@helper
 def cm_height_at(frame, phi):
     foot, rho, u, w = frame.cm
     return foot[2] + rho * (math.cos(phi) * u[2] + math.sin(phi) * w[2])
 
 
-@njit(cache=True)
+@helper
 def right_side(frame, phi):
     """The cm stays on its side of the vertical plane through the axis (has not swung past the
     bottom)."""
     return frame.side0 * dot(frame.h, sub(cm_at(frame, phi), frame.a)) >= 0.0
 
 
-@njit(cache=True)
+@helper
 def no_rise(frame, phi, eps_z):
     return cm_height_at(frame, phi) < frame.cz + eps_z
 
 
-@njit(cache=True)
+@helper
 def point_at(x, frame, phi):
     """Point ``x`` of the cluster after rotating by ``phi``."""
     return point_on_circle(circle_frame(x, frame.a, frame.n), phi)
 
 
-@njit(cache=True)
+@helper
 def offer(best, frame, phi, kind, sphere, fixed, variant, mode, first, image):
     """``best``, or the candidate at angle ``phi`` if its cm is strictly higher."""
     cz = cm_height_at(frame, phi)
@@ -108,7 +108,7 @@ def offer(best, frame, phi, kind, sphere, fixed, variant, mode, first, image):
     return best
 
 
-@njit(cache=True)
+@helper
 def search_end(end, best):
     """Largest angle worth searching for collisions: the bottom, or just past the best."""
     if best.cz > -math.inf:
@@ -116,7 +116,7 @@ def search_end(end, best):
     return end
 
 
-@njit(cache=True)
+@helper
 def take_later(best, later):
     """Merge candidates inserted after the collisions (but computed before them, to bound the
     collision search): they replace the best only when strictly higher."""
@@ -125,7 +125,7 @@ def take_later(best, later):
     return best
 
 
-@njit(cache=True)
+@helper
 def earliest_collision(world, radii, frame, end, skip_a, skip_b, tabu_sphere, tabu_fixed, pile, eps, eps_z, best, kind):
     """The earlier of ``best`` and the first collision of a cluster sphere with a fixed sphere
     during the rotation by angles in [0, end] (spec §4.1 R1-b, §4.2 R2-a).
@@ -201,7 +201,7 @@ def earliest_collision(world, radii, frame, end, skip_a, skip_b, tabu_sphere, ta
     return best
 
 
-@njit(cache=True)
+@helper
 def earliest_ground(world, radii, frame, eps_z, best, kind):
     """The best of ``best`` and a cluster sphere reaching the floor (spec R1-e, R2-f):
     (E-height) with h = R_k."""

@@ -31,6 +31,7 @@ import numpy as np
 from numba import njit
 
 from ..geometry import turn_pose
+from ..jit import helper
 from ..pile import wrap_coordinate
 from .falling import fall
 from .modes import ContactList, adopt_mode, contact_list, put_contact, select_mode
@@ -69,7 +70,7 @@ def make_scratch(spheres):
     return Scratch(np.empty((spheres, 3)), contact_list(12 * spheres + 16))
 
 
-@njit(cache=True)
+@helper
 def world_positions(offsets, rotation, c, out):
     """Sphere centres of the pose: ``c + rotation @ offset``."""
     for k in range(len(offsets)):
@@ -101,7 +102,7 @@ def wrapped_positions(offsets, rotation, c, grid, out):
         out[k, 1] = wrap_coordinate(out[k, 1], grid.period_y)
 
 
-@njit(cache=True)
+@helper
 def _grown(contacts):
     bigger = contact_list(2 * len(contacts.contact_sphere))
     for i in range(len(contacts.contact_sphere)):
@@ -113,7 +114,7 @@ def _grown(contacts):
     return bigger
 
 
-@njit(cache=True)
+@helper
 def redetect(world, radii, c, pile, state, rules, contacts):
     """Contacts by proximity (gap < eps_contact), then the mode selection on all of them.
 
@@ -122,7 +123,7 @@ def redetect(world, radii, c, pile, state, rules, contacts):
     """
     grid = pile.grid
     head = pile.head
-    count = 0
+    count = np.int64(0)  # not the literal 0, for which numba would compile the callees again
     for k in range(len(radii)):
         x, y, z = world[k, 0], world[k, 1], world[k, 2]
         if z - radii[k] < rules.eps_contact:
@@ -163,7 +164,7 @@ def redetect(world, radii, c, pile, state, rules, contacts):
     adopt_mode(state, mode, first, second, contacts, count)
 
 
-@njit(cache=True)
+@helper
 def _record(event, state, point, direction, angle, drop, rotation, c, shift_x, shift_y):
     """Write one trace row (a TRACE_EVENT record)."""
     event.status = state.status

@@ -13,7 +13,8 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
+
+from ..jit import helper
 
 # Codes are numpy int64 scalars, not Python ints: numba compiles a function once per distinct
 # literal int argument, but once for all int64 values.
@@ -135,7 +136,7 @@ FIRST, SECOND, THIRD = np.int64(0), np.int64(1), np.int64(2)
 TWO_CONTACTS, THREE_CONTACTS = np.int64(2), np.int64(3)
 
 
-@njit(cache=True)
+@helper
 def reset_state(state):
     """A cluster about to fall: no contacts, no tabu, moving."""
     state.status = MOVING
@@ -152,20 +153,20 @@ def reset_state(state):
     state.draws = 0
 
 
-@njit(cache=True)
+@helper
 def set_event(state, event, sphere, fixed):
     state.event = event
     state.event_sphere = sphere
     state.event_fixed = fixed
 
 
-@njit(cache=True)
+@helper
 def set_contact(state, i, sphere, fixed):
     state.contact_sphere[i] = sphere
     state.fixed_sphere[i] = fixed
 
 
-@njit(cache=True)
+@helper
 def clear_tabu(state):
     state.tabu_sphere = NONE
     state.tabu_fixed = NONE

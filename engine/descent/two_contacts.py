@@ -10,9 +10,22 @@ cm reaching the bottom (R2-e, hanging), a sphere reaching the floor (R2-f).
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
-from ..geometry import ZERO, circle_frame, cross, dot, height_roots, norm, row, signed_angle, solve_sinusoid, sub, unit
+from ..geometry import (
+    TANGENT_ROOTS,
+    ZERO,
+    circle_frame,
+    cross,
+    dot,
+    height_roots,
+    norm,
+    row,
+    signed_angle,
+    solve_sinusoid,
+    sub,
+    unit,
+)
+from ..jit import helper
 from ..random_stream import symmetric
 from .modes import PAIR, adopt_mode, opening_rate_one, pair_axis, put_contact, select_mode
 from .neighbours import nearest_image
@@ -57,7 +70,7 @@ KEEP_FIRST_CLEAN, KEEP_FIRST_DELAYED, KEEP_SECOND_CLEAN, KEEP_SECOND_DELAYED = (
 FIRST_LEVEL, SECOND_LEVEL = np.int64(0), np.int64(1)
 
 
-@njit(cache=True)
+@helper
 def disconnect_roots(c, m, p_keep, p_lose, d_lose):
     """Angles of the pair rotation about (p_keep, m) at which rotating on p_keep alone stops
     closing contact (d_lose, p_lose), i.e. g1(p_keep, c; d_lose, p_lose) = 0 (condition (25)).
@@ -74,12 +87,12 @@ def disconnect_roots(c, m, p_keep, p_lose, d_lose):
         cp * rho * u[2],
         cp * rho * w[2],
         big_p[2] * dot(big_c, sub(d_lose, p_keep)) - cp * (foot[2] - p_keep[2]),
-        False,
+        TANGENT_ROOTS,
         0.0,
     )
 
 
-@njit(cache=True)
+@helper
 def _offer_disconnect(frame, c, m, p_keep, p_lose, d_lose, rules, best, variant):
     """R2-b for losing contact (d_lose, p_lose) while keeping the rotation on p_keep."""
     if not opening_rate_one(p_keep, c, d_lose, p_lose) < 0.0:
@@ -112,7 +125,7 @@ def _offer_disconnect(frame, c, m, p_keep, p_lose, d_lose, rules, best, variant)
     return best
 
 
-@njit(cache=True)
+@helper
 def _offer_horizontal(frame, d_up, p_up, d_other, p_other, eps_z, best, variant):
     """R2-d: ``d_up`` (above ``p_up``) reaches its level while the other sphere is below its own."""
     if not d_up[2] > p_up[2]:
@@ -126,7 +139,7 @@ def _offer_horizontal(frame, d_up, p_up, d_other, p_other, eps_z, best, variant)
     return best
 
 
-@njit(cache=True)
+@helper
 def roll_on_two(world, radii, c, pile, state, rules, rng, contacts):
     """Find the end of the rotation on contacts 0 and 1 of ``state`` (cluster spheres
     ``state.contact_sphere[:2]`` touching fixed spheres ``state.fixed_sphere[:2]``); update
