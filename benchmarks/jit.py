@@ -5,7 +5,9 @@
 Reports the CPU time (user + system; on a shared machine the wall time mostly measures the other
 processes) and the wall time of ``import engine`` + two particles settled by the batch kernel + one
 traced on the one-particle path, with an empty ``NUMBA_CACHE_DIR`` (compiles everything) and again
-with the filled cache (loads it).
+with the filled cache (loads it). For scale, numba's own floor: importing numba and loading one
+trivial cached function. Run it with the Python of a user's install (a venv with only the declared
+dependencies: numba imports scipy and cffi when it finds them, which adds ~0.3 s).
 """
 
 from __future__ import annotations
@@ -31,11 +33,22 @@ print(time.process_time() - cpu, time.perf_counter() - start)
 """
 
 
-def timed(cache: str) -> tuple[float, float]:
+FLOOR = """
+import time
+start, cpu = time.perf_counter(), time.process_time()
+from numba import njit
+import trivial
+trivial.plus_one(1)
+print(time.process_time() - cpu, time.perf_counter() - start)
+"""
+
+TRIVIAL = "from numba import njit\n\n@njit(cache=True)\ndef plus_one(x):\n    return x + 1\n"
+
+
+def timed(cache: str, probe: str = PROBE, cwd: Path = Path(__file__).resolve().parent.parent) -> tuple[float, float]:
     """(CPU, wall) seconds of the probe in a fresh process."""
     env = dict(os.environ, NUMBA_CACHE_DIR=cache)
-    root = Path(__file__).resolve().parent.parent
-    out = subprocess.run([sys.executable, "-c", PROBE], env=env, cwd=root, capture_output=True, text=True, check=True)
+    out = subprocess.run([sys.executable, "-c", probe], env=env, cwd=cwd, capture_output=True, text=True, check=True)
     cpu, wall = out.stdout.strip().splitlines()[-1].split()
     return float(cpu), float(wall)
 
@@ -44,12 +57,17 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
-    cold, cached = [], []
+    cold, cached, floor = [], [], []
     for _ in range(args.repeats):
         with tempfile.TemporaryDirectory() as cache:
             cold.append(timed(cache))
             cached.append(timed(cache))
-    for name, runs in (("cold start (compile every kernel)", cold), ("cached start (load compiled kernels)", cached)):
+        with tempfile.TemporaryDirectory() as folder:
+            Path(folder, "trivial.py").write_text(TRIVIAL)
+            timed(folder, FLOOR, Path(folder))  # fills the cache
+            floor.append(timed(folder, FLOOR, Path(folder)))
+    for name, runs in (("cold start (compile every kernel)", cold), ("cached start (load compiled kernels)", cached),
+                       ("numba's floor (import numba, load one trivial cached function)", floor)):
         print(f"{name}: CPU s {spread([c for c, _ in runs])}; wall s {spread([w for _, w in runs])}")
 
 

@@ -24,7 +24,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .analysis import _near_pairs
 from .config import DPHI_MIN, MAX_LENGTH, MIN_RADIUS, TOLERANCES, Cell, Tolerances, check_memory
 from .descent.batch import GROW, REDROP, STOP, Outcomes, Particles, settle_many
 from .descent.settle import settle, start_height, wrapped_positions
@@ -183,6 +182,8 @@ def _check_boundary(boundary, rmax) -> None:
     span = np.ptp(centres[:, :2], axis=0) + 4.0 * float(radii.max()) + 1.0
     packing = Packing(centres - centres.min(axis=0) * [1, 1, 0], radii, np.full(len(radii), -1),
                       (float(2 * span[0]), float(2 * span[1])))
+    from .analysis import _near_pairs  # only for a boundary: the analysis module takes a while to import
+
     near = _near_pairs(packing, -TOLERANCES.overlap)
     if near.close:
         where = f"spheres {near.i[0]} and {near.j[0]}" if len(near.i) else f"{near.close} pairs of spheres"

@@ -23,7 +23,6 @@ from pathlib import Path
 import numpy as np
 from numba import njit
 
-from .analysis import _near_pairs
 from .config import MAX_CLUSTER_SPHERES, MAX_LENGTH, MIN_RADIUS
 from .errors import ConfigError
 from .packing import Packing
@@ -81,6 +80,8 @@ def _first_overlap_by_cells(
     span = centres.max(axis=0) - low + 4.0 * float(radii.max()) + 1.0
     packing = Packing(centres - low * [1.0, 1.0, 0.0], radii, np.zeros(len(radii), np.int64),
                       (float(2.0 * span[0]), float(2.0 * span[1])))  # wide: no periodic image is near
+    from .analysis import _near_pairs  # only for big clusters: the module takes a while to import
+
     near = _near_pairs(packing, reach - OVERLAP_TOLERANCE + 1e-9)  # a superset; checked below
     if not near.listed:  # more close pairs than a valid cluster has: massive overlaps
         return _first_overlap_of_all_pairs(centres, radii, jitter, jitter_size)
