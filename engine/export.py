@@ -23,7 +23,6 @@ import shutil
 import tempfile
 from pathlib import Path
 
-import meshio
 import numpy as np
 
 from .atomic import atomic_write
@@ -51,6 +50,8 @@ def _rows(columns: list[np.ndarray], separator: str, prefix: str = "") -> str:
 
 
 def _meshio(packing: Packing, path: Path, file_format: str) -> None:
+    import meshio  # here, not at the top: `sdbd deposit` builds the export command's parser too
+
     mesh = meshio.Mesh(
         points=packing.centres,
         cells=[("vertex", np.arange(packing.n_spheres, dtype=np.int64).reshape(-1, 1))],

@@ -5,9 +5,9 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-from matplotlib.figure import Figure
 from rich.console import Console
 from rich.table import Table
 
@@ -17,6 +17,9 @@ from ..errors import ConfigError
 from ..packing_files import load_pile, read_packing
 from ..segregation import SpeciesFigures, species_figures
 from . import outputs
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 _LABELS = {
     "particles": "particles",
@@ -102,6 +105,8 @@ def _save(figure: Figure, path: Path) -> None:
 
 def write_plots(analysis: Analysis, directory: Path) -> list[Path]:
     """phi(z), the contact distribution and the orientation histogram as PNGs in ``directory``."""
+    from matplotlib.figure import Figure  # here, not at the top: `sdbd deposit` builds this parser too
+
     paths = [directory / name for name in ("phi_profile.png", "contacts.png", "orientation.png")]
     edges, phi = analysis.profile
     figure = Figure(figsize=(6, 4), layout="constrained")
@@ -173,6 +178,8 @@ def _species_table(figures: SpeciesFigures) -> Table:
 
 def write_species_plots(figures: SpeciesFigures, directory: Path) -> list[Path]:
     """The segregation profile (number fraction of each species against height) as a PNG."""
+    from matplotlib.figure import Figure
+
     path = directory / "segregation.png"
     figure = Figure(figsize=(6, 4), layout="constrained")
     axes = figure.add_subplot()
