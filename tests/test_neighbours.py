@@ -12,8 +12,8 @@ from scipy.optimize import brentq
 
 from engine.config import TOLERANCES
 from engine.descent.falling import fall
-from engine.descent.rolling import earliest_collision, no_candidate, rotation_frame
-from engine.descent.state import NONE, ONE_COLLISION, STATE
+from engine.descent.rolling import ClusterSpheres, Excluded, earliest_collision, no_candidate, rotation_frame
+from engine.descent.state import NONE, ONE_COLLISION, STATE, make_rules
 from engine.geometry import horizontal_axis
 from engine.pile import Pile
 
@@ -26,6 +26,7 @@ fall, earliest_collision, no_candidate, rotation_frame, horizontal_axis = (  # i
 
 BOX = 400.0
 RNG = np.random.default_rng(88)
+RULES = make_rules(TOLERANCES, 0.01)
 IMAGES = [np.array((BOX * i, BOX * j, 0.0)) for i, j in itertools.product((-1, 0, 1), repeat=2)]
 
 
@@ -71,8 +72,8 @@ def test_collision_search_along_an_arc_matches_every_image_sampled():
         towards = (c - p) / np.linalg.norm(c - p)
         bottom = np.arctan2(np.dot(n, np.cross(towards, (0, 0, -1.0))), np.dot(towards, (0, 0, -1.0)))
         best = earliest_collision(
-            world, radii, frame, bottom, NONE, NONE, NONE, NONE, pile.kernel_arrays(),
-            TOLERANCES.eps, TOLERANCES.eps_z, no_candidate(), ONE_COLLISION,
+            ClusterSpheres(world, radii), frame, bottom, Excluded(NONE, NONE, NONE, NONE),
+            pile.kernel_arrays(), RULES, no_candidate(), ONE_COLLISION,
         )
         expected = None
         axis = np.asarray(n)

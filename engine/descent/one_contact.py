@@ -18,6 +18,8 @@ from .modes import adopt_mode, put_contact, select_mode
 from .neighbours import nearest_image
 from .rolling import (
     NO_VARIANT,
+    ClusterSpheres,
+    Excluded,
     cm_at,
     earliest_collision,
     earliest_ground,
@@ -101,13 +103,14 @@ def roll_on_one(world, radii, c, pile, state, rules, rng, contacts):
     if right_side(frame, phi) and no_rise(frame, phi, rules.eps_z):
         later = offer(later, frame, phi, ONE_HORIZONTAL, contact_sphere, fixed_sphere, NO_VARIANT, NONE, NONE, ZERO)
     later = offer(later, frame, bottom, ONE_BOTTOM, contact_sphere, fixed_sphere, NO_VARIANT, NONE, NONE, ZERO)  # R1-d
-    later = earliest_ground(world, radii, frame, rules.eps_z, later, ONE_GROUND)  # R1-e
+    cluster = ClusterSpheres(world, radii)
+    later = earliest_ground(cluster, frame, rules.eps_z, later, ONE_GROUND)  # R1-e
     tabu_sphere = state.tabu_sphere if state.tabu_rolling == 1 else NONE
     tabu_fixed = state.tabu_fixed if state.tabu_rolling == 1 else NONE
-    best = earliest_collision(  # R1-b, inserted after R1-a and before the others
-        world, radii, frame, search_end(search_end(bottom, best), later), fixed_sphere, NONE,
-        tabu_sphere, tabu_fixed, pile, rules.eps, rules.eps_z, best, ONE_COLLISION,
-    )
+    excluded = Excluded(fixed_sphere, NONE, tabu_sphere, tabu_fixed)
+    end = search_end(search_end(bottom, best), later)
+    # R1-b, inserted after R1-a and before the others
+    best = earliest_collision(cluster, frame, end, excluded, pile, rules, best, ONE_COLLISION)
     best = take_later(best, later)
 
     phi = best.angle

@@ -57,6 +57,25 @@ class Candidate(NamedTuple):
     image: tuple
 
 
+class ClusterSpheres(NamedTuple):
+    """The moving cluster's spheres: ``centres`` (K, 3) in the world, ``radii`` (K,)."""
+
+    centres: np.ndarray
+    radii: np.ndarray
+
+
+class Excluded(NamedTuple):
+    """Contacts a collision search must not find: the fixed spheres the rotation turns on
+    (``pivot_1``, ``pivot_2``: its contacts, NONE for none), and the tabu contact, cluster sphere
+    ``tabu_sphere`` touching fixed sphere ``tabu_fixed`` (NONE, NONE for none), which the last
+    event released."""
+
+    pivot_1: int
+    pivot_2: int
+    tabu_sphere: int
+    tabu_fixed: int
+
+
 @helper
 def no_candidate():
     return Candidate(-math.inf, 0.0, -1, -1, -1, -1, -1, -1, ZERO)
@@ -126,7 +145,7 @@ def take_later(best, later):
 
 
 @helper
-def earliest_collision(world, radii, frame, end, skip_a, skip_b, tabu_sphere, tabu_fixed, pile, eps, eps_z, best, kind):
+def earliest_collision(cluster, frame, end, excluded, pile, rules, best, kind):
     """The earlier of ``best`` and the first collision of a cluster sphere with a fixed sphere
     during the rotation by angles in [0, end] (spec §4.1 R1-b, §4.2 R2-a).
 
@@ -138,22 +157,20 @@ def earliest_collision(world, radii, frame, end, skip_a, skip_b, tabu_sphere, ta
 
     Parameters
     ----------
-    world : (K, 3) float64
-        Cluster sphere centres at the start of the rotation.
-    radii : (K,) float64
-        Their radii.
+    cluster : ClusterSpheres
+        The moving cluster's spheres at the start of the rotation: ``centres`` (K, 3) float64,
+        ``radii`` (K,) float64.
     frame : Frame
         The rotation.
     end : float
         Largest angle searched.
-    skip_a, skip_b : int
-        Fixed spheres not to collide with (the contacts the rotation is on), or NONE.
-    tabu_sphere, tabu_fixed : int
-        A contact (cluster sphere, fixed sphere) not to collide again, or NONE.
+    excluded : Excluded
+        The contacts not to collide with: the fixed spheres the rotation turns on and the tabu
+        contact.
     pile : PileArrays
         The fixed spheres and their grid.
-    eps, eps_z : float
-        Tolerances of the distance roots and of the cm's rise.
+    rules : Rules
+        Its ``eps`` (tolerance of the distance roots) and ``eps_z`` (allowed rise of the cm).
     best : Candidate
         The best candidate so far (`no_candidate()` for none).
     kind : int
@@ -164,6 +181,10 @@ def earliest_collision(world, radii, frame, end, skip_a, skip_b, tabu_sphere, ta
     Candidate
         ``best``, or the collision (with the ``image`` of the fixed centre hit).
     """
+    world, radii = cluster
+    pivot_1, pivot_2, tabu_sphere, tabu_fixed = excluded
+    eps = rules.eps
+    eps_z = rules.eps_z
     a = frame.a
     n = frame.n
     grid = pile.grid
@@ -184,7 +205,7 @@ def earliest_collision(world, radii, frame, end, skip_a, skip_b, tabu_sphere, ta
                         q = (centres[j, 0] + shift_x, centres[j, 1] + shift_y, centres[j, 2])
                         if (
                             lo[0] <= q[0] <= hi[0] and lo[1] <= q[1] <= hi[1] and lo[2] <= q[2] <= hi[2]
-                            and not (j == skip_a or j == skip_b or (k == tabu_sphere and j == tabu_fixed))
+                            and not (j == pivot_1 or j == pivot_2 or (k == tabu_sphere and j == tabu_fixed))
                         ):
                             roots, phi1, phi2 = distance_roots(circle, q, radii[k] + pile.radii[j], eps)
                             for root in range(roots):
@@ -202,9 +223,10 @@ def earliest_collision(world, radii, frame, end, skip_a, skip_b, tabu_sphere, ta
 
 
 @helper
-def earliest_ground(world, radii, frame, eps_z, best, kind):
-    """The best of ``best`` and a cluster sphere reaching the floor (spec R1-e, R2-f):
-    (E-height) with h = R_k."""
+def earliest_ground(cluster, frame, eps_z, best, kind):
+    """The best of ``best`` and a sphere of the `ClusterSpheres` reaching the floor (spec R1-e,
+    R2-f): (E-height) with h = R_k."""
+    world, radii = cluster
     for k in range(len(radii)):
         circle = circle_frame(row(world, k), frame.a, frame.n)
         count, phi1, phi2 = height_roots(circle, radii[k])

@@ -31,6 +31,8 @@ from .modes import PAIR, adopt_mode, opening_rate_one, pair_axis, put_contact, s
 from .neighbours import nearest_image
 from .rolling import (
     NO_VARIANT,
+    ClusterSpheres,
+    Excluded,
     cm_at,
     earliest_collision,
     earliest_ground,
@@ -93,11 +95,12 @@ def disconnect_roots(c, m, p_keep, p_lose, d_lose):
 
 
 @helper
-def _offer_disconnect(frame, c, m, p_keep, p_lose, d_lose, rules, best, variant):
-    """R2-b for losing contact (d_lose, p_lose) while keeping the rotation on p_keep."""
+def _offer_disconnect(frame, c, p_keep, p_lose, d_lose, rules, best, variant):
+    """R2-b for losing contact (d_lose, p_lose) while keeping the rotation on p_keep; ``c`` is
+    the cm at the start of the pair rotation `Frame`."""
     if not opening_rate_one(p_keep, c, d_lose, p_lose) < 0.0:
         return best
-    count, phi1, phi2 = disconnect_roots(c, m, p_keep, p_lose, d_lose)
+    count, phi1, phi2 = disconnect_roots(c, frame.n, p_keep, p_lose, d_lose)
     for root in range(count):
         phi = phi1 if root == 0 else phi2
         if not right_side(frame, phi):
@@ -173,8 +176,8 @@ def roll_on_two(world, radii, c, pile, state, rules, rng, contacts):
     d2 = row(world, sphere_2)
     best = no_candidate()
     later = no_candidate()
-    later = _offer_disconnect(frame, c, m, q1, q2, d2, rules, later, KEEP_FIRST_CLEAN)  # R2-b:
-    later = _offer_disconnect(frame, c, m, q2, q1, d1, rules, later, KEEP_SECOND_CLEAN)  # lose 2, then 1
+    later = _offer_disconnect(frame, c, q1, q2, d2, rules, later, KEEP_FIRST_CLEAN)  # R2-b:
+    later = _offer_disconnect(frame, c, q2, q1, d1, rules, later, KEEP_SECOND_CLEAN)  # lose 2, then 1
     put_contact(contacts, FIRST, sphere_1, fixed_1, q1, d1)  # R2-c
     put_contact(contacts, SECOND, sphere_2, fixed_2, q2, d2)
     mode, first, second = select_mode(contacts, TWO_CONTACTS, c, rules.eps_t)
@@ -187,11 +190,12 @@ def roll_on_two(world, radii, c, pile, state, rules, rng, contacts):
     later = _offer_horizontal(frame, d1, q1, d2, q2, rules.eps_z, later, FIRST_LEVEL)  # R2-d
     later = _offer_horizontal(frame, d2, q2, d1, q1, rules.eps_z, later, SECOND_LEVEL)
     later = offer(later, frame, bottom, TWO_BOTTOM, NONE, NONE, NO_VARIANT, NONE, NONE, ZERO)  # R2-e
-    later = earliest_ground(world, radii, frame, rules.eps_z, later, TWO_GROUND)  # R2-f
-    best = earliest_collision(  # R2-a, inserted before all the others
-        world, radii, frame, search_end(bottom, later), fixed_1, fixed_2, NONE, NONE,
-        pile, rules.eps, rules.eps_z, best, TWO_COLLISION,
-    )
+    cluster = ClusterSpheres(world, radii)
+    later = earliest_ground(cluster, frame, rules.eps_z, later, TWO_GROUND)  # R2-f
+    excluded = Excluded(fixed_1, fixed_2, NONE, NONE)
+    end = search_end(bottom, later)
+    # R2-a, inserted before all the others
+    best = earliest_collision(cluster, frame, end, excluded, pile, rules, best, TWO_COLLISION)
     best = take_later(best, later)
 
     phi = best.angle
