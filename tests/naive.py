@@ -99,3 +99,23 @@ def select_mode(fixed, moving, c, threshold=0.0):
                 best = (kind,) + tuple(x for x in (i, j) if x is not None)
                 best_gamma = gamma
     return best
+
+
+def contacts_by_proximity(world, radii, centres, fixed_radii, box, eps_contact, tabu=(-1, -1)):
+    """Contacts of a cluster by their definition: every cluster sphere k against every fixed
+    sphere j in every periodic image (shifts -1, 0, 1 periods in x and y), touching when the gap
+    ``|x_k - (s_j + shift)| - R_k - R_j`` is below ``eps_contact``; the ``tabu`` pair (k, j)
+    left out. Returns ``(floor, found)``: the first cluster sphere with ``z - R < eps_contact``
+    (or None), and the contacts as a list of ``(k, j, image of s_j)``."""
+    floor = next((k for k in range(len(radii)) if world[k, 2] - radii[k] < eps_contact), None)
+    found = []
+    for k in range(len(radii)):
+        for j in range(len(fixed_radii)):
+            if (k, j) == tuple(tabu):
+                continue
+            for i in (-1, 0, 1):
+                for m in (-1, 0, 1):
+                    q = centres[j] + (i * box[0], m * box[1], 0.0)
+                    if np.linalg.norm(world[k] - q) - radii[k] - fixed_radii[j] < eps_contact:
+                        found.append((k, j, q))
+    return floor, found
