@@ -7,9 +7,14 @@ it made (`Packing`); bad input raises `ConfigError`. Analysis, exports and files
 """
 
 import importlib
+import os
 
 from .config import Cell, Tolerances
 from .errors import ConfigError
+from .kernel_cache import drop_stale_kernels
+
+if not os.environ.get("NUMBA_CACHE_DIR"):  # numba's cache is then the package's own __pycache__
+    drop_stale_kernels()
 
 # imported when first used: numpy and numba take a second, and ``sdbd`` (which imports this
 # package first) must already handle Ctrl-C by then
