@@ -38,8 +38,9 @@ FLAGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
 @pytest.fixture(scope="module")
 def app(warm_numba):
     # compiled kernels first (the cache is keyed on the engine's sources); small spiky particles, added slowly: software WebGL redraws the scene at every change
-    app = App(Config(shape=Shape.spiky(2), count=3000, seed=1), port=0, quiet=True, tick=0.2)
-    app.worker.speed_limit = 15  # keep the run going while the test clicks
+    app = App(Config(shape=Shape.spiky(2), count=3000, seed=1), port=0, quiet=True, tick=0.2, start=False)
+    app.worker.speed_limit = 15  # keep the run going while the test clicks (set before it starts)
+    app.run.start(Config(shape=Shape.spiky(2), count=3000, seed=1))
     yield app
     app.close()
 

@@ -177,9 +177,10 @@ def test_one_click_downloads_and_a_centred_png(browser, app, tmp_path):
 
 
 def test_stale_figures_are_marked_then_refreshed(browser, warm_numba):
-    app = App(small(400), port=0, quiet=True, tick=0.1, analysis_interval=3600.0)
+    app = App(small(400), port=0, quiet=True, tick=0.1, analysis_interval=3600.0, start=False)
     try:
-        app.worker.speed_limit = 20
+        app.worker.speed_limit = 20  # before the run starts: unlimited, the 400 settle within a second
+        app.run.start(small(400))
         page, _ = open_page(browser, app)
         wait_for(lambda: app.publish() >= 0 and app.particles_shown >= 10, timeout=180)
         figures = app.analyse()

@@ -275,9 +275,10 @@ def test_replay_controls(app):
 
 
 def test_trace_next_pauses_and_close_resumes():
-    app = App(small(2000), port=0, quiet=True, tick=0.05)
+    app = App(small(2000), port=0, quiet=True, tick=0.05, start=False)
     try:
-        app.worker.speed_limit = 300
+        app.worker.speed_limit = 300  # before the run starts, or the pile may be done first
+        app.run.start(small(2000))
         wait_for(lambda: app.worker.status().settled > 20)
         click(app.gui.gui_trace_next)
         assert app.replays.state is not None and app.worker.status().state == PAUSED
