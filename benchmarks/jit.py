@@ -7,7 +7,9 @@ processes) and the wall time of ``import engine`` + two particles settled by the
 traced on the one-particle path, with an empty ``NUMBA_CACHE_DIR`` (compiles everything) and again
 with the filled cache (loads it). For scale, numba's own floor: importing numba and loading one
 trivial cached function. Run it with the Python of a user's install (a venv with only the declared
-dependencies: numba imports scipy and cffi when it finds them, which adds ~0.3 s).
+dependencies: numba imports scipy and cffi when it finds them, which adds ~0.3 s). Python writes
+its bytecode cache as on a user's machine, even where ``PYTHONDONTWRITEBYTECODE`` is set (without it
+every start compiles the engine's sources again, ~0.05 s).
 """
 
 from __future__ import annotations
@@ -48,6 +50,7 @@ TRIVIAL = "from numba import njit\n\n@njit(cache=True)\ndef plus_one(x):\n    re
 def timed(cache: str, probe: str = PROBE, cwd: Path = Path(__file__).resolve().parent.parent) -> tuple[float, float]:
     """(CPU, wall) seconds of the probe in a fresh process."""
     env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+    env.pop("PYTHONDONTWRITEBYTECODE", None)  # Python's bytecode cache as on a user's machine
     out = subprocess.run([sys.executable, "-c", probe], env=env, cwd=cwd, capture_output=True, text=True, check=True)
     cpu, wall = out.stdout.strip().splitlines()[-1].split()
     return float(cpu), float(wall)
