@@ -281,7 +281,9 @@ def test_trace_next_pauses_and_close_resumes():
         app.run.start(small(2000))
         wait_for(lambda: app.worker.status().settled > 20)
         click(app.gui.gui_trace_next)
-        assert app.replays.state is not None and app.worker.status().state == PAUSED
+        assert app.replays.state is not None
+        # "paused" once the worker thread stands between two particles (it may be in its speed-limit sleep)
+        wait_for(lambda: app.worker.status().state == PAUSED, timeout=30)
         index = app.replays.state.replay.trace.settled.index
         assert index >= 20
         app.gui.gui_close_replay.value = True
