@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .config import DPHI_MIN, MAX_LENGTH, MIN_RADIUS, TOLERANCES, Cell, Tolerances, check_memory
-from .descent.batch import GROW, REDROP, STOP, Outcomes, Particles, settle_many
+from .descent.batch import GROW, REDROP, STOP, Dropping, Outcomes, Particles, settle_many
 from .descent.settle import settle, start_height, wrapped_positions
 from .descent.state import COLLAPSED, STALLED, STATE, STATUS_NAMES, STOPPED, TRACE_EVENT, make_rules
 from .errors import ConfigError
@@ -372,7 +372,8 @@ class Deposition:
             local, reason = settle_many(
                 Particles(block.offsets, block.radii, block.rotations, block.centres),
                 first - block.start, min(stop, block.stop) - block.start,
-                self._single, self.config.redrop, self.config.extent, DROP_CLEARANCE,
+                Dropping(bool(self._single), bool(self.config.redrop), float(self.config.extent),
+                         float(DROP_CLEARANCE)),
                 pile, pile_size, self.rules, self.stream.state, self.stop_flag, Outcomes(*self._batch_out),
             )
             self.pile.count = int(pile_size[0])

@@ -31,6 +31,18 @@ class Particles(NamedTuple):
     centres: np.ndarray
 
 
+class Dropping(NamedTuple):
+    """How the batch drops its particles: ``single`` spheres (no contact re-detection); ``redrop``
+    (stop with REDROP at a collapsed or stalled particle, else freeze it where it stopped);
+    ``reach``, a bound of the distance of any sphere surface from the cm; ``clearance``, the drop
+    height of the lowest sphere above the pile's top."""
+
+    single: bool
+    redrop: bool
+    reach: float
+    clearance: float
+
+
 class Outcomes(NamedTuple):
     """What the batch kernel records per particle (N rows each): events, final status, contacts,
     centre of mass (N, 3) and rotation (N, 3, 3)."""
@@ -43,7 +55,7 @@ class Outcomes(NamedTuple):
 
 
 @njit(cache=True, nogil=True)
-def settle_many(particles, first, last, single, redrop, reach, clearance, pile, pile_size, rules, rng, stop_flag, out):
+def settle_many(particles, first, last, dropping, pile, pile_size, rules, rng, stop_flag, out):
     """Settle particles ``first .. last-1`` onto the pile in order and add them to it.
 
     Parameters
@@ -52,14 +64,8 @@ def settle_many(particles, first, last, single, redrop, reach, clearance, pile, 
         All drawn particles (read only).
     first, last : int
         The range to settle.
-    single : bool
-        Single spheres (no contact re-detection).
-    redrop : bool
-        Stop with REDROP at a collapsed or stalled particle (else freeze it where it stopped).
-    reach : float
-        Bound of the distance of any sphere surface from the cm.
-    clearance : float
-        Drop height of the lowest sphere above the pile's top.
+    dropping : Dropping
+        Single spheres or clusters, redrop or freeze, the particles' reach and drop clearance.
     pile : PileArrays
         The pile, with room for all the particles' spheres.
     pile_size : (2,) float64
@@ -80,6 +86,7 @@ def settle_many(particles, first, last, single, redrop, reach, clearance, pile, 
     is restored to before it), GROW (the grid is too low for particle ``next``), DREW (the
     particle before ``next`` drew from the stream) or STOP.
     """
+    single, redrop, reach, clearance = dropping
     grid = pile.grid
     spheres = particles.offsets.shape[1]
     count = int(pile_size[0])
