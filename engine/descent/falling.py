@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import math
 
-
 from ..jit import helper
 from .neighbours import wrapped_cell
 from .state import FALL_ON_GROUND, FALL_ON_SPHERE, FIRST, GROUND, NONE, ON_GROUND, clear_tabu, set_contact, set_event
@@ -90,11 +89,13 @@ def fall(world, radii, pile, state, eps_z):
     eps_z : float
         Allowed rise (a hit up to ``eps_z`` above a sphere still counts).
     """
-    floor = math.inf  # the fall to the floor: an upper bound of the shortest fall too
+    floor = math.inf  # the fall to the floor (of the first sphere to reach it): it bounds the search too
+    floor_k = NONE
     for k in range(len(radii)):
         drop = world[k, 2] - radii[k]
-        if drop > -eps_z:
-            floor = min(floor, drop)
+        if drop > -eps_z and drop < floor:
+            floor = drop
+            floor_k = k
     tabu_sphere = state.tabu_sphere
     tabu_fixed = state.tabu_fixed
     surface, _, _ = _earliest_hit(world, radii, pile, tabu_sphere, tabu_fixed, eps_z, SURFACE_CELLS, floor)
@@ -102,11 +103,9 @@ def fall(world, radii, pile, state, eps_z):
         world, radii, pile, tabu_sphere, tabu_fixed, eps_z, pile.head.shape[2], min(surface, floor)
     )
     ground_k = NONE
-    for k in range(len(radii)):
-        drop = world[k, 2] - radii[k]
-        if drop > -eps_z and drop < best:
-            best = drop
-            ground_k = k
+    if floor < best:  # the floor wins only when strictly nearer than every fixed sphere
+        best = floor
+        ground_k = floor_k
     clear_tabu(state)
     state.contacts = 1
     if ground_k >= 0:

@@ -26,7 +26,6 @@ import math
 from ..jit import helper
 
 
-
 @helper
 def nearest_image(centres, j, c, grid):
     """Image of fixed centre ``centres[j]`` closest to ``c`` in x and y (spec §1.3)."""

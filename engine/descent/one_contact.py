@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import math
 
-
 from ..geometry import ZERO, cross, dot, horizontal_axis, row, signed_angle, sub, unit
 from ..jit import helper
 from ..random_stream import symmetric
