@@ -23,6 +23,7 @@ import numpy as np
 from numba import njit
 
 from .errors import ConfigError
+from .geometry import cross, dot, norm, scale, sub, unit
 from .jit import helper
 from .mixture import Species, SpeciesDraw
 from .random_stream import STATE_SIZE, RandomStream, symmetric
@@ -39,12 +40,9 @@ DropPosition = Callable[[RandomStream, tuple[float, float]], tuple[float, float]
 def _draw_vector(state: np.ndarray) -> tuple[float, float, float]:
     """Symmetric draws (x, y, z in draw order) until 0.5 <= |a| <= 1."""
     while True:
-        x = symmetric(state)
-        y = symmetric(state)
-        z = symmetric(state)
-        norm = math.sqrt(x * x + y * y + z * z)
-        if 0.5 <= norm <= 1.0:
-            return x, y, z
+        a = (symmetric(state), symmetric(state), symmetric(state))  # x, y, z in draw order
+        if 0.5 <= norm(a) <= 1.0:
+            return a
 
 
 @njit(cache=True, nogil=True)
@@ -57,18 +55,14 @@ def random_rotation(state: np.ndarray) -> np.ndarray:
     (= r_x e1 + r_y e2 + r_z e3). e1 = unit(a); e2 = unit(b - (b.e1) e1) with b redrawn until
     also |b.e1| >= 0.1; e3 = e1 x e2.
     """
-    ax, ay, az = _draw_vector(state)
-    norm = math.sqrt(ax * ax + ay * ay + az * az)
-    e1 = (ax / norm, ay / norm, az / norm)
+    e1 = unit(_draw_vector(state))
     while True:
         b = _draw_vector(state)
-        along = b[0] * e1[0] + b[1] * e1[1] + b[2] * e1[2]
+        along = dot(b, e1)
         if abs(along) >= 0.1:
             break
-    e2x, e2y, e2z = b[0] - along * e1[0], b[1] - along * e1[1], b[2] - along * e1[2]
-    norm = math.sqrt(e2x * e2x + e2y * e2y + e2z * e2z)
-    e2 = (e2x / norm, e2y / norm, e2z / norm)
-    e3 = (e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2], e1[0] * e2[1] - e1[1] * e2[0])
+    e2 = unit(sub(b, scale(along, e1)))
+    e3 = cross(e1, e2)
     rotation = np.empty((3, 3))
     for i in range(3):  # element by element: numba's array-slice assignment costs seconds to compile
         rotation[i, 0] = e1[i]
