@@ -12,7 +12,6 @@ an older version of a helper in another file could otherwise be loaded and pass 
 from __future__ import annotations
 
 import gzip
-import hashlib
 import os
 import shutil
 import subprocess
@@ -21,16 +20,9 @@ import tempfile
 import types
 from pathlib import Path
 
+from engine.kernel_cache import sources_digest  # imports neither numpy nor numba
 
-def _engine_digest() -> str:
-    engine = Path(__file__).resolve().parent.parent / "engine"
-    digest = hashlib.sha256()
-    for path in sorted(engine.rglob("*.py")):
-        digest.update(path.relative_to(engine).as_posix().encode() + b"\0" + path.read_bytes() + b"\0")
-    return digest.hexdigest()[:16]
-
-
-os.environ["NUMBA_CACHE_DIR"] = str(Path(tempfile.gettempdir()) / "sdbd-numba-cache" / _engine_digest())
+os.environ["NUMBA_CACHE_DIR"] = str(Path(tempfile.gettempdir()) / "sdbd-numba-cache" / sources_digest()[:16])
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
