@@ -13,10 +13,10 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
 from .config import TOLERANCES
 from .errors import ConfigError
+from .jit import njit
 from .packing import Packing
 
 AXIS_GAP = 0.01

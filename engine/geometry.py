@@ -15,9 +15,8 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 
-from .jit import helper
+from .jit import helper, njit
 
 #: Below this length a vector is treated as zero when normalising.
 TINY = 1e-300

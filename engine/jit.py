@@ -1,4 +1,7 @@
-"""How the engine's inner kernels are compiled: `helper`, for functions only kernels call.
+"""How the engine's kernels are compiled: numba's `njit` for entry points, `helper` for inner kernels.
+
+Every engine module takes ``njit`` from here, so that importing any kernel first loads numba
+without its BLAS probe (`_import_numba_without_blas_probe`).
 
 numba compiles every ``@njit`` function with a wrapper that converts Python arguments to native
 ones and back, so that it can be called from Python. For the many small functions that only other
@@ -14,8 +17,40 @@ or the app calls one.
 
 from __future__ import annotations
 
+import importlib
+import sys
+
 from numba import njit
 from numba.core.registry import CPUDispatcher
+
+#: the module numba's BLAS probe imports (with the whole of ``scipy.linalg``)
+BLAS_PROBE_MODULE = "scipy.linalg.cython_blas"
+
+
+def _import_numba_without_blas_probe() -> None:
+    """Load numba's array functions with its BLAS probe failing fast.
+
+    On loading its first kernel (compiled or cached) numba imports ``numba.np.arraymath``, which
+    checks for a BLAS by importing ``scipy.linalg.cython_blas``: where SciPy is installed that is
+    all of ``scipy.linalg``, about 0.3-0.45 s of every start (`benchmarks/jit.py`). The engine's
+    kernels use no BLAS (``tests/test_packaging.py``), so the probe is made to find none, as
+    without SciPy. The module is blocked only for that import: SciPy stays importable. Left in
+    numba: ``np.convolve``/``np.correlate`` compiled later in the same process take numba's loop
+    instead of BLAS. Nothing is changed when numba or SciPy's BLAS were loaded before.
+    """
+    if "numba.np.arraymath" in sys.modules or BLAS_PROBE_MODULE in sys.modules:
+        return
+    sys.modules[BLAS_PROBE_MODULE] = None  # an import of it raises ImportError at once
+    try:
+        importlib.import_module("numba.np.arraymath")
+    finally:
+        if sys.modules.get(BLAS_PROBE_MODULE, "") is None:
+            del sys.modules[BLAS_PROBE_MODULE]
+
+
+_import_numba_without_blas_probe()
+
+__all__ = ["BLAS_PROBE_MODULE", "HELPER_OPTIONS", "HelperDispatcher", "helper", "njit"]
 
 #: numba options of a helper: cached, nopython, no Python or C-callback entry points.
 HELPER_OPTIONS = {"cache": True, "no_cpython_wrapper": True, "no_cfunc_wrapper": True}

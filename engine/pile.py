@@ -14,10 +14,9 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 
 from .errors import ConfigError
-from .jit import helper
+from .jit import helper, njit
 from .packing import Packing
 
 

@@ -12,10 +12,9 @@ from __future__ import annotations
 import numbers
 
 import numpy as np
-from numba import njit
 
 from .errors import ConfigError
-from .jit import helper
+from .jit import helper, njit
 
 N_WORDS = 624
 """Words of the MT19937 key; ``state[N_WORDS]`` is the position of the next word."""

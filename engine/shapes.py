@@ -21,10 +21,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from numba import njit
 
 from .config import MAX_CLUSTER_SPHERES, MAX_LENGTH, MIN_RADIUS
 from .errors import ConfigError
+from .jit import njit
 from .packing import Packing
 from .random_stream import symmetric, uniform
 

@@ -20,11 +20,10 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
 from .errors import ConfigError
 from .geometry import cross, dot, norm, scale, sub, unit
-from .jit import helper
+from .jit import helper, njit
 from .mixture import Species, SpeciesDraw
 from .random_stream import STATE_SIZE, RandomStream, symmetric
 from .shapes import Shape, _jittered, generate

@@ -16,7 +16,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
+
+from .jit import njit
 
 DEFAULT_CELLS = 160
 """Voxels along the longest edge of the sampled box."""

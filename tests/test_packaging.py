@@ -1,8 +1,9 @@
 """What a user's install needs is declared and shipped (the fresh-venv run of `.ci/smoke` checks
 the same from a wheel): every third-party module that engine/ and app/ import is a declared runtime
 dependency, no numba kernel calls BLAS/LAPACK (numba takes it from scipy, which users lack), and
-every static file the app reads is package data. The engine never imports the app, and no Python
-code calls an inner kernel (`engine.jit.helper`, compiled without a Python entry point)."""
+every static file the app reads is package data. The engine never imports the app, no Python
+code calls an inner kernel (`engine.jit.helper`, compiled without a Python entry point), and the
+engine's kernels load without numba's BLAS probe importing ``scipy.linalg``."""
 
 from __future__ import annotations
 
@@ -200,3 +201,65 @@ def test_sdbd_deposit_does_not_import_the_browser_app(tmp_path):
               "print(code, sorted(m for m in ('viser', 'app.server', 'app.gui', 'trimesh') if m in sys.modules))")
     result = subprocess.run([sys.executable, "-c", script], cwd=tmp_path, capture_output=True, text=True, timeout=600)
     assert result.stdout.split() == ["0", "[]"], result.stdout + result.stderr
+
+
+def _numba_imports(tree: ast.Module) -> list[str]:
+    """Lines where a module takes ``njit`` or ``jit`` from numba itself."""
+    uses = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and node.level == 0 and node.module == "numba":
+            uses += [f"line {node.lineno}: from numba import {a.name}" for a in node.names if a.name in ("njit", "jit")]
+        elif isinstance(node, ast.Attribute) and ast.unparse(node) in ("numba.njit", "numba.jit"):
+            uses.append(f"line {node.lineno}: {ast.unparse(node)}")
+    return uses
+
+
+def test_every_engine_kernel_is_compiled_through_engine_jit():
+    """Every module takes njit from engine.jit, so numba is loaded without its BLAS probe first."""
+    offenders = [f"{path.relative_to(ROOT)} {use}" for path in _sources("engine") if path.name != "jit.py"
+                 for use in _numba_imports(ast.parse(path.read_text(encoding="utf-8")))]
+    assert not offenders, "take njit from engine.jit:\n" + "\n".join(offenders)
+
+
+def test_the_numba_import_check_sees_a_direct_import():
+    tree = ast.parse("from numba import njit, prange\nimport numba\nf = numba.njit(cache=True)(g)\n")
+    assert _numba_imports(tree) == ["line 1: from numba import njit", "line 3: numba.njit"]
+
+
+LOAD_AND_REPORT = """
+import sys
+{setup}
+run = Deposition(Config(shape=Shape.spiky(3), count=3))
+run.run(2)
+run.trace_next()
+loaded = "scipy.linalg" in sys.modules
+import numba
+import numpy as np
+import scipy.linalg
+
+@numba.njit
+def product(a, b):
+    return np.dot(a, b)
+
+print(loaded, scipy.linalg.det([[1.0, 2.0], [3.0, 4.0]]), product(np.ones(3), np.ones(3)))
+"""
+
+
+def _load_and_report(setup: str) -> list[str]:
+    import subprocess
+
+    script = LOAD_AND_REPORT.format(setup=setup)
+    result = subprocess.run([sys.executable, "-c", script], cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stderr
+    return result.stdout.split()
+
+
+def test_kernels_load_without_importing_scipy_linalg(warm_numba):
+    """numba's BLAS probe would import all of scipy.linalg (0.3-0.45 s of every start); SciPy and
+    numba's own BLAS (np.dot) still work afterwards in the same process."""
+    pytest.importorskip("scipy")
+    engine_first = "from engine.deposition import Config, Deposition\nfrom engine.shapes import Shape"
+    assert _load_and_report(engine_first) == ["False", "-2.0", "3.0"]
+    # the control: with numba's array functions loaded before the engine, the probe runs as usual
+    numba_first = "import numba.np.arraymath\n" + engine_first
+    assert _load_and_report(numba_first) == ["True", "-2.0", "3.0"]

@@ -12,8 +12,8 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 
+from ..jit import njit
 from ..pile import insert_spheres
 from .settle import descend, make_scratch, start_height, wrapped_positions
 from .state import COLLAPSED, STALLED, STATE, STOPPED, TRACE_EVENT

@@ -28,10 +28,9 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 
 from ..geometry import turn_pose
-from ..jit import helper
+from ..jit import helper, njit
 from ..pile import wrap_coordinate
 from .falling import fall
 from .modes import ContactList, adopt_mode, contact_list, put_contact, select_mode
