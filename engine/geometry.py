@@ -91,17 +91,17 @@ def wrap_angle(phi):
 
 
 @njit(cache=True)
-def turn_pose(n, phi, a, rotation, c):
-    """Rotate a pose in place by ``phi`` about the axis through ``a`` with unit direction ``n``
-    (Rodrigues): ``rotation <- Rot rotation`` (3, 3), ``c <- a + Rot (c - a)`` (3,).
+def turn_pose(direction, angle, point, rotation, centre):
+    """Rotate a pose in place by ``angle`` about the axis through ``point`` with unit ``direction``
+    (Rodrigues): ``rotation <- Rot rotation`` (3, 3), ``centre <- point + Rot (centre - point)`` (3,).
 
     Written out (no BLAS, which numba would take from scipy); the settle loop and
     `engine.trace.Trace.pose` share it, so a replayed pose is the engine's to the last bit.
     """
-    cp = math.cos(phi)
-    sp = math.sin(phi)
+    cp = math.cos(angle)
+    sp = math.sin(angle)
     t = 1.0 - cp
-    x, y, z = n[0], n[1], n[2]
+    x, y, z = direction[0], direction[1], direction[2]
     m00, m01, m02 = t * x * x + cp, t * x * y - sp * z, t * x * z + sp * y
     m10, m11, m12 = t * x * y + sp * z, t * y * y + cp, t * y * z - sp * x
     m20, m21, m22 = t * x * z - sp * y, t * y * z + sp * x, t * z * z + cp
@@ -110,10 +110,10 @@ def turn_pose(n, phi, a, rotation, c):
         rotation[0, j] = m00 * r0 + m01 * r1 + m02 * r2
         rotation[1, j] = m10 * r0 + m11 * r1 + m12 * r2
         rotation[2, j] = m20 * r0 + m21 * r1 + m22 * r2
-    d0, d1, d2 = c[0] - a[0], c[1] - a[1], c[2] - a[2]
-    c[0] = a[0] + m00 * d0 + m01 * d1 + m02 * d2
-    c[1] = a[1] + m10 * d0 + m11 * d1 + m12 * d2
-    c[2] = a[2] + m20 * d0 + m21 * d1 + m22 * d2
+    d0, d1, d2 = centre[0] - point[0], centre[1] - point[1], centre[2] - point[2]
+    centre[0] = point[0] + m00 * d0 + m01 * d1 + m02 * d2
+    centre[1] = point[1] + m10 * d0 + m11 * d1 + m12 * d2
+    centre[2] = point[2] + m20 * d0 + m21 * d1 + m22 * d2
 
 
 def rotation_matrix(n, phi) -> np.ndarray:

@@ -4,6 +4,9 @@ Motions are fall, rotation on one contact, rotation on a pair of contacts; a mot
 when it opens every other contact (normalised opening rate above ``eps_t``). Fewer contacts are
 steeper (fall, then any single, then pairs, §3.3), and among the feasible ones the steepest wins,
 the first enumerated on ties.
+
+The formula helpers take the spec's symbols: ``c`` the centre of mass, ``p`` a fixed centre, ``d``
+a cluster sphere's centre, ``m`` the pair axis.
 """
 
 from __future__ import annotations
@@ -98,9 +101,9 @@ def steepness_two(p_a, m, c):
 
 
 @helper
-def select_mode(contacts, count, c, eps_t):
+def select_mode(contacts, count, centre, eps_t):
     """Steepest feasible motion on the first ``count`` entries of the `ContactList` for the
-    centre of mass ``c``.
+    centre of mass ``centre``.
 
     Returns ``(mode, first, second)``: ``FALL``; ``SINGLE`` on contact ``first``; ``PAIR`` with
     ``first < second`` (the earlier list entry becomes contact 1); ``NO_MOTION`` (stable).
@@ -122,17 +125,17 @@ def select_mode(contacts, count, c, eps_t):
         p_i = row(fixed, i)
         feasible = True
         for j in range(count):
-            if j != i and not (opening_rate_one(p_i, c, row(moving, j), row(fixed, j)) > eps_t):
+            if j != i and not (opening_rate_one(p_i, centre, row(moving, j), row(fixed, j)) > eps_t):
                 feasible = False
                 break
         if feasible:
-            gamma = steepness_one(c, p_i)
+            gamma = steepness_one(centre, p_i)
             if gamma < best_gamma:
                 best_mode, best_first, best_second, best_gamma = SINGLE, i, -1, gamma
     for i in range(1, count):
         p_i = row(fixed, i)
         for j in range(i):
-            m = pair_axis(p_i, row(fixed, j), c)
+            m = pair_axis(p_i, row(fixed, j), centre)
             feasible = True
             for k in range(count):
                 if k != i and k != j and not (
@@ -141,7 +144,7 @@ def select_mode(contacts, count, c, eps_t):
                     feasible = False
                     break
             if feasible:
-                gamma = steepness_two(p_i, m, c)
+                gamma = steepness_two(p_i, m, centre)
                 if gamma < best_gamma:
                     best_mode, best_first, best_second, best_gamma = PAIR, j, i, gamma
     return best_mode, best_first, best_second

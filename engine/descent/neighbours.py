@@ -27,16 +27,16 @@ from ..jit import helper
 
 
 @helper
-def nearest_image(centres, j, c, grid):
-    """Image of fixed centre ``centres[j]`` closest to ``c`` in x and y (spec §1.3)."""
+def nearest_image(centres, sphere, centre, grid):
+    """Image of fixed centre ``centres[sphere]`` closest to ``centre`` in x and y (spec §1.3)."""
     lx = grid.period_x
     ly = grid.period_y
-    sx = centres[j, 0]
-    sy = centres[j, 1]
+    sx = centres[sphere, 0]
+    sy = centres[sphere, 1]
     return (
-        sx + lx * math.floor((c[0] - sx) / lx + 0.5),
-        sy + ly * math.floor((c[1] - sy) / ly + 0.5),
-        centres[j, 2],
+        sx + lx * math.floor((centre[0] - sx) / lx + 0.5),
+        sy + ly * math.floor((centre[1] - sy) / ly + 0.5),
+        centres[sphere, 2],
     )
 
 

@@ -51,14 +51,14 @@ from .state import (
 
 
 @helper
-def roll_on_one(world, radii, c, pile, state, rules, rng, contacts):
+def roll_on_one(world, radii, centre, pile, state, rules, rng, contacts):
     """Find the end of the rotation on the contact of cluster sphere ``state.contact_sphere[0]``
     with fixed sphere ``state.fixed_sphere[0]``; update ``state``.
 
     Parameters
     ----------
     world : (K, 3) float64
-        Cluster sphere centres; ``radii`` (K,) their radii; ``c`` the centre of mass (a vector).
+        Cluster sphere centres; ``radii`` (K,) their radii; ``centre`` the centre of mass (a vector).
     pile : PileArrays
         The fixed spheres and their grid.
     state : STATE record
@@ -76,17 +76,17 @@ def roll_on_one(world, radii, c, pile, state, rules, rng, contacts):
     """
     contact_sphere = state.contact_sphere[0]
     fixed_sphere = state.fixed_sphere[0]
-    p = nearest_image(pile.centres, fixed_sphere, c, pile.grid)
-    if abs(c[0] - p[0]) < rules.on_top and abs(c[1] - p[1]) < rules.on_top:
+    p = nearest_image(pile.centres, fixed_sphere, centre, pile.grid)
+    if abs(centre[0] - p[0]) < rules.on_top and abs(centre[1] - p[1]) < rules.on_top:
         # undefined axis: nudge the fixed centre for this event only (spec §7.1)
         nudge_x = p[0] + rules.eps * symmetric(rng)
         nudge_y = p[1] + rules.eps * symmetric(rng)
         p = (nudge_x, nudge_y, p[2])
         state.draws += 2
-    n = horizontal_axis(c, p)
-    frame = rotation_frame(c, p, n)
+    n = horizontal_axis(centre, p)
+    frame = rotation_frame(centre, p, n)
     down = (0.0, 0.0, -1.0)
-    towards_cm = unit(sub(c, p))
+    towards_cm = unit(sub(centre, p))
     bottom = math.atan2(dot(n, cross(towards_cm, down)), dot(towards_cm, down))
     best = no_candidate()
     later = no_candidate()

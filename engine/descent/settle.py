@@ -70,12 +70,12 @@ def make_scratch(spheres):
 
 
 @helper
-def world_positions(offsets, rotation, c, out):
-    """Sphere centres of the pose: ``c + rotation @ offset``."""
+def world_positions(offsets, rotation, centre, out):
+    """Sphere centres of the pose: ``centre + rotation @ offset``."""
     for k in range(len(offsets)):
         for i in range(3):
             out[k, i] = (
-                c[i]
+                centre[i]
                 + rotation[i, 0] * offsets[k, 0]
                 + rotation[i, 1] * offsets[k, 1]
                 + rotation[i, 2] * offsets[k, 2]
@@ -83,19 +83,19 @@ def world_positions(offsets, rotation, c, out):
 
 
 @njit(cache=True)
-def start_height(offsets, radii, rotation, c, top, clearance):
+def start_height(offsets, radii, rotation, centre, top, clearance):
     """Height of the cm at which the lowest sphere is ``clearance`` above the pile's ``top``."""
     lowest = np.inf
     for k in range(len(offsets)):
-        z = c[2] + rotation[2, 0] * offsets[k, 0] + rotation[2, 1] * offsets[k, 1] + rotation[2, 2] * offsets[k, 2]
-        lowest = min(lowest, z - c[2] - radii[k])
+        z = centre[2] + rotation[2, 0] * offsets[k, 0] + rotation[2, 1] * offsets[k, 1] + rotation[2, 2] * offsets[k, 2]
+        lowest = min(lowest, z - centre[2] - radii[k])
     return top + clearance - lowest
 
 
 @njit(cache=True)
-def wrapped_positions(offsets, rotation, c, grid, out):
+def wrapped_positions(offsets, rotation, centre, grid, out):
     """Sphere centres of the pose with x and y wrapped into the cell one by one (as stored)."""
-    world_positions(offsets, rotation, c, out)
+    world_positions(offsets, rotation, centre, out)
     for k in range(len(offsets)):
         out[k, 0] = wrap_coordinate(out[k, 0], grid.period_x)
         out[k, 1] = wrap_coordinate(out[k, 1], grid.period_y)
@@ -114,7 +114,7 @@ def _grown(contacts):
 
 
 @helper
-def redetect(world, radii, c, pile, state, rules, contacts):
+def redetect(world, radii, centre, pile, state, rules, contacts):
     """Contacts by proximity (gap < eps_contact), then the mode selection on all of them.
 
     Keeps the contact the last event released out (spec §11.12a); the floor counts (§11.10). A
@@ -157,14 +157,14 @@ def redetect(world, radii, c, pile, state, rules, contacts):
             if contacts.fixed_sphere[a] == contacts.fixed_sphere[b]:
                 state.status = COLLAPSED
                 return
-    mode, first, second = select_mode(contacts, count, (c[0], c[1], c[2]), rules.eps_t)
+    mode, first, second = select_mode(contacts, count, (centre[0], centre[1], centre[2]), rules.eps_t)
     for i in range(3):
         set_contact(state, i, NONE, NONE)
     adopt_mode(state, mode, first, second, contacts, count)
 
 
 @helper
-def _record(event, state, point, direction, angle, drop, rotation, c, shift_x, shift_y):
+def _record(event, state, point, direction, angle, drop, rotation, centre, shift_x, shift_y):
     """Write one trace row (a TRACE_EVENT record)."""
     event.status = state.status
     event.contacts = state.contacts
@@ -173,7 +173,7 @@ def _record(event, state, point, direction, angle, drop, rotation, c, shift_x, s
         event.fixed_sphere[i] = state.fixed_sphere[i]
         event.axis_point[i] = point[i]
         event.axis_direction[i] = direction[i]
-        event.centre[i] = c[i]
+        event.centre[i] = centre[i]
         for j in range(3):
             event.rotation[i, j] = rotation[i, j]
     event.tabu_sphere = state.tabu_sphere
@@ -190,15 +190,15 @@ def _record(event, state, point, direction, angle, drop, rotation, c, shift_x, s
 
 
 @njit(cache=True, nogil=True)
-def descend(offsets, radii, rotation, c, single, pile, rules, rng, states, trace, stop_flag, scratch):
+def descend(offsets, radii, rotation, centre, single, pile, rules, rng, states, trace, stop_flag, scratch):
     """`settle` with the caller's `Scratch` (the batch kernel makes it once for all particles)."""
     state = states[0]
     world = scratch.world
     contacts = scratch.contacts
     grid = pile.grid
     reset_state(state)
-    world_positions(offsets, rotation, c, world)
-    window_x, window_y, window_z = c[0], c[1], c[2]
+    world_positions(offsets, rotation, centre, world)
+    window_x, window_y, window_z = centre[0], centre[1], centre[2]
     unwrap_x = 0.0
     unwrap_y = 0.0
     events = 0
@@ -207,54 +207,57 @@ def descend(offsets, radii, rotation, c, single, pile, rules, rng, states, trace
             state.status = STOPPED
             break
         events += 1
-        previous_x, previous_y, previous_z = c[0], c[1], c[2]
-        cm = (c[0], c[1], c[2])
+        previous_x, previous_y, previous_z = centre[0], centre[1], centre[2]
+        cm = (centre[0], centre[1], centre[2])
         point = (0.0, 0.0, 0.0)
         direction = (0.0, 0.0, 0.0)
         angle = 0.0
         drop = 0.0
         if state.contacts == 0:
             drop = fall(world, radii, pile, state, rules.eps_z)
-            c[2] -= drop
+            centre[2] -= drop
         else:
             if state.contacts == 1:
                 point, direction, angle = roll_on_one(world, radii, cm, pile, state, rules, rng, contacts)
             else:
                 point, direction, angle = roll_on_two(world, radii, cm, pile, state, rules, rng, contacts)
-            turn_pose(direction, angle, point, rotation, c)
-        world_positions(offsets, rotation, c, world)
+            turn_pose(direction, angle, point, rotation, centre)
+        world_positions(offsets, rotation, centre, world)
         if not single and state.status == MOVING:
-            moved = math.sqrt((c[0] - previous_x) ** 2 + (c[1] - previous_y) ** 2 + (c[2] - previous_z) ** 2)
+            moved = math.sqrt(
+                (centre[0] - previous_x) ** 2 + (centre[1] - previous_y) ** 2 + (centre[2] - previous_z) ** 2
+            )
             if moved < rules.eps_collapse:
-                redetect(world, radii, c, pile, state, rules, contacts)
+                redetect(world, radii, centre, pile, state, rules, contacts)
         if events % rules.slow_events == 0 and state.status == MOVING:
             if events > rules.slow_events:  # the first window always passes, as in the reference
                 progress = math.sqrt(
-                    (c[0] + unwrap_x - window_x) ** 2 + (c[1] + unwrap_y - window_y) ** 2 + (c[2] - window_z) ** 2
+                    (centre[0] + unwrap_x - window_x) ** 2 + (centre[1] + unwrap_y - window_y) ** 2
+                    + (centre[2] - window_z) ** 2
                 )
                 if progress < rules.slow_distance:
                     state.status = STALLED
-            window_x, window_y, window_z = c[0] + unwrap_x, c[1] + unwrap_y, c[2]
+            window_x, window_y, window_z = centre[0] + unwrap_x, centre[1] + unwrap_y, centre[2]
         if events >= rules.max_events and state.status == MOVING:
             state.status = EVENT_LIMIT
         shift_x = 0.0
         shift_y = 0.0
-        if c[0] < 0.0:
+        if centre[0] < 0.0:
             shift_x = grid.period_x
-        elif c[0] > grid.period_x:
+        elif centre[0] > grid.period_x:
             shift_x = -grid.period_x
-        if c[1] < 0.0:
+        if centre[1] < 0.0:
             shift_y = grid.period_y
-        elif c[1] > grid.period_y:
+        elif centre[1] > grid.period_y:
             shift_y = -grid.period_y
         if shift_x != 0.0 or shift_y != 0.0:
-            c[0] += shift_x
-            c[1] += shift_y
+            centre[0] += shift_x
+            centre[1] += shift_y
             unwrap_x -= shift_x
             unwrap_y -= shift_y
-            world_positions(offsets, rotation, c, world)
+            world_positions(offsets, rotation, centre, world)
         if events <= len(trace):
-            _record(trace[events - 1], state, point, direction, angle, drop, rotation, c, shift_x, shift_y)
+            _record(trace[events - 1], state, point, direction, angle, drop, rotation, centre, shift_x, shift_y)
     return events
 
 

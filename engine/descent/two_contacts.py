@@ -95,12 +95,12 @@ def disconnect_roots(c, m, p_keep, p_lose, d_lose):
 
 
 @helper
-def _offer_disconnect(frame, c, p_keep, p_lose, d_lose, rules, best, variant):
-    """R2-b for losing contact (d_lose, p_lose) while keeping the rotation on p_keep; ``c`` is
+def _offer_disconnect(frame, centre, p_keep, p_lose, d_lose, rules, best, variant):
+    """R2-b for losing contact (d_lose, p_lose) while keeping the rotation on p_keep; ``centre`` is
     the cm at the start of the pair rotation `Frame`."""
-    if not opening_rate_one(p_keep, c, d_lose, p_lose) < 0.0:
+    if not opening_rate_one(p_keep, centre, d_lose, p_lose) < 0.0:
         return best
-    count, phi1, phi2 = disconnect_roots(c, frame.n, p_keep, p_lose, d_lose)
+    count, phi1, phi2 = disconnect_roots(centre, frame.n, p_keep, p_lose, d_lose)
     for root in range(count):
         phi = phi1 if root == 0 else phi2
         if not right_side(frame, phi):
@@ -143,7 +143,7 @@ def _offer_horizontal(frame, d_up, p_up, d_other, p_other, eps_z, best, variant)
 
 
 @helper
-def roll_on_two(world, radii, c, pile, state, rules, rng, contacts):
+def roll_on_two(world, radii, centre, pile, state, rules, rng, contacts):
     """Find the end of the rotation on contacts 0 and 1 of ``state`` (cluster spheres
     ``state.contact_sphere[:2]`` touching fixed spheres ``state.fixed_sphere[:2]``); update
     ``state``. Arguments as `engine.descent.one_contact.roll_on_one`.
@@ -156,9 +156,9 @@ def roll_on_two(world, radii, c, pile, state, rules, rng, contacts):
     fixed_1 = state.fixed_sphere[0]
     sphere_2 = state.contact_sphere[1]
     fixed_2 = state.fixed_sphere[1]
-    q1 = nearest_image(pile.centres, fixed_1, c, pile.grid)
-    q2 = nearest_image(pile.centres, fixed_2, c, pile.grid)
-    tilt = unit(cross(unit(sub(q2, q1)), unit(sub(c, q1))))
+    q1 = nearest_image(pile.centres, fixed_1, centre, pile.grid)
+    q2 = nearest_image(pile.centres, fixed_2, centre, pile.grid)
+    tilt = unit(cross(unit(sub(q2, q1)), unit(sub(centre, q1))))
     if abs(tilt[2]) < rules.in_plane:
         # cm in the vertical plane of the axis: direction undefined, nudge p1 (spec §7.1)
         xi = symmetric(rng)
@@ -168,19 +168,19 @@ def roll_on_two(world, radii, c, pile, state, rules, rng, contacts):
             state.draws += 1
         size = rules.in_plane * xi
         q1 = (q1[0] + size * tilt[0], q1[1] + size * tilt[1], q1[2] + size * tilt[2])
-    m = pair_axis(q1, q2, c)
-    frame = rotation_frame(c, q1, m)
+    m = pair_axis(q1, q2, centre)
+    frame = rotation_frame(centre, q1, m)
     lowest = unit((m[0] * m[2] - 0.0, m[1] * m[2] - 0.0, m[2] * m[2] - 1.0))
-    bottom = signed_angle(unit(sub(c, frame.cm.foot)), lowest, m)
+    bottom = signed_angle(unit(sub(centre, frame.cm.foot)), lowest, m)
     d1 = row(world, sphere_1)
     d2 = row(world, sphere_2)
     best = no_candidate()
     later = no_candidate()
-    later = _offer_disconnect(frame, c, q1, q2, d2, rules, later, KEEP_FIRST_CLEAN)  # R2-b:
-    later = _offer_disconnect(frame, c, q2, q1, d1, rules, later, KEEP_SECOND_CLEAN)  # lose 2, then 1
+    later = _offer_disconnect(frame, centre, q1, q2, d2, rules, later, KEEP_FIRST_CLEAN)  # R2-b:
+    later = _offer_disconnect(frame, centre, q2, q1, d1, rules, later, KEEP_SECOND_CLEAN)  # lose 2, then 1
     put_contact(contacts, FIRST, sphere_1, fixed_1, q1, d1)  # R2-c
     put_contact(contacts, SECOND, sphere_2, fixed_2, q2, d2)
-    mode, first, second = select_mode(contacts, TWO_CONTACTS, c, rules.eps_t)
+    mode, first, second = select_mode(contacts, TWO_CONTACTS, centre, rules.eps_t)
     if mode != PAIR and right_side(frame, rules.dphi):
         put_contact(contacts, FIRST, sphere_1, fixed_1, q1, point_at(d1, frame, rules.dphi))
         put_contact(contacts, SECOND, sphere_2, fixed_2, q2, point_at(d2, frame, rules.dphi))
