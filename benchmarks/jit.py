@@ -1,6 +1,6 @@
 """Numba compile time: cold (empty cache) and cached start-up, each in a fresh process.
 
-    python benchmarks/jit.py [--repeats 3]
+    python benchmarks/jit.py [--repeats 3] [--against CHECKOUT] [--cached-only]
 
 Reports the CPU time (user + system; on a shared machine the wall time mostly measures the other
 processes) and the wall time of ``import engine`` + two particles settled by the batch kernel + one
@@ -10,6 +10,11 @@ trivial cached function. Run it with the Python of a user's install (a venv with
 dependencies: numba imports scipy and cffi when it finds them, which adds ~0.3 s). Python writes
 its bytecode cache as on a user's machine, even where ``PYTHONDONTWRITEBYTECODE`` is set (without it
 every start compiles the engine's sources again, ~0.05 s).
+
+With ``--against CHECKOUT`` (a work tree of another version, e.g. ``git worktree add --detach
+/tmp/old COMMIT``) the same probe runs on that version's engine too, interleaved with this one's, and
+the ratios (other / this) are printed: the machine's speed drifts during a day and between days,
+so a compile time is compared side by side, never with a figure noted on another day.
 """
 
 from __future__ import annotations
@@ -47,8 +52,8 @@ print(time.process_time() - cpu, time.perf_counter() - start)
 TRIVIAL = "from numba import njit\n\n@njit(cache=True)\ndef plus_one(x):\n    return x + 1\n"
 
 
-def timed(cache: str, probe: str = PROBE, cwd: Path = Path(__file__).resolve().parent.parent) -> tuple[float, float]:
-    """(CPU, wall) seconds of the probe in a fresh process."""
+def timed(cache: str, cwd: Path, probe: str = PROBE) -> tuple[float, float]:
+    """(CPU, wall) seconds of the probe in a fresh process run in ``cwd`` (whose ``engine`` it imports)."""
     env = dict(os.environ, NUMBA_CACHE_DIR=cache)
     env.pop("PYTHONDONTWRITEBYTECODE", None)  # Python's bytecode cache as on a user's machine
     out = subprocess.run([sys.executable, "-c", probe], env=env, cwd=cwd, capture_output=True, text=True, check=True)
@@ -56,22 +61,54 @@ def timed(cache: str, probe: str = PROBE, cwd: Path = Path(__file__).resolve().p
     return float(cpu), float(wall)
 
 
+def report(name: str, runs: list[tuple[float, float]]) -> None:
+    print(f"{name}: CPU s {spread([c for c, _ in runs])}; wall s {spread([w for _, w in runs])}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--against", type=Path, help="a work tree of another version, timed interleaved with this one")
+    parser.add_argument("--cached-only", action="store_true",
+                        help="only the cached start (each version's cache filled once, before the timed runs)")
     args = parser.parse_args()
-    cold, cached, floor = [], [], []
-    for _ in range(args.repeats):
-        with tempfile.TemporaryDirectory() as cache:
-            cold.append(timed(cache))
-            cached.append(timed(cache))
-        with tempfile.TemporaryDirectory() as folder:
-            Path(folder, "trivial.py").write_text(TRIVIAL)
-            timed(folder, FLOOR, Path(folder))  # fills the cache
-            floor.append(timed(folder, FLOOR, Path(folder)))
-    for name, runs in (("cold start (compile every kernel)", cold), ("cached start (load compiled kernels)", cached),
-                       ("numba's floor (import numba, load one trivial cached function)", floor)):
-        print(f"{name}: CPU s {spread([c for c, _ in runs])}; wall s {spread([w for _, w in runs])}")
+    if args.against is not None and not (args.against / "engine" / "__init__.py").is_file():
+        parser.error(f"--against: {args.against} holds no engine/__init__.py; give a work tree of sdbd")
+    versions = {"this": Path(__file__).resolve().parent.parent}
+    if args.against is not None:
+        versions[str(args.against)] = args.against.resolve()
+    cold = {name: [] for name in versions}
+    cached = {name: [] for name in versions}
+    floor = []
+    with tempfile.TemporaryDirectory() as kept:
+        if args.cached_only:
+            for name, checkout in versions.items():
+                timed(str(Path(kept, name.replace("/", "_"))), cwd=checkout)  # fills that version's cache
+        for _ in range(args.repeats):
+            for name, checkout in versions.items():
+                if args.cached_only:
+                    cached[name].append(timed(str(Path(kept, name.replace("/", "_"))), cwd=checkout))
+                    continue
+                with tempfile.TemporaryDirectory() as cache:
+                    cold[name].append(timed(cache, cwd=checkout))
+                    cached[name].append(timed(cache, cwd=checkout))
+            with tempfile.TemporaryDirectory() as folder:
+                Path(folder, "trivial.py").write_text(TRIVIAL)
+                timed(folder, Path(folder), FLOOR)  # fills the cache
+                floor.append(timed(folder, Path(folder), FLOOR))
+    for name in versions:
+        label = "" if name == "this" else f"{name}: "
+        if not args.cached_only:
+            report(f"{label}cold start (compile every kernel)", cold[name])
+        report(f"{label}cached start (load compiled kernels)", cached[name])
+        above = [c - f for (c, _), (f, _) in zip(cached[name], floor)]
+        print(f"{label}engine above numba's floor, cached (CPU s, pairwise): {spread(above)}")
+    report("numba's floor (import numba, load one trivial cached function)", floor)
+    if args.against is not None:
+        for kind, runs in (("cold", cold), ("cached", cached)):
+            if runs["this"]:
+                ratios = [t / m for (m, _), (t, _) in zip(runs["this"], runs[str(args.against)])]
+                print(f"{kind} start, CPU of {args.against} / this (pairwise): {spread(ratios)}")
 
 
 if __name__ == "__main__":
