@@ -18,13 +18,29 @@ or the app calls one.
 from __future__ import annotations
 
 import importlib
+import importlib.abc
 import sys
+import threading
 
 from numba import njit
 from numba.core.registry import CPUDispatcher
 
-#: the module numba's BLAS probe imports (with the whole of ``scipy.linalg``)
-BLAS_PROBE_MODULE = "scipy.linalg.cython_blas"
+#: what numba's BLAS probe imports: ``scipy.linalg.cython_blas``, and so all of ``scipy.linalg``
+BLAS_PROBE_MODULES = ("scipy.linalg", "scipy.linalg.cython_blas")
+
+
+class _RefusedInThisThread(importlib.abc.MetaPathFinder):
+    """An import finder that refuses ``names`` to the thread that made it (others import as usual)."""
+
+    def __init__(self, names: tuple[str, ...]) -> None:
+        self.names = names
+        self.thread = threading.get_ident()
+
+    def find_spec(self, name, path=None, target=None):
+        """Refuse a listed name in the finder's thread; for any other import find nothing (the
+        finders after this one look)."""
+        if name in self.names and threading.get_ident() == self.thread:
+            raise ModuleNotFoundError(f"{name} is not needed: the engine uses no BLAS (engine.jit)", name=name)
 
 
 def _import_numba_without_blas_probe() -> None:
@@ -32,25 +48,26 @@ def _import_numba_without_blas_probe() -> None:
 
     On loading its first kernel (compiled or cached) numba imports ``numba.np.arraymath``, which
     checks for a BLAS by importing ``scipy.linalg.cython_blas``: where SciPy is installed that is
-    all of ``scipy.linalg``, about 0.3-0.45 s of every start (`benchmarks/jit.py`). The engine's
+    all of ``scipy.linalg``, about 0.3-0.5 s of every start (`benchmarks/jit.py`). The engine's
     kernels use no BLAS (``tests/test_packaging.py``), so the probe is made to find none, as
-    without SciPy. The module is blocked only for that import: SciPy stays importable. Left in
-    numba: ``np.convolve``/``np.correlate`` compiled later in the same process take numba's loop
-    instead of BLAS. Nothing is changed when numba or SciPy's BLAS were loaded before.
+    without SciPy: for that one import, in this thread only, ``scipy.linalg`` is refused; SciPy
+    stays importable. Left in numba: ``np.convolve``/``np.correlate`` compiled later in the same
+    process take numba's loop instead of BLAS. Nothing changes when numba's array functions or
+    ``scipy.linalg`` were loaded before.
     """
-    if "numba.np.arraymath" in sys.modules or BLAS_PROBE_MODULE in sys.modules:
+    if "numba.np.arraymath" in sys.modules or any(name in sys.modules for name in BLAS_PROBE_MODULES):
         return
-    sys.modules[BLAS_PROBE_MODULE] = None  # an import of it raises ImportError at once
+    refuse = _RefusedInThisThread(BLAS_PROBE_MODULES)
+    sys.meta_path.insert(0, refuse)
     try:
         importlib.import_module("numba.np.arraymath")
     finally:
-        if sys.modules.get(BLAS_PROBE_MODULE, "") is None:
-            del sys.modules[BLAS_PROBE_MODULE]
+        sys.meta_path.remove(refuse)
 
 
 _import_numba_without_blas_probe()
 
-__all__ = ["BLAS_PROBE_MODULE", "HELPER_OPTIONS", "HelperDispatcher", "helper", "njit"]
+__all__ = ["BLAS_PROBE_MODULES", "HELPER_OPTIONS", "HelperDispatcher", "helper", "njit"]
 
 #: numba options of a helper: cached, nopython, no Python or C-callback entry points.
 HELPER_OPTIONS = {"cache": True, "no_cpython_wrapper": True, "no_cfunc_wrapper": True}

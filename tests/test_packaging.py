@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import ast
 import fnmatch
+import importlib
 import importlib.metadata
 import re
 import sys
@@ -255,7 +256,7 @@ def _load_and_report(setup: str) -> list[str]:
 
 
 def test_kernels_load_without_importing_scipy_linalg(warm_numba):
-    """numba's BLAS probe would import all of scipy.linalg (0.3-0.45 s of every start); SciPy and
+    """numba's BLAS probe would import all of scipy.linalg (0.3-0.5 s of every start); SciPy and
     numba's own BLAS (np.dot) still work afterwards in the same process."""
     pytest.importorskip("scipy")
     engine_first = "from engine.deposition import Config, Deposition\nfrom engine.shapes import Shape"
@@ -263,3 +264,27 @@ def test_kernels_load_without_importing_scipy_linalg(warm_numba):
     # the control: with numba's array functions loaded before the engine, the probe runs as usual
     numba_first = "import numba.np.arraymath\n" + engine_first
     assert _load_and_report(numba_first) == ["True", "-2.0", "3.0"]
+
+
+def test_the_blas_probe_refusal_holds_only_in_its_own_thread(tmp_path, monkeypatch):
+    """While numba's BLAS probe runs, another thread importing scipy.linalg gets it as usual."""
+    from engine.jit import _RefusedInThisThread
+
+    (tmp_path / "refused_probe_module.py").write_text("VALUE = 1\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    refuse = _RefusedInThisThread(("refused_probe_module",))
+    monkeypatch.setattr(sys, "meta_path", [refuse, *sys.meta_path])
+    seen = {}
+
+    def other_thread() -> None:
+        seen["value"] = importlib.import_module("refused_probe_module").VALUE
+
+    import threading
+
+    with pytest.raises(ModuleNotFoundError, match="uses no BLAS"):
+        importlib.import_module("refused_probe_module")
+    worker = threading.Thread(target=other_thread)
+    worker.start()
+    worker.join()
+    assert seen == {"value": 1}
+    sys.modules.pop("refused_probe_module", None)
