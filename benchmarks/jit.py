@@ -7,7 +7,8 @@ processes) and the wall time of ``import engine`` + two particles settled by the
 traced on the one-particle path, with an empty ``NUMBA_CACHE_DIR`` (compiles everything) and again
 with the filled cache (loads it). For scale, numba's own floor: importing numba and loading one
 trivial cached function. Run it with the Python of a user's install (a venv with only the declared
-dependencies: numba imports scipy and cffi when it finds them, which adds ~0.3 s). Python writes
+dependencies: numba imports scipy and cffi when it finds them; its BLAS probe, which would import
+all of scipy.linalg, the engine skips, but numba's floor below still pays it). Python writes
 its bytecode cache as on a user's machine, even where ``PYTHONDONTWRITEBYTECODE`` is set (without it
 every start compiles the engine's sources again, ~0.05 s).
 
