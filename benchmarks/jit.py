@@ -82,13 +82,14 @@ def main() -> None:
     cached = {name: [] for name in versions}
     floor = []
     with tempfile.TemporaryDirectory() as kept:
+        kept_caches = {name: str(Path(kept, f"version{i}")) for i, name in enumerate(versions)}  # --cached-only
         if args.cached_only:
             for name, checkout in versions.items():
-                timed(str(Path(kept, name.replace("/", "_"))), cwd=checkout)  # fills that version's cache
+                timed(kept_caches[name], cwd=checkout)  # fills that version's cache
         for _ in range(args.repeats):
             for name, checkout in versions.items():
                 if args.cached_only:
-                    cached[name].append(timed(str(Path(kept, name.replace("/", "_"))), cwd=checkout))
+                    cached[name].append(timed(kept_caches[name], cwd=checkout))
                     continue
                 with tempfile.TemporaryDirectory() as cache:
                     cold[name].append(timed(cache, cwd=checkout))
