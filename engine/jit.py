@@ -25,6 +25,8 @@ import threading
 from numba import njit
 from numba.core.registry import CPUDispatcher
 
+__all__ = ["BLAS_PROBE_MODULES", "HELPER_OPTIONS", "HelperDispatcher", "helper", "njit"]
+
 #: what numba's BLAS probe imports: ``scipy.linalg.cython_blas``, and so all of ``scipy.linalg``
 BLAS_PROBE_MODULES = ("scipy.linalg", "scipy.linalg.cython_blas")
 
@@ -66,8 +68,6 @@ def _import_numba_without_blas_probe() -> None:
 
 
 _import_numba_without_blas_probe()
-
-__all__ = ["BLAS_PROBE_MODULES", "HELPER_OPTIONS", "HelperDispatcher", "helper", "njit"]
 
 #: numba options of a helper: cached, nopython, no Python or C-callback entry points.
 HELPER_OPTIONS = {"cache": True, "no_cpython_wrapper": True, "no_cfunc_wrapper": True}

@@ -13,6 +13,7 @@ import importlib
 import importlib.metadata
 import re
 import sys
+import threading
 from pathlib import Path
 
 import pytest
@@ -279,12 +280,12 @@ def test_the_blas_probe_refusal_holds_only_in_its_own_thread(tmp_path, monkeypat
     def other_thread() -> None:
         seen["value"] = importlib.import_module("refused_probe_module").VALUE
 
-    import threading
-
-    with pytest.raises(ModuleNotFoundError, match="uses no BLAS"):
-        importlib.import_module("refused_probe_module")
-    worker = threading.Thread(target=other_thread)
-    worker.start()
-    worker.join()
-    assert seen == {"value": 1}
-    sys.modules.pop("refused_probe_module", None)
+    try:
+        with pytest.raises(ModuleNotFoundError, match="uses no BLAS"):
+            importlib.import_module("refused_probe_module")
+        worker = threading.Thread(target=other_thread)
+        worker.start()
+        worker.join()
+        assert seen == {"value": 1}
+    finally:
+        sys.modules.pop("refused_probe_module", None)
