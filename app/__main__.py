@@ -1,6 +1,6 @@
-"""``python -m app``: the browser app with its defaults (same as ``sdbd serve``).
+"""``python -m sdbd.app``: the browser app with its defaults (same as ``sdbd serve``).
 
-``python -m app --port 9000`` passes serve options; ``python -m app screenshot ...`` also works.
+``python -m sdbd.app --port 9000`` passes serve options; ``python -m sdbd.app screenshot ...`` also works.
 """
 
 import sys

@@ -1,7 +1,7 @@
 """The app's static files (help text, logo, favicon, offline-page template), wherever sdbd runs.
 
 The files live in the repository's top-level ``static/`` folder; an installed sdbd (wheel or
-editable) carries them as the package data of ``app.static`` (see pyproject.toml), read here through
+editable) carries them as the package data of ``sdbd.app.static`` (see pyproject.toml), read here through
 `importlib.resources`. Run from a source tree that is not installed, the folder is found beside
 ``app/``.
 """
@@ -18,7 +18,7 @@ from pathlib import Path
 def static_folder() -> Traversable:
     """The folder of the static files: the installed package data, else the source tree's."""
     try:
-        return resources.files("app.static")
+        return resources.files("sdbd.app.static")
     except ModuleNotFoundError:
         return Path(__file__).resolve().parent.parent / "static"
 

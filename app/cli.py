@@ -1,12 +1,12 @@
-"""The ``sdbd`` command: the engine's sub-commands (``engine.cli``) plus the browser app's
+"""The ``sdbd`` command: the engine's sub-commands (``sdbd.cli``) plus the browser app's
 ``serve`` and ``screenshot``.
 
-This is the console script's entry point (``[project.scripts] sdbd = "app.cli:main"``): the
+This is the console script's entry point (``[project.scripts] sdbd = "sdbd.app.cli:main"``): the
 command is assembled here, where both packages are visible, so the engine never imports the app.
 Nothing here imports viser: ``sdbd deposit`` stays light, and ``serve``/``screenshot`` import
 the server and the exporter only when they run. Each ``add_*_parser`` adds its sub-command and
 sets ``func``, whose run function returns the exit code; a `ConfigError` becomes a one-line
-message and exit code 2 (``engine.cli.dispatch``).
+message and exit code 2 (``sdbd.cli.dispatch``).
 """
 
 from __future__ import annotations
@@ -16,13 +16,13 @@ import sys
 import time
 from typing import TYPE_CHECKING
 
-from engine.config import Cell, parse_number
-from engine.errors import ConfigError
+from sdbd.config import Cell, parse_number
+from sdbd.errors import ConfigError
 
-# numpy and numba (engine.deposition, engine.shapes, engine.packing_files) are imported where
-# used: ``sdbd`` handles Ctrl-C from its first line on (engine.cli.dispatch)
+# numpy and numba (sdbd.deposition, sdbd.shapes, sdbd.packing_files) are imported where
+# used: ``sdbd`` handles Ctrl-C from its first line on (sdbd.cli.dispatch)
 if TYPE_CHECKING:  # pragma: no cover
-    from engine.deposition import Config
+    from sdbd.deposition import Config
 
     from .server import OpenedPile
 
@@ -61,8 +61,8 @@ def config_from_args(args: argparse.Namespace) -> Config:
     """The validated `Config` of the pile options (a new pile deposits in a square cell of side
     LX)."""
     box = cell_from_args(args)
-    from engine.deposition import Config
-    from engine.shapes import Shape
+    from sdbd.deposition import Config
+    from sdbd.shapes import Shape
 
     if box is not None and box[0] != box[1] and not args.load:
         raise ConfigError("cell", box, "one side: a pile is deposited in a square cell (LX LY only with --load)")
@@ -84,7 +84,7 @@ def pile_from_args(args: argparse.Namespace) -> OpenedPile | None:
     """The pile file of ``--load`` read as ``sdbd analyze`` reads it, or None without ``--load``."""
     if not args.load:
         return None
-    from engine.packing_files import read_packing
+    from sdbd.packing_files import read_packing
 
     from .gui import pile_file_species
     from .server import OpenedPile
@@ -158,17 +158,17 @@ def run_screenshot(args: argparse.Namespace) -> int:
         value = getattr(args, name)
         if not 16 <= value <= 8192:
             raise ConfigError(name, value, "16 to 8192 pixels")
-    from engine.cli import outputs
+    from sdbd.cli import outputs
 
     outputs.probe("out", args.out)  # before the pile and the browser: they may take minutes
     t0 = time.monotonic()
     if args.load:
-        from engine.packing_files import read_packing
+        from sdbd.packing_files import read_packing
 
         packing = read_packing(args.load, args.per_particle, cell_from_args(args))
         what = f"{args.load}: {packing.n_particles} particles"
     else:
-        from engine.deposition import Deposition
+        from sdbd.deposition import Deposition
 
         config = config_from_args(args)
         deposition = Deposition(config)
@@ -178,12 +178,12 @@ def run_screenshot(args: argparse.Namespace) -> int:
     t1 = time.monotonic()
     contacts = None
     if args.colour == "contacts":
-        from engine.analysis import contacts as find_contacts
+        from sdbd.analysis import contacts as find_contacts
 
         contacts = find_contacts(packing).per_particle
     species = None
     if args.load and args.colour == "species":
-        from engine.packing_files import pile_species
+        from sdbd.packing_files import pile_species
 
         species = pile_species(args.load)
     if export.chromium_path() is None:
@@ -204,13 +204,13 @@ def run_screenshot(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """The full ``sdbd`` parser: the engine's sub-commands, then ``serve`` and ``screenshot``."""
-    from engine import cli as engine_cli
+    from sdbd import cli as engine_cli
 
     return engine_cli.build_parser(extra=(add_serve_parser, add_screenshot_parser))
 
 
 def main(argv: list[str] | None = None) -> int:
     """Run one ``sdbd`` sub-command; return its exit code."""
-    from engine import cli as engine_cli
+    from sdbd import cli as engine_cli
 
     return engine_cli.dispatch(build_parser, argv)

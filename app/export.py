@@ -171,7 +171,7 @@ def wait_until_drawn(client, view: CameraView, tries: int = 8, size: tuple[int, 
 
 def write_png(path, image: np.ndarray) -> None:
     """Write the image as a PNG, atomically (a failed write leaves no half file)."""
-    from engine.atomic import atomic_write
+    from sdbd.atomic import atomic_write
 
     path = Path(path)
     if path.parent and not path.parent.exists():
@@ -200,7 +200,7 @@ class Camera:
 
     @classmethod
     def parse(cls, text: str | None) -> Camera:
-        from engine.errors import ConfigError
+        from sdbd.errors import ConfigError
 
         if not text:
             return cls()
@@ -480,7 +480,7 @@ class Exports:
             return None
 
     def pile_file(self, client) -> bytes | None:
-        from engine.packing_files import save_pile
+        from sdbd.packing_files import save_pile
 
         app = self.app
         try:

@@ -14,8 +14,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from engine import analysis
-from engine.packing import Packing
+from sdbd import analysis
+from sdbd.packing import Packing
 
 #: Figures computed at fewer particles than this fraction of the pile shown are marked stale.
 STALE_FRACTION = 0.98

@@ -3,8 +3,8 @@ camera, exports, the selected particle, the descent replay, help.
 
 `Gui` owns every handle: the rest of the app reads the settings and shows its results through
 the methods below (``read_config``, ``show_status``, ``show_replay_position``, ...) and never
-touches a handle. Each callback delegates to one of the app's controllers (``app.run``,
-``app.camera``, ``app.exports``, ``app.replays``, ``app.selection``). Callbacks run on viser's
+touches a handle. Each callback delegates to one of the app's controllers (``sdbd.app.run``,
+``sdbd.app.camera``, ``app.exports``, ``app.replays``, ``sdbd.app.selection``). Callbacks run on viser's
 thread pool; a value the app sets here never calls the app back (`_quietly`).
 """
 
@@ -23,13 +23,13 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from engine.config import Cell
-from engine.deposition import Config
-from engine.errors import ConfigError
-from engine.packing import Packing
-from engine.packing_files import load_pile, read_packing
-from engine.shape_library import LIBRARY
-from engine.shapes import Shape
+from sdbd.config import Cell
+from sdbd.deposition import Config
+from sdbd.errors import ConfigError
+from sdbd.packing import Packing
+from sdbd.packing_files import load_pile, read_packing
+from sdbd.shape_library import LIBRARY
+from sdbd.shapes import Shape
 
 from . import assets
 from .scene import COLOUR_LABELS, COLOUR_MODES, SPHERE_BUDGET
@@ -40,10 +40,10 @@ if TYPE_CHECKING:  # pragma: no cover
 log = logging.getLogger("sdbd.app")
 
 BUILT_IN = tuple(LIBRARY)
-"""The library's shapes (engine.shape_library), chosen by name with their default parameters."""
+"""The library's shapes (sdbd.shape_library), chosen by name with their default parameters."""
 SHAPES = BUILT_IN + ("custom",)
 MESH_SUFFIXES = (".stl", ".obj", ".ply", ".off", ".glb", ".gltf")
-"""Uploads with these suffixes are meshes, converted to clusters by engine.mesh (sdbd[mesh])."""
+"""Uploads with these suffixes are meshes, converted to clusters by sdbd.mesh (sdbd[mesh])."""
 PAPER_URL = "https://doi.org/10.1016/j.jcp.2015.12.031"
 _COLOUR_BY_LABEL = {label: mode for mode, label in COLOUR_LABELS.items()}
 CAMERA_PRESETS = ("Top", "Side", "Isometric", "Follow")
@@ -121,12 +121,12 @@ def _uploaded(name: str, content: bytes, default: str) -> Iterator[Path]:
 
 def custom_from_upload(name: str, content: bytes):
     """A custom shape from an uploaded file of lines ``x y z R``, or from a mesh (STL, OBJ, PLY,
-    ...; converted in its own units with the default settings of `engine.mesh.convert`):
-    ``(shape, fit)``, with ``fit`` the `engine.mesh.MeshFit` of a mesh (its report and the scaled
+    ...; converted in its own units with the default settings of `sdbd.mesh.convert`):
+    ``(shape, fit)``, with ``fit`` the `sdbd.mesh.MeshFit` of a mesh (its report and the scaled
     mesh, for the preview) or None."""
     with _uploaded(name, content, "cluster.txt") as path:
         if path.suffix.lower() in MESH_SUFFIXES:
-            from engine.mesh import convert
+            from sdbd.mesh import convert
 
             fit = convert(path)
             return fit.shape, fit

@@ -1,9 +1,9 @@
 """Replay of one particle's descent: poses at event boundaries and exact motion within an event.
 
-No viser here: this module turns an `engine.trace.Trace` into poses, sphere positions, a
+No viser here: this module turns an `sdbd.trace.Trace` into poses, sphere positions, a
 centre-of-mass path and sentences, so it can be tested without a browser. The motion within an
 event (a fall along a vertical line, or a rotation about the event's axis, never a linear
-interpolation between poses) is the engine's own rule, `engine.trace.Trace.pose`.
+interpolation between poses) is the engine's own rule, `sdbd.trace.Trace.pose`.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from engine.trace import EVENT_NAMES, FALL_ON_GROUND, GROUND, MOVING, NONE, STATUS_NAMES
+from sdbd.trace import EVENT_NAMES, FALL_ON_GROUND, GROUND, MOVING, NONE, STATUS_NAMES
 
 
 @dataclass(frozen=True)
@@ -47,7 +47,7 @@ class Replay:
 
     Parameters
     ----------
-    trace : engine.trace.Trace
+    trace : sdbd.trace.Trace
         ``particle.offsets`` (K, 3), ``particle.radii`` (K,), the start pose and ``events``.
     box : (float, float), optional
         Periods of the cell, to wrap sphere positions for display (`spheres_at(..., wrap=True)`).

@@ -19,8 +19,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from engine.descent.state import GROUND
-from engine.errors import ConfigError
+from sdbd.descent.state import GROUND
+from sdbd.errors import ConfigError
 
 from .camera import panel_fraction
 from .replay import Replay

@@ -15,8 +15,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from engine.deposition import Config
-from engine.errors import ConfigError
+from sdbd.deposition import Config
+from sdbd.errors import ConfigError
 
 from .figures import Figures, RunLine, status_markdown
 from .gui import custom_from_upload, describe_config, packing_from_upload, species_from_upload, upload_name

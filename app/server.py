@@ -31,11 +31,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from engine.config import Cell
-from engine.deposition import Config
-from engine.errors import ConfigError
-from engine.packing import Packing
-from engine.shapes import Shape
+from sdbd.config import Cell
+from sdbd.deposition import Config
+from sdbd.errors import ConfigError
+from sdbd.packing import Packing
+from sdbd.shapes import Shape
 
 from . import export
 from .camera import CameraControl

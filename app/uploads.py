@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 from viser._messages import FileTransferPart, FileTransferPartAck, FileTransferStartUpload
 
-from engine.config import size_text
+from sdbd.config import size_text
 
 MAX_UPLOAD_BYTES = 64 * 2**20
 """Largest upload: a gzipped positions file of about a million spheres, or its pile file."""

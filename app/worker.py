@@ -20,7 +20,7 @@ import traceback
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from engine.deposition import Config, Deposition
+from sdbd.deposition import Config, Deposition
 
 log = logging.getLogger("sdbd.app")
 

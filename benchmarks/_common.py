@@ -5,9 +5,9 @@ from __future__ import annotations
 import statistics
 import time
 
-from engine.config import Cell
-from engine.deposition import Config, Deposition
-from engine.shapes import Shape
+from sdbd.config import Cell
+from sdbd.deposition import Config, Deposition
+from sdbd.shapes import Shape
 
 CASES = {
     # name: (shape factory, its arguments, particles)

@@ -48,7 +48,7 @@ def deposit_arguments(shape: str, n: int, count: int, dphi: float = 0.01, seed: 
 
 
 def sdbd_command(arguments: list[str]) -> list[str]:
-    return [sys.executable, "-m", "engine", "deposit", *arguments, "--quiet"]
+    return [sys.executable, "-m", "sdbd", "deposit", *arguments, "--quiet"]
 
 
 def original_command(arguments: list[str]) -> list[str]:

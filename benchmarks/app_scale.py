@@ -65,8 +65,8 @@ def main() -> None:
     import viser
     from playwright.sync_api import sync_playwright
 
-    from app.export import CHROMIUM, configure_for_export, free_port, render
-    from app.scene import CellOutline, SphereStreamer, frame_pile
+    from sdbd.app.export import CHROMIUM, configure_for_export, free_port, render
+    from sdbd.app.scene import CellOutline, SphereStreamer, frame_pile
 
     centres, radii, particle = pile(args.spheres)
     with contextlib.redirect_stdout(io.StringIO()):

@@ -3,7 +3,7 @@
     python benchmarks/jit.py [--repeats 3] [--against CHECKOUT] [--cached-only]
 
 Reports the CPU time (user + system; on a shared machine the wall time mostly measures the other
-processes) and the wall time of ``import engine`` + two particles settled by the batch kernel + one
+processes) and the wall time of importing the engine + two particles settled by the batch kernel + one
 traced on the one-particle path, with an empty ``NUMBA_CACHE_DIR`` (compiles everything) and again
 with the filled cache (loads it). For scale, numba's own floor: importing numba and loading one
 trivial cached function. Run it with the Python of a user's install (a venv with only the declared
@@ -29,6 +29,8 @@ from pathlib import Path
 
 from _common import spread
 
+# the checkout's engine/ folder imported by its folder name, so that any version's work tree can be
+# probed (the folder is the package sdbd once installed; its modules import each other relatively)
 PROBE = """
 import time
 start, cpu = time.perf_counter(), time.process_time()

@@ -5,7 +5,7 @@ For each setting: the spheres placed, the union's volume error with multisphere'
 and after the default common radius offset ("matched"), the largest error of the three principal
 moments (matched), the Dice coefficient (matched) and the conversion's CPU seconds (the report
 included; sampling the matched radii takes a few of them). Figures are sampled on
-240 voxels per longest edge (`engine.voxels`); the mesh's own from trimesh.
+240 voxels per longest edge (`sdbd.voxels`); the mesh's own from trimesh.
 
     python benchmarks/mesh_convergence.py
 """
@@ -21,7 +21,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np  # noqa: E402
 import trimesh  # noqa: E402
 
-from engine.mesh import convert  # noqa: E402
+from sdbd.mesh import convert  # noqa: E402
 
 SETTINGS = (
     # (label, options)

@@ -11,7 +11,7 @@ import statistics
 
 from _common import make_run, warm_up
 
-from engine.analysis import bulk_phi, contacts
+from sdbd.analysis import bulk_phi, contacts
 
 
 def main() -> None:

@@ -28,7 +28,7 @@ import time
 from pathlib import Path
 
 SDBD = [str(Path(sys.executable).parent / "sdbd")] if (Path(sys.executable).parent / "sdbd").exists() else [
-    sys.executable, "-m", "engine"]
+    sys.executable, "-m", "sdbd"]
 
 
 def measured(args: list[str], cwd: Path) -> tuple[float, float, int]:

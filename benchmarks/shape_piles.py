@@ -16,7 +16,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import trimesh  # noqa: E402
 
-from engine.mesh import convert, mesh_available  # noqa: E402
+from sdbd.mesh import convert, mesh_available  # noqa: E402
 from tests.shape_piles import check, configurations  # noqa: E402
 
 

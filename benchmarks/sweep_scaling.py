@@ -37,7 +37,7 @@ from pathlib import Path
 
 from distributed import Client
 
-from engine.sweep.runner import _warm_seconds, local_cluster, run_sweep
+from sdbd.sweep.runner import _warm_seconds, local_cluster, run_sweep
 
 
 _RAN = re.compile(r"ran \d+ cases? in ([0-9.]+) s")  # the sweep's own timing of its cases
@@ -98,7 +98,7 @@ def deposit_process() -> float:
     with tempfile.TemporaryDirectory() as folder:
         began = time.perf_counter()
         subprocess.run(
-            [sys.executable, "-m", "engine", "deposit", "0.01", "1", "1", "0", "1", "1", "t", "--quiet"],
+            [sys.executable, "-m", "sdbd", "deposit", "0.01", "1", "1", "0", "1", "1", "t", "--quiet"],
             cwd=folder, check=True, capture_output=True,
         )
         return time.perf_counter() - began

@@ -3,7 +3,7 @@
 The public face: configure a run (`Config`, `Shape`, `Cell`; `Species` and `SizeDistribution` for
 mixtures and polydispersity), run it (`Deposition`), read what
 it made (`Packing`); bad input raises `ConfigError`. Analysis, exports and files live in
-`engine.analysis`, `engine.export` and `engine.packing_files`.
+`sdbd.analysis`, `sdbd.export` and `sdbd.packing_files`.
 """
 
 import importlib

@@ -1,7 +1,11 @@
-"""``python -m engine`` is the ``sdbd`` command."""
+"""``python -m sdbd`` is the ``sdbd`` command (the console script's entry point, `sdbd.app.cli`).
+
+The process entry point, not part of the engine's library: it is the one engine file that names
+the app, which adds ``serve`` and ``screenshot`` to the engine's sub-commands.
+"""
 
 import sys
 
-from .cli import main
+from .app.cli import main
 
 sys.exit(main())

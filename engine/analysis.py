@@ -95,7 +95,7 @@ def sphere_volume_weights(packing: Packing, near: NearPairs | None = None) -> np
     Packing fractions weight each sphere's volume by this, so that overlapping clusters (rods,
     converted meshes) are not counted twice where their spheres overlap: each particle gets its
     true volume, spread over height as its spheres are. The union is sampled on a voxel grid
-    (`engine.voxels`, UNION_CELLS per length, ~0.1 %); the ratio does not change with size, so
+    (`sdbd.voxels`, UNION_CELLS per length, ~0.1 %); the ratio does not change with size, so
     particles of one shape (up to the jitter) share one sampling. ``near``: sphere pairs from
     `_near_pairs` with a margin >= 0, if found already.
     """

@@ -1,7 +1,7 @@
 """Configuration: the cell, the tolerances (named once), the original's `input` file.
 
 Everything the user sets is validated here, with errors that name the parameter as the command
-line calls it (`engine.errors.ConfigError`).
+line calls it (`sdbd.errors.ConfigError`).
 """
 
 from __future__ import annotations
@@ -86,7 +86,7 @@ def max_read_spheres() -> int:
 
 
 def grid_columns(box: tuple[float, float], rmax: float) -> int:
-    """Columns of the pile's search grid (cells at least 2.2 rmax wide, as `engine.pile.Pile`)."""
+    """Columns of the pile's search grid (cells at least 2.2 rmax wide, as `sdbd.pile.Pile`)."""
     lx, ly = box
     return max(1, int(lx // (2.2 * rmax))) * max(1, int(ly // (2.2 * rmax)))
 

@@ -9,7 +9,7 @@
 
 All particles are drawn before the first is deposited (the reference does so; degeneracy nudges
 and redrops then draw from the same stream); they are kept as one stream state per block and
-redrawn when needed (`engine.source.DrawnParticles`). What a run keeps per particle is its spheres
+redrawn when needed (`sdbd.source.DrawnParticles`). What a run keeps per particle is its spheres
 in the pile and its outcome in arrays (`Deposition.outcomes`). A run can be stopped after any particle and
 continued; `trace_next` re-simulates the next particle with every event recorded, without
 changing the run.
@@ -55,7 +55,7 @@ class Config:
     count : int
         Number of particles to deposit (all are drawn up front).
     dphi : float
-        The Δφ step in radians, in [`engine.config.DPHI_MIN`, π/2) (the lower bound keeps the
+        The Δφ step in radians, in [`sdbd.config.DPHI_MIN`, π/2) (the lower bound keeps the
         events of a roll within the slow-progress window).
     seed : int
         Seed of the random stream.
@@ -73,7 +73,7 @@ class Config:
         Scale factor of each particle of ``shape`` (polydispersity).
     species : tuple of Species, optional
         A mixture (shapes, number fractions, size distributions); replaces ``shape`` and ``size``.
-        The draw order of species and sizes is in `engine.mixture`.
+        The draw order of species and sizes is in `sdbd.mixture`.
     """
 
     shape: Shape = field(default_factory=lambda: Shape.spiky(3))
@@ -200,7 +200,7 @@ class Settled:
     centre_of_mass: np.ndarray  # (3,), in the cell
     rotation: np.ndarray  # (3, 3) final orientation (columns: body axes in the world)
     events: int  # settle-loop iterations, all drops of this particle included
-    status: int  # see engine.descent.state
+    status: int  # see sdbd.descent.state
     contacts: int
     redrops: int
     species: int = 0  # index into the configuration's species (0 without a mixture)
@@ -219,7 +219,7 @@ class ParticleOutcomes:
     Attributes
     ----------
     events : (P,) int64, settle-loop iterations, all drops included.
-    status : (P,) int8, the final status (`engine.descent.state.STATUS_NAMES`).
+    status : (P,) int8, the final status (`sdbd.descent.state.STATUS_NAMES`).
     contacts : (P,) int8, contacts at the end.
     redrops : (P,) int32, redrops after collapses.
     """
@@ -274,8 +274,8 @@ class RunStopped(Exception):
 class Deposition:
     """A deposition run: the pile, the random stream and the particles still to come.
 
-    Memory per particle: its spheres in the pile (`engine.pile`), its outcome (`outcomes`), and a
-    share of one saved stream state per block of particles (`engine.source.DrawnParticles`).
+    Memory per particle: its spheres in the pile (`sdbd.pile`), its outcome (`outcomes`), and a
+    share of one saved stream state per block of particles (`sdbd.source.DrawnParticles`).
     """
 
     def __init__(self, config: Config) -> None:

@@ -8,7 +8,7 @@
 | ``.xyz`` | extended XYZ (species X, pos, radius, particle; Lattice and pbc) | OVITO, ASE |
 | ``.data`` | LAMMPS data file, ``atom_style hybrid sphere molecular`` | LAMMPS, OVITO |
 | ``.csv`` | ``x,y,z,radius,particle`` | anything |
-| ``.npz`` | the project's own pile file (`engine.packing_files.save_pile`) | sdbd |
+| ``.npz`` | the project's own pile file (`sdbd.packing_files.save_pile`) | sdbd |
 
 The original's positions format has no suffix of its own: ask for it with ``format="positions"``.
 Every file is written atomically. Floats are written with the shortest text that reads back to the

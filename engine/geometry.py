@@ -96,7 +96,7 @@ def turn_pose(direction, angle, point, rotation, centre):
     (Rodrigues): ``rotation <- Rot rotation`` (3, 3), ``centre <- point + Rot (centre - point)`` (3,).
 
     Written out (no BLAS, which numba would take from scipy); the settle loop and
-    `engine.trace.Trace.pose` share it, so a replayed pose is the engine's to the last bit.
+    `sdbd.trace.Trace.pose` share it, so a replayed pose is the engine's to the last bit.
     """
     cp = math.cos(angle)
     sp = math.sin(angle)

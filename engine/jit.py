@@ -42,7 +42,7 @@ class _RefusedInThisThread(importlib.abc.MetaPathFinder):
         """Refuse a listed name in the finder's thread; for any other import find nothing (the
         finders after this one look)."""
         if name in self.names and threading.get_ident() == self.thread:
-            raise ModuleNotFoundError(f"{name} is not needed: the engine uses no BLAS (engine.jit)", name=name)
+            raise ModuleNotFoundError(f"{name} is not needed: the engine uses no BLAS (sdbd.jit)", name=name)
 
 
 def _import_numba_without_blas_probe() -> None:
@@ -79,7 +79,7 @@ class HelperDispatcher(CPUDispatcher):
     def __call__(self, *args, **kwargs):
         raise TypeError(
             f"{self.py_func.__module__}.{self.py_func.__qualname__} is an inner kernel, callable only "
-            "from compiled code (engine.jit.helper)"
+            "from compiled code (sdbd.jit.helper)"
         )
 
 

@@ -10,7 +10,7 @@ distance transform counts to the first empty voxel's centre), so by default (``m
 radii are then shifted by one common offset that makes the union's volume equal to the mesh's;
 the report gives the volume before and after, and the moments, which the offset does not fit.
 
-Volumes, centres of mass and moments of the union are sampled on a voxel grid (`engine.voxels`);
+Volumes, centres of mass and moments of the union are sampled on a voxel grid (`sdbd.voxels`);
 the mesh's exact ones come from trimesh. The particle's centre of mass is the union's (the body
 the engine moves), in whose frame the cluster is returned. Each deposited particle is jittered
 like the original's (spec §9.1) with a jitter of 1e-4 of the smallest sphere diameter.

@@ -10,7 +10,7 @@ order:
 2. the size factor, only when the species has a distribution: ``uniform`` one uniform;
    ``normal`` and ``lognormal`` two uniforms per try (Box–Muller, u1 then u2), tried again while
    the factor lies outside [lower, upper]; ``table`` one uniform;
-3. then the original's: shape jitter, drop position x, y, rotation (`engine.source`).
+3. then the original's: shape jitter, drop position x, y, rotation (`sdbd.source`).
 
 A run of one species without a size distribution therefore makes exactly the original's draws.
 All factors are bounded (`SizeDistribution.upper`), so the grid and the search radius can follow
@@ -238,8 +238,8 @@ def _split_top(text: str) -> list[str]:
 
 def parse_species(spec: str, fraction: str | float, n: int = 3, mesh_options: dict | None = None) -> Species:
     """A species from its command-line spec and fraction: ``SHAPE[:key=value,...]`` with the
-    shape's parameters (`engine.shape_library`), ``size=DIST`` for its size distribution, and for
-    ``mesh:path=FILE`` the conversion options of `engine.mesh.convert`."""
+    shape's parameters (`sdbd.shape_library`), ``size=DIST`` for its size distribution, and for
+    ``mesh:path=FILE`` the conversion options of `sdbd.mesh.convert`."""
     from .shape_library import build
 
     text = str(spec).strip()

@@ -4,7 +4,7 @@ Fixed sphere centres are stored with x, y wrapped into the periodic cell. The gr
 at least ``2 * rmax`` (spec §11.15) in a whole number per period, an empty layer below the floor,
 and grows upwards as the pile does. Each cell is a linked list (``head`` per cell, ``next_in_cell``
 per sphere), so adding a sphere is O(1) and nothing is ever moved. A query box in unwrapped
-coordinates visits each periodic image at most once (`engine.descent.neighbours.box_cells`), and
+coordinates visits each periodic image at most once (`sdbd.descent.neighbours.box_cells`), and
 the image shift of a sphere follows from the unwrapped cell it was found in.
 """
 
@@ -198,7 +198,7 @@ class Pile:
     def overlaps(self, tolerance: float) -> tuple[int, float]:
         """``(pairs, worst)``: sphere pairs (minimum image) overlapping by more than
         ``tolerance``, and the deepest overlap (0 for none). Found on the grid, without extra
-        memory; the same pairs as `engine.analysis.overlap_audit` counts."""
+        memory; the same pairs as `sdbd.analysis.overlap_audit` counts."""
         return count_overlaps(self.kernel_arrays(), self.count, float(tolerance))
 
     def reserve_height(self, z: float) -> None:

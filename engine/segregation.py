@@ -2,7 +2,7 @@
 height (the segregation profile).
 
 A particle's volume is its spheres' summed volume when they do not overlap, else the sampled volume
-of their union (`engine.analysis.sphere_volume_weights`); its height is the volume-weighted mean
+of their union (`sdbd.analysis.sphere_volume_weights`); its height is the volume-weighted mean
 height of its spheres. The profile counts particles by the height of
 their centres in slabs about one particle diameter thick.
 """

@@ -6,7 +6,7 @@ at the origin, and jittered per particle like the original's spiky and cube part
 with a jitter of 1e-4 of its smallest sphere diameter. Spheres of rods, discs, ellipsoids,
 tetrapods and helices overlap (spacing at most one sphere radius, so the surface ripples by at most
 4 units = 7 % of the diameter); their centre of mass is known by symmetry or sampled
-(`engine.voxels`) and given to the `Shape` explicitly.
+(`sdbd.voxels`) and given to the `Shape` explicitly.
 
 A shape spec names a shape and its parameters: ``rod``, ``rod:aspect=4``, ``spiky:n=5``,
 ``trimer:overlap=0.3,angle=120``. `LIBRARY` lists every name with its parameters and their meaning.
@@ -177,7 +177,7 @@ def prolate(aspect: float = 2.0, spacing: float = 0.35) -> Shape:
     """Prolate spheroid with semi-axes 30 aspect (x), 30, 30, as its inscribed spheres centred on
     the long axis, ``spacing`` x their radius apart. The union approaches the spheroid from
     inside: 1.1 % under its volume for aspect 2 (13 spheres), 1.2 % for aspect 3 (21 spheres)
-    (measured by `engine.voxels`, 240 voxels per length)."""
+    (measured by `sdbd.voxels`, 240 voxels per length)."""
     aspect = _real("aspect", aspect, 1.0, open_lower=True)
     spacing = _real("spacing", spacing, 0.05, 2.0)
     b = DIAMETER / 2

@@ -8,7 +8,7 @@ of tiny descending events. The sphere order and the draw order are those of the 
 same stream gives the reference's own particles.
 
 Shapes beyond the original's three (rods, discs, ellipsoids, tetrapods, helices, dimers, trimers)
-are built in `engine.shape_library`, shapes from triangle meshes in `engine.mesh`; all of them are
+are built in `sdbd.shape_library`, shapes from triangle meshes in `sdbd.mesh`; all of them are
 jittered the same way, with a jitter size proportional to their spheres (`Shape.jitter_size`).
 """
 
@@ -278,7 +278,7 @@ class Shape:
         centres = SPACING * np.array(points, dtype=np.float64)
         return cls("cube", centres, np.full(len(centres), R_P), jitter=True)
 
-    # library shapes (engine.shape_library): parameters and geometry documented there
+    # library shapes (sdbd.shape_library): parameters and geometry documented there
     @classmethod
     def rod(cls, aspect: float = 3.0, spheres: int = 0) -> "Shape":
         """Spherocylinder of diameter 60, length ``aspect`` x 60 (`shape_library.rod`)."""
@@ -338,7 +338,7 @@ class Shape:
     @classmethod
     def from_mesh(cls, mesh, **options) -> "Shape":
         """A cluster of overlapping spheres from a triangle mesh (path or trimesh.Trimesh), by
-        the multisphere package; options and the fit report in `engine.mesh.convert`."""
+        the multisphere package; options and the fit report in `sdbd.mesh.convert`."""
         from .mesh import convert
 
         return convert(mesh, **options).shape
@@ -443,7 +443,7 @@ class Shape:
         ``name`` is a shape spec, ``NAME`` or ``NAME:key=value,key=value`` (e.g. ``rod:aspect=4``,
         ``spiky:n=5``); ``parameters`` add to or override the spec's. ``n`` is the size parameter
         of spiky and cube (a spec's ``n=`` wins) and is validated for every shape. The names are
-        those of `engine.shape_library.LIBRARY` (sphere, spiky, cube, rod, disc, prolate, oblate,
+        those of `sdbd.shape_library.LIBRARY` (sphere, spiky, cube, rod, disc, prolate, oblate,
         tetrapod, helix, dimer, trimer). Errors are ConfigErrors naming "shape" or the parameter.
         """
         from .shape_library import build

@@ -4,7 +4,7 @@ The reference generates all N particles before depositing any, from one stream, 
 the order: shape perturbations, drop position x then y, orientation. `ParticleSource` makes the
 same draws in the same order, so with `RandomStream(seed)` it yields the reference's particles;
 redrops (after a collapse) draw from the same stream later, during the deposition. Mixtures and
-size distributions (`engine.mixture`) draw the species and the size factor first, and only when
+size distributions (`sdbd.mixture`) draw the species and the size factor first, and only when
 they are used.
 
 `DrawnParticles` makes all N draws up front too, but keeps only the stream state at the start of
@@ -154,7 +154,7 @@ class ParticleSource:
     Ly/2 + Ly/2 s) ("changing the source of particles") both at the first drop and at redrops; its
     result must be two finite numbers and is taken modulo the periods. With ``species`` (a mixture,
     or one shape with a size distribution) each particle's species and scale factor are drawn
-    first (`engine.mixture`), and ``shape`` is not used.
+    first (`sdbd.mixture`), and ``shape`` is not used.
     """
 
     def __init__(

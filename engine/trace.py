@@ -8,7 +8,7 @@ a vertical fall by ``drop`` or a rotation by ``angle`` about the axis through ``
     rotation:  R(t) = Rot(n, t angle) R,     c(t) = a + Rot(n, t angle) (c - a)
 
 and at ``t = 1`` the periodic shift the engine applied (``wrap``) is added to the centre of mass.
-The rotation is the settle loop's own (`engine.geometry.turn_pose`), so ``pose(k, 1)`` is the
+The rotation is the settle loop's own (`sdbd.geometry.turn_pose`), so ``pose(k, 1)`` is the
 engine's pose after event ``k`` to the last bit.
 """
 
@@ -40,7 +40,7 @@ class Trace:
         The particle as dropped (``offsets`` (K, 3), ``radii`` (K,)).
     start_rotation, start_centre : (3, 3) and (3,) float64
         The pose before the first event.
-    events : (E,) structured array of `engine.descent.state.TRACE_EVENT`
+    events : (E,) structured array of `sdbd.descent.state.TRACE_EVENT`
         Row ``k``: the state after event ``k`` (``status``, ``contacts``, ``contact_sphere``,
         ``fixed_sphere``, ``event``, ...), its motion (``axis_point``, ``axis_direction``,
         ``angle``, ``drop``), the pose after it (``rotation``, ``centre``) and ``wrap``.
@@ -59,7 +59,7 @@ class Trace:
 
     def __post_init__(self) -> None:
         if self.events.dtype != TRACE_EVENT:
-            raise TypeError("Trace.events must be an array of engine.descent.state.TRACE_EVENT")
+            raise TypeError("Trace.events must be an array of sdbd.descent.state.TRACE_EVENT")
 
     def __len__(self) -> int:
         return len(self.events)

@@ -1,4 +1,4 @@
-"""Inner kernels (`engine.jit.helper`, no Python entry point) made callable from tests.
+"""Inner kernels (`sdbd.jit.helper`, no Python entry point) made callable from tests.
 
 ``from_python(f)`` compiles a one-line kernel that calls ``f`` with the same arguments, so the
 test runs the helper's own compiled code. ``python_view(module)`` wraps a module the same way:
@@ -12,7 +12,7 @@ import types
 
 from numba import njit
 
-from engine.jit import HelperDispatcher
+from sdbd.jit import HelperDispatcher
 
 
 @functools.cache

@@ -20,7 +20,7 @@ import tempfile
 import types
 from pathlib import Path
 
-from engine.kernel_cache import sources_digest  # imports neither numpy nor numba
+from sdbd.kernel_cache import sources_digest  # imports neither numpy nor numba
 
 os.environ["NUMBA_CACHE_DIR"] = str(Path(tempfile.gettempdir()) / "sdbd-numba-cache" / sources_digest()[:16])
 
@@ -36,12 +36,12 @@ PERIOD = 3000.0  # the reference's cell: nx = ny = 25 cells of dx = dy = 120
 
 
 def sdbd_command() -> list[str]:
-    """The installed console script (beside this interpreter, not a pyenv shim), else ``-m engine``."""
+    """The installed console script (beside this interpreter, not a pyenv shim), else ``-m sdbd``."""
     beside = Path(sys.executable).parent / "sdbd"
     if beside.is_file():
         return [str(beside)]
     found = shutil.which("sdbd")
-    return [found] if found else [sys.executable, "-m", "engine"]
+    return [found] if found else [sys.executable, "-m", "sdbd"]
 
 
 SDBD = sdbd_command()

@@ -8,11 +8,11 @@ import math
 
 import numpy as np
 
-from engine.config import TOLERANCES, Cell
-from engine.deposition import Config, Deposition
-from engine.descent.state import COLLAPSED, ON_GROUND, STALLED
-from engine.mixture import SizeDistribution, Species
-from engine.shapes import Shape
+from sdbd.config import TOLERANCES, Cell
+from sdbd.deposition import Config, Deposition
+from sdbd.descent.state import COLLAPSED, ON_GROUND, STALLED
+from sdbd.mixture import SizeDistribution, Species
+from sdbd.shapes import Shape
 
 from .test_invariants import contacts_of, is_stable, minimum_image
 

@@ -11,8 +11,8 @@ import sys
 PROBE = """
 import json
 from numba.core.runtime import rtsys
-from engine.deposition import Config, Deposition
-from engine.shapes import Shape
+from sdbd.deposition import Config, Deposition
+from sdbd.shapes import Shape
 
 def allocations(action):
     before = rtsys.get_allocation_stats().alloc

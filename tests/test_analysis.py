@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from engine.analysis import (
+from sdbd.analysis import (
     _near_pairs,
     bulk_phi,
     contacts,
@@ -21,10 +21,10 @@ from engine.analysis import (
     phi_profile,
     summarize,
 )
-from engine.cli import analyze as analyze_cli
-from engine.errors import ConfigError
-from engine.packing import Packing
-from engine.packing_files import read_positions
+from sdbd.cli import analyze as analyze_cli
+from sdbd.errors import ConfigError
+from sdbd.packing import Packing
+from sdbd.packing_files import read_positions
 
 DATA = Path(__file__).parent / "data"
 R = 30.0

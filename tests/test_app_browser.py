@@ -12,19 +12,19 @@ import time
 import numpy as np
 import pytest
 
-from app.export import CHROMIUM
+from sdbd.app.export import CHROMIUM
 
 pytestmark = pytest.mark.browser
 if not os.path.exists(CHROMIUM):
     pytest.skip(f"needs Debian's chromium at {CHROMIUM} (apt-get install chromium)", allow_module_level=True)
 playwright_api = pytest.importorskip("playwright.sync_api")
 
-from app.export import render
-from app.scene import frame_pile
-from app.server import App
-from app.worker import PAUSED, RUNNING
-from engine.deposition import Config
-from engine.shapes import Shape
+from sdbd.app.export import render
+from sdbd.app.scene import frame_pile
+from sdbd.app.server import App
+from sdbd.app.worker import PAUSED, RUNNING
+from sdbd.deposition import Config
+from sdbd.shapes import Shape
 
 from .waiting import wait_for
 

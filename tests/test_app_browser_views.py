@@ -15,7 +15,7 @@ import time
 import numpy as np
 import pytest
 
-from app.export import BACKGROUND, CHROMIUM, composite, wait_until_drawn
+from sdbd.app.export import BACKGROUND, CHROMIUM, composite, wait_until_drawn
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 if not os.path.exists(CHROMIUM):
@@ -24,14 +24,14 @@ playwright_api = pytest.importorskip("playwright.sync_api")
 
 from PIL import Image
 
-from app.camera import panel_fraction
-from app.run import SOFTWARE_SPHERE_BUDGET
-from app.scene import UNIT, CameraView
-from app.server import App
-from engine.config import Cell
-from engine.deposition import Config
-from engine.packing_files import load_pile
-from engine.shapes import Shape
+from sdbd.app.camera import panel_fraction
+from sdbd.app.run import SOFTWARE_SPHERE_BUDGET
+from sdbd.app.scene import UNIT, CameraView
+from sdbd.app.server import App
+from sdbd.config import Cell
+from sdbd.deposition import Config
+from sdbd.packing_files import load_pile
+from sdbd.shapes import Shape
 
 from .test_app_browser import CLICK, FLAGS
 from .waiting import wait_for

@@ -9,8 +9,8 @@ import re
 import numpy as np
 import pytest
 
-from app.figures import Figures, RunLine, is_stale, plain, status_markdown
-from app.scene import COLOUR_MODES, Colouring, legend_html
+from sdbd.app.figures import Figures, RunLine, is_stale, plain, status_markdown
+from sdbd.app.scene import COLOUR_MODES, Colouring, legend_html
 
 
 @pytest.mark.parametrize("value, digits, text", [

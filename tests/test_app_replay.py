@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from app.replay import Replay
-from engine.deposition import Config, Deposition
-from engine.descent.state import EVENT_NAMES
-from engine.shapes import Shape
+from sdbd.app.replay import Replay
+from sdbd.deposition import Config, Deposition
+from sdbd.descent.state import EVENT_NAMES
+from sdbd.shapes import Shape
 
 BOX = (3000.0, 3000.0)
 TOL = 1e-9
@@ -160,7 +160,7 @@ def test_descriptions_in_words(traces):
 
 
 def test_timeline_words_and_highlights(traces):
-    from app.replay_control import moment
+    from sdbd.app.replay_control import moment
 
     replay = Replay(traces["kinds"], BOX)
     n = replay.n_events

@@ -14,8 +14,8 @@ import pytest
 
 viser = pytest.importorskip("viser")
 
-from app.export import free_port
-from app.scene import (
+from sdbd.app.export import free_port
+from sdbd.app.scene import (
     UNIT,
     UNKNOWN,
     CellOutline,
@@ -266,7 +266,7 @@ def test_beyond_the_sphere_budget_the_oldest_chunks_are_points(server, recorder)
 
 
 def test_the_first_sphere_a_ray_meets():
-    from app.scene import first_hit
+    from sdbd.app.scene import first_hit
 
     centres = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 5.0], [3.0, 0.0, 10.0]])
     radii = np.array([1.0, 1.0, 1.0])

@@ -7,7 +7,7 @@ import os
 import numpy as np
 import pytest
 
-from app.export import CHROMIUM
+from sdbd.app.export import CHROMIUM
 
 pytestmark = pytest.mark.browser
 if not os.path.exists(CHROMIUM):
@@ -15,7 +15,7 @@ if not os.path.exists(CHROMIUM):
 
 from PIL import Image
 
-from app.cli import main as sdbd
+from sdbd.app.cli import main as sdbd
 
 
 def _image(path) -> np.ndarray:
@@ -43,9 +43,9 @@ def test_screenshot_of_a_deposited_pile(tmp_path, capsys):
 
 
 def test_screenshot_of_a_loaded_pile_with_camera_and_colour(tmp_path, capsys):
-    from engine.deposition import Config, Deposition
-    from engine.packing_files import save_pile
-    from engine.shapes import Shape
+    from sdbd.deposition import Config, Deposition
+    from sdbd.packing_files import save_pile
+    from sdbd.shapes import Shape
 
     deposition = Deposition(Config(shape=Shape.sphere(), count=300, seed=2))
     deposition.run()
@@ -70,12 +70,12 @@ def test_bad_camera_is_a_clean_error(tmp_path, capsys):
 
 @pytest.mark.parametrize("out", ["/proc/sdbd.png", "{tmp}"])
 def test_an_output_that_cannot_be_written_is_refused_before_the_pile(tmp_path, capsys, monkeypatch, out):
-    import engine.deposition
+    from sdbd import deposition
 
     def no_pile(*args, **kwargs):
         raise AssertionError("the pile was deposited before the output was tried")
 
-    monkeypatch.setattr(engine.deposition, "Deposition", no_pile)
+    monkeypatch.setattr(deposition, "Deposition", no_pile)
     code = sdbd(["screenshot", "--out", out.format(tmp=tmp_path), "--count", "5"])
     lines = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
     assert code == 2 and len(lines) == 1 and "out" in lines[0] and "Traceback" not in lines[0]

@@ -14,15 +14,15 @@ import urllib.request
 import numpy as np
 import pytest
 
-from app.cli import build_parser, config_from_args, pile_from_args
-from app.scene import UNIT
-from app.server import App
-from app.worker import DONE, ERROR, PAUSED, RUNNING, STOPPED
-from engine.deposition import Config, Deposition
-from engine.errors import ConfigError
-from engine.packing import Packing
-from engine.packing_files import save_pile, write_positions
-from engine.shapes import Shape
+from sdbd.app.cli import build_parser, config_from_args, pile_from_args
+from sdbd.app.scene import UNIT
+from sdbd.app.server import App
+from sdbd.app.worker import DONE, ERROR, PAUSED, RUNNING, STOPPED
+from sdbd.deposition import Config, Deposition
+from sdbd.errors import ConfigError
+from sdbd.packing import Packing
+from sdbd.packing_files import save_pile, write_positions
+from sdbd.shapes import Shape
 
 from .waiting import wait_for
 
@@ -293,7 +293,7 @@ def test_trace_next_pauses_and_close_resumes():
 
 
 def test_download_pile_roundtrip(app, tmp_path):
-    from engine.packing_files import load_pile
+    from sdbd.packing_files import load_pile
 
     wait_for(lambda: app.worker.status().state == DONE)
     data = app.exports.pile_file(None)

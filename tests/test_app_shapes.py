@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 import trimesh
 
-from app.gui import BUILT_IN, SHAPES, Settings, _library_shape, config_from_settings, shape_from_upload
-from engine.errors import ConfigError
-from engine.mesh import mesh_available
-from engine.shapes import Shape
+from sdbd.app.gui import BUILT_IN, SHAPES, Settings, _library_shape, config_from_settings, shape_from_upload
+from sdbd.errors import ConfigError
+from sdbd.mesh import mesh_available
+from sdbd.shapes import Shape
 
 
 def settings(shape: str) -> Settings:
@@ -47,7 +47,7 @@ def test_a_mesh_upload_becomes_a_cluster_and_a_bad_one_names_the_file():
 
 
 def test_colour_by_species():
-    from app.scene import UNKNOWN, Colouring, species_colours
+    from sdbd.app.scene import UNKNOWN, Colouring, species_colours
 
     particle = np.array([0, 0, 1, 1, 2, -1])
     colours = species_colours(particle, np.array([0, 1, 0]))
@@ -60,8 +60,8 @@ def test_colour_by_species():
 
 
 def test_pile_species_from_a_mixture_pile_file(tmp_path, monkeypatch):
-    from engine.cli import main
-    from engine.packing_files import pile_species
+    from sdbd.cli import main
+    from sdbd.packing_files import pile_species
 
     monkeypatch.chdir(tmp_path)
     assert main(["deposit", "0.01", "1", "3", "1", "30", "1", "m", "--quiet", "--pile", "m.npz",
@@ -81,8 +81,8 @@ def _capsule_stl() -> bytes:
 
 @pytest.mark.skipif(not mesh_available(), reason="needs sdbd[mesh]")
 def test_app_shows_an_uploaded_mesh_and_its_cluster_until_a_pile_starts(warm_numba):
-    from app.server import App
-    from engine.deposition import Config
+    from sdbd.app.server import App
+    from sdbd.deposition import Config
 
     from .test_app_server import click, upload
 
@@ -108,8 +108,8 @@ def test_app_shows_an_uploaded_mesh_and_its_cluster_until_a_pile_starts(warm_num
 
 
 def test_a_cluster_upload_is_previewed_without_a_mesh():
-    from app.server import App
-    from engine.deposition import Config
+    from sdbd.app.server import App
+    from sdbd.deposition import Config
 
     from .test_app_server import upload
 
@@ -135,11 +135,11 @@ def _colours_by_particle(app) -> dict[int, set]:
 
 
 def test_the_live_app_colours_a_mixture_by_species_with_a_legend(warm_numba):
-    from app.scene import COLOUR_LABELS, UNKNOWN
-    from app.server import App
-    from app.worker import DONE
-    from engine.deposition import Config
-    from engine.mixture import Species
+    from sdbd.app.scene import COLOUR_LABELS, UNKNOWN
+    from sdbd.app.server import App
+    from sdbd.app.worker import DONE
+    from sdbd.deposition import Config
+    from sdbd.mixture import Species
 
     from .waiting import wait_for
 
@@ -164,11 +164,11 @@ def test_the_live_app_colours_a_mixture_by_species_with_a_legend(warm_numba):
 
 
 def test_an_opened_mixture_pile_file_is_coloured_by_its_species(tmp_path, monkeypatch, warm_numba):
-    from app.scene import COLOUR_LABELS
-    from app.server import App
-    from engine.cli import main
-    from engine.deposition import Config
-    from engine.packing_files import pile_species
+    from sdbd.app.scene import COLOUR_LABELS
+    from sdbd.app.server import App
+    from sdbd.cli import main
+    from sdbd.deposition import Config
+    from sdbd.packing_files import pile_species
 
     from .test_app_server import upload
 
@@ -188,7 +188,7 @@ def test_an_opened_mixture_pile_file_is_coloured_by_its_species(tmp_path, monkey
         assert "sphere" in legend and "dimer" in legend
     finally:
         app.close()
-    from app.cli import build_parser, pile_from_args
+    from sdbd.app.cli import build_parser, pile_from_args
 
     loaded = pile_from_args(build_parser().parse_args(["serve", "--load", str(tmp_path / "m.npz")]))
     np.testing.assert_array_equal(loaded.species, species)

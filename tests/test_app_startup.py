@@ -8,10 +8,10 @@ import functools
 
 from numba.core.errors import TypingError
 
-import app.server as server
-from app.worker import ERROR, Worker, cannot_start
-from engine.deposition import Config
-from engine.shapes import Shape
+import sdbd.app.server as server
+from sdbd.app.worker import ERROR, Worker, cannot_start
+from sdbd.deposition import Config
+from sdbd.shapes import Shape
 
 from .waiting import wait_for
 

@@ -16,8 +16,8 @@ import time
 import numpy as np
 import pytest
 
-from engine import checkpoint
-from engine.cli import main
+from sdbd import checkpoint
+from sdbd.cli import main
 
 COUNT, EVERY = 600, 50
 COMMAND = ["deposit", "0.01", "1", "3", "1", str(COUNT), "1", "k"]  # spiky n = 3, seed 1

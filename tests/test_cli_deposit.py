@@ -16,7 +16,7 @@ import time
 import numpy as np
 import pytest
 
-from engine.cli import main
+from sdbd.cli import main
 
 STATE_1000 = "  Number of complex particles:  1000  Number of intersections  0\n"
 

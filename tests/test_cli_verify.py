@@ -11,7 +11,7 @@ import json
 
 import pytest
 
-from engine.cli import main
+from sdbd.cli import main
 
 KEYS = {"particles", "matched", "tolerance", "max_deviation", "first_mismatch", "events_mean", "redrops"}
 REDROPPED = (1978, 3038, 3322)  # the original redropped these particles (README)

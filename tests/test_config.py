@@ -1,4 +1,4 @@
-"""The original's `input` file (engine.config.read_input_file) and its defaults.
+"""The original's `input` file (sdbd.config.read_input_file) and its defaults.
 
 Expected values are those of the original's default input file (tests/data/reference_input, as
 /work/shared/reference/README.md describes it: 25 x 25 cells of 120, nz 5000, zo -1000).
@@ -10,8 +10,8 @@ import re
 
 import pytest
 
-from engine.config import Cell, InputFile, default_input, read_input_file
-from engine.errors import ConfigError
+from sdbd.config import Cell, InputFile, default_input, read_input_file
+from sdbd.errors import ConfigError
 
 
 def test_reference_input_parses(tools):

@@ -15,10 +15,10 @@ import threading
 import numpy as np
 import pytest
 
-from engine.config import TOLERANCES, Cell
-from engine.deposition import Config, Deposition, RunStopped
-from engine.descent.settle import settle
-from engine.descent.state import (
+from sdbd.config import TOLERANCES, Cell
+from sdbd.deposition import Config, Deposition, RunStopped
+from sdbd.descent.settle import settle
+from sdbd.descent.state import (
     COLLAPSED,
     EVENT_LIMIT,
     HANGING_ONE,
@@ -29,9 +29,9 @@ from engine.descent.state import (
     TRACE_EVENT,
     make_rules,
 )
-from engine.pile import Pile
-from engine.random_stream import reference_state
-from engine.shapes import Shape
+from sdbd.pile import Pile
+from sdbd.random_stream import reference_state
+from sdbd.shapes import Shape
 
 MID = 1500.0
 
@@ -133,9 +133,11 @@ def same_run(a: Deposition, b: Deposition) -> None:
 
 @pytest.mark.slow
 def test_batch_equals_step_through_a_redrop():
-    """Spiky, Δφ = 0.003: particle 2686 collapses and is redropped; the batch kernel (which hands
-    it to the one-particle path) gives the step-by-step run exactly."""
-    config = Config(shape=Shape.spiky(3), count=2700, dphi=0.003)
+    """Spiky, Δφ = 0.003 on a 1200 x 1200 cell, seed 21: particle 47 collapses and is redropped;
+    the batch kernel (which hands it to the one-particle path) gives the step-by-step run exactly.
+    (Seed 1 on the 3000 cell redropped particle 2686 where this test was first written; with numba
+    0.68.1 here it does not: whether a descent ends in a collapse is sensitive to rounding.)"""
+    config = Config(shape=Shape.spiky(3), count=60, dphi=0.003, seed=21, cell=Cell.square(1200.0))
     batch, steps = Deposition(config), Deposition(config)
     batch.run()
     for _ in range(config.count):
@@ -233,9 +235,9 @@ def test_redrops_are_limited(monkeypatch):
     """A particle that stalls wherever it lands is redropped REDROP_LIMIT times, then left: spheres
     on a floor of touching spheres (they never fall to the ground in one event) with a window of
     one event and a progress no descent makes."""
-    import engine.deposition
+    import sdbd.deposition
 
-    monkeypatch.setattr(engine.deposition, "REDROP_LIMIT", 5)
+    monkeypatch.setattr(sdbd.deposition, "REDROP_LIMIT", 5)
     slow = dataclasses.replace(TOLERANCES, slow_events=1, slow_distance=1e6)
     ticks = np.arange(30.0, 3000.0, 60.0)
     x, y = np.meshgrid(ticks, ticks)

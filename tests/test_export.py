@@ -14,11 +14,11 @@ import meshio
 import numpy as np
 import pytest
 
-from engine.cli import export as export_cli
-from engine.errors import ConfigError
-from engine.export import SUFFIXES, export
-from engine.packing import Packing
-from engine.packing_files import load_pile, read_positions
+from sdbd.cli import export as export_cli
+from sdbd.errors import ConfigError
+from sdbd.export import SUFFIXES, export
+from sdbd.packing import Packing
+from sdbd.packing_files import load_pile, read_positions
 
 DATA = Path(__file__).parent / "data"
 

@@ -4,7 +4,7 @@ with one clean line (never a traceback), in bounded time.
 Each case is drawn from its own seeded stream (so a failure is replayed by its index): the CLI's
 arguments, the `input` file, cluster files, boundary files, positions and pile files and
 checkpoints, built from valid ones by mutation (values at and beyond their limits, wrong types,
-truncation, random bytes). Commands run in-process (`engine.cli.main`) in a fresh folder, with
+truncation, random bytes). Commands run in-process (`sdbd.cli.main`) in a fresh folder, with
 tiny runs, so the few hundred cases take about a minute.
 """
 
@@ -21,7 +21,7 @@ import time
 import numpy as np
 import pytest
 
-from engine.cli import main
+from sdbd.cli import main
 
 SEED = 9
 CASES = 400

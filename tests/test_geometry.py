@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from engine import geometry
-from engine.descent.modes import (
+from sdbd import geometry
+from sdbd.descent.modes import (
     contact_list,
     opening_rate_one,
     pair_axis,
@@ -15,7 +15,7 @@ from engine.descent.modes import (
     steepness_one,
     steepness_two,
 )
-from engine.descent.two_contacts import disconnect_roots
+from sdbd.descent.two_contacts import disconnect_roots
 
 from . import naive
 from .compiled import from_python, python_view

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from engine.config import TOLERANCES, Cell
-from engine.deposition import Config, Deposition
-from engine.descent.state import COLLAPSED, GROUND, HANGING_ONE, HANGING_TWO, STALLED
-from engine.shapes import Shape
-from engine.source import random_rotation
+from sdbd.config import TOLERANCES, Cell
+from sdbd.deposition import Config, Deposition
+from sdbd.descent.state import COLLAPSED, GROUND, HANGING_ONE, HANGING_TWO, STALLED
+from sdbd.shapes import Shape
+from sdbd.source import random_rotation
 
 from . import naive
 
@@ -195,7 +195,7 @@ def test_turning_the_problem_turns_the_pile():
 
 
 def test_random_rotations_are_isotropic_and_proper():
-    from engine.random_stream import RandomStream
+    from sdbd.random_stream import RandomStream
 
     stream = RandomStream(3)
     axes = np.array([random_rotation(stream.state) for _ in range(4000)])

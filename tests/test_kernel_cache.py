@@ -1,4 +1,4 @@
-"""numba's cache is dropped when any engine source changes (`engine.kernel_cache`): numba itself
+"""numba's cache is dropped when any engine source changes (`sdbd.kernel_cache`): numba itself
 would load a kernel compiled against an older helper of another file."""
 
 from __future__ import annotations
@@ -8,7 +8,7 @@ import subprocess
 import sys
 import textwrap
 
-from engine.kernel_cache import drop_stale_kernels
+from sdbd.kernel_cache import drop_stale_kernels
 
 HELPER = "from numba import njit\n\n@njit(cache=True)\ndef helper():\n    return {value}\n"
 KERNEL = "from numba import njit\n\nfrom .helpers import helper\n\n@njit(cache=True)\ndef kernel():\n    return helper()\n"
@@ -16,7 +16,7 @@ CALL = textwrap.dedent("""
     import sys
     from pathlib import Path
     sys.path.insert(0, sys.argv[1])
-    from engine.kernel_cache import drop_stale_kernels
+    from sdbd.kernel_cache import drop_stale_kernels
     package = Path(sys.argv[1]) / "toy"
     if sys.argv[2] == "keyed":
         drop_stale_kernels(package, package / "__pycache__" / "kernel-sources.sha256")
@@ -43,7 +43,7 @@ def _call(tmp_path, mode):
 
 def test_numba_alone_loads_a_kernel_compiled_against_an_old_helper(tmp_path):
     """The defect the module exists for (if numba ever checks the callees itself, this fails and
-    `engine.kernel_cache` can go)."""
+    `sdbd.kernel_cache` can go)."""
     _toy(tmp_path, 1)
     assert _call(tmp_path, "plain") == 1
     _toy(tmp_path, 2)

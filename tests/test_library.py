@@ -7,11 +7,11 @@ import math
 import numpy as np
 import pytest
 
-from engine.errors import ConfigError
-from engine.random_stream import RandomStream
-from engine.shape_library import LIBRARY
-from engine.shapes import Shape, generate
-from engine.voxels import union_properties
+from sdbd.errors import ConfigError
+from sdbd.random_stream import RandomStream
+from sdbd.shape_library import LIBRARY
+from sdbd.shapes import Shape, generate
+from sdbd.voxels import union_properties
 
 NEW = ("rod", "disc", "prolate", "oblate", "tetrapod", "helix", "dimer", "trimer")
 

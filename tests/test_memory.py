@@ -6,18 +6,18 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import engine.packing_files
-import engine.source
-from engine.analysis import overlap_audit
-from engine.checkpoint import load_checkpoint, save_checkpoint
-from engine.config import Cell
-from engine.deposition import Config, Deposition
-from engine.errors import ConfigError
-from engine.packing_files import format_positions, write_positions
-from engine.pile import Pile
-from engine.random_stream import RandomStream
-from engine.shapes import Shape
-from engine.source import DrawnParticles, ParticleSource
+import sdbd.packing_files
+import sdbd.source
+from sdbd.analysis import overlap_audit
+from sdbd.checkpoint import load_checkpoint, save_checkpoint
+from sdbd.config import Cell
+from sdbd.deposition import Config, Deposition
+from sdbd.errors import ConfigError
+from sdbd.packing_files import format_positions, write_positions
+from sdbd.pile import Pile
+from sdbd.random_stream import RandomStream
+from sdbd.shapes import Shape
+from sdbd.source import DrawnParticles, ParticleSource
 
 CELL = Cell.square(900.0)
 SHAPES = {
@@ -35,7 +35,7 @@ def same_particle(a, b) -> bool:
 @pytest.mark.parametrize("name", sorted(SHAPES))
 def test_redrawn_blocks_are_the_particles_drawn_one_by_one(monkeypatch, name):
     shape = SHAPES[name]
-    monkeypatch.setattr(engine.source, "BLOCK_SPHERES", 7 * len(shape.radii))  # 7 particles a block
+    monkeypatch.setattr(sdbd.source, "BLOCK_SPHERES", 7 * len(shape.radii))  # 7 particles a block
     one_by_one = ParticleSource(shape, CELL.box, RandomStream(3))
     expected = one_by_one.draw_all(30)
     source = ParticleSource(shape, CELL.box, RandomStream(3))
@@ -51,7 +51,7 @@ def test_redrawn_blocks_are_the_particles_drawn_one_by_one(monkeypatch, name):
 
 
 def test_a_drop_position_with_state_of_its_own_is_kept_not_redrawn(monkeypatch):
-    monkeypatch.setattr(engine.source, "BLOCK_SPHERES", 4)
+    monkeypatch.setattr(sdbd.source, "BLOCK_SPHERES", 4)
 
     def counter():
         calls = []
@@ -74,7 +74,7 @@ def test_runs_across_many_blocks_equal_one_block(monkeypatch, name, count):
     config = Config(shape=SHAPES[name], count=count, cell=CELL, seed=4)
     whole = Deposition(config)
     a = whole.run()
-    monkeypatch.setattr(engine.source, "BLOCK_SPHERES", 11 * len(SHAPES[name].radii))
+    monkeypatch.setattr(sdbd.source, "BLOCK_SPHERES", 11 * len(SHAPES[name].radii))
     blocks = Deposition(config)
     b = list(blocks.run(count // 3)) + list(blocks.run())
     assert blocks.particles.block_size == 11
@@ -160,7 +160,7 @@ def test_a_deposited_pile_has_no_overlaps():
 def test_positions_written_in_chunks_are_the_whole_text(monkeypatch, tmp_path):
     run = Deposition(Config(shape=Shape.spiky(3), count=5, cell=CELL, seed=1))
     run.run()
-    monkeypatch.setattr(engine.packing_files, "WRITE_CHUNK", 7)  # 65 spheres: 10 chunks
+    monkeypatch.setattr(sdbd.packing_files, "WRITE_CHUNK", 7)  # 65 spheres: 10 chunks
     write_positions(tmp_path / "positions", run.packing())
     text = (tmp_path / "positions").read_text()
     assert text == format_positions(run.packing())

@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 import trimesh
 
-from engine.cli import main
-from engine.errors import ConfigError
-from engine.mesh import convert, mesh_available, write_cluster
-from engine.shapes import Shape
-from engine.voxels import union_properties
+from sdbd.cli import main
+from sdbd.errors import ConfigError
+from sdbd.mesh import convert, mesh_available, write_cluster
+from sdbd.shapes import Shape
+from sdbd.voxels import union_properties
 
 if not mesh_available():
     pytest.skip("the optional multisphere package is not installed", allow_module_level=True)
@@ -110,8 +110,8 @@ def test_missing_multisphere_says_how_to_install():
     code = (
         "import sys; sys.modules['multisphere'] = None\n"
         "import trimesh\n"
-        "from engine.mesh import convert\n"
-        "from engine.errors import ConfigError\n"
+        "from sdbd.mesh import convert\n"
+        "from sdbd.errors import ConfigError\n"
         "try:\n    convert(trimesh.creation.icosphere())\n"
         "except ConfigError as e:\n    print(e)\n"
     )

@@ -7,14 +7,14 @@ import math
 import numpy as np
 import pytest
 
-from engine.cli import main
-from engine.config import Cell
-from engine.deposition import Config, Deposition
-from engine.errors import ConfigError
-from engine.mixture import SizeDistribution, Species, parse_size, parse_species
-from engine.random_stream import RandomStream
-from engine.shapes import Shape, generate
-from engine.source import ParticleSource, random_rotation
+from sdbd.cli import main
+from sdbd.config import Cell
+from sdbd.deposition import Config, Deposition
+from sdbd.errors import ConfigError
+from sdbd.mixture import SizeDistribution, Species, parse_size, parse_species
+from sdbd.random_stream import RandomStream
+from sdbd.shapes import Shape, generate
+from sdbd.source import ParticleSource, random_rotation
 
 CELL = Cell.square(1500.0)
 
@@ -169,7 +169,7 @@ def test_cli_mixture_writes_species_into_the_pile_and_analyze_reports_them(tmp_p
 
 
 def test_mixture_checkpoint_resumes_to_the_same_pile(tmp_path):
-    from engine.checkpoint import load_checkpoint, save_checkpoint
+    from sdbd.checkpoint import load_checkpoint, save_checkpoint
 
     config = Config(species=(Species(Shape.spiky(3), 0.5), Species(Shape.from_name("dimer"), 0.5)), count=40, seed=8, cell=CELL)
     whole = Deposition(config)

@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from engine.config import TOLERANCES
-from engine.descent.falling import fall
-from engine.descent.rolling import ClusterSpheres, Excluded, earliest_collision, no_candidate, rotation_frame
-from engine.descent.state import NONE, ONE_COLLISION, STATE, make_rules
-from engine.geometry import horizontal_axis
-from engine.pile import Pile
+from sdbd.config import TOLERANCES
+from sdbd.descent.falling import fall
+from sdbd.descent.rolling import ClusterSpheres, Excluded, earliest_collision, no_candidate, rotation_frame
+from sdbd.descent.state import NONE, ONE_COLLISION, STATE, make_rules
+from sdbd.geometry import horizontal_axis
+from sdbd.pile import Pile
 
 from . import naive
 from .compiled import from_python

@@ -108,12 +108,8 @@ INPUT_NAMES = {name for files, _ in CASES.values() for name in files}
 
 
 def command() -> list[str]:
-    """How to start the ``sdbd`` command of this checkout (whatever the package is named)."""
-    for module in ("sdbd", "engine"):
-        probe = subprocess.run([sys.executable, "-c", f"import {module}.cli"], capture_output=True)
-        if probe.returncode == 0:
-            return [sys.executable, "-m", module]
-    raise RuntimeError("no sdbd command importable")
+    """How to start the ``sdbd`` command of this checkout."""
+    return [sys.executable, "-m", "sdbd"]
 
 
 def run_case(name: str, folder: Path, sdbd: list[str]) -> dict[str, str]:

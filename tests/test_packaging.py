@@ -2,7 +2,7 @@
 the same from a wheel): every third-party module that engine/ and app/ import is a declared runtime
 dependency, no numba kernel calls BLAS/LAPACK (numba takes it from scipy, which users lack), and
 every static file the app reads is package data. The engine never imports the app, no Python
-code calls an inner kernel (`engine.jit.helper`, compiled without a Python entry point), and the
+code calls an inner kernel (`sdbd.jit.helper`, compiled without a Python entry point), and the
 engine's kernels load without numba's BLAS probe importing ``scipy.linalg``."""
 
 from __future__ import annotations
@@ -22,7 +22,9 @@ tomllib = pytest.importorskip("tomllib")
 
 ROOT = Path(__file__).resolve().parent.parent
 PYPROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))
-OWN = {"engine", "app"}
+OWN = {"sdbd"}
+#: the folders and the packages they are installed as (pyproject's package-dir)
+PACKAGES = {"engine": "sdbd", "app": "sdbd.app"}
 
 
 def _sources(package: str) -> list[Path]:
@@ -59,9 +61,42 @@ def test_every_runtime_import_is_a_declared_dependency():
     assert not missing, "undeclared runtime imports:\n" + "\n".join(missing)
 
 
+def _full_imports(path: Path, text: str | None = None) -> set[str]:
+    """Every module the file (or ``text`` as that file) imports, relative imports resolved."""
+    module = _module_name(path)
+    package = module if path.name == "__init__.py" else module.rpartition(".")[0]
+    names = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8") if text is None else text)):
+        if isinstance(node, ast.Import):
+            names.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                parts = package.split(".")[: len(package.split(".")) - node.level + 1]
+                base = ".".join(parts + ([base] if base else []))
+            names.add(base)
+            names.update(f"{base}.{alias.name}" for alias in node.names)
+    return names
+
+
+def _imports_the_app(path: Path, text: str | None = None) -> bool:
+    return any(name == "sdbd.app" or name.startswith("sdbd.app.") for name in _full_imports(path, text))
+
+
 def test_the_engine_never_imports_the_app():
-    offenders = [str(path.relative_to(ROOT)) for path in _sources("engine") if "app" in _imported_modules(path)]
+    """The library never imports the app; ``python -m sdbd`` (engine/__main__.py, the process's
+    entry point) is the one file that starts the whole command."""
+    offenders = [str(path.relative_to(ROOT)) for path in _sources("engine")
+                 if path.name != "__main__.py" and _imports_the_app(path)]
     assert not offenders
+
+
+def test_the_app_import_check_sees_relative_and_absolute_imports():
+    where = ROOT / "engine" / "cli" / "deposit.py"
+    for text in ("from ..app import server\n", "from ..app.scene import x\n", "from sdbd.app.scene import x\n",
+                 "import sdbd.app\n", "from .. import app\n"):
+        assert _imports_the_app(where, text), text
+    assert not _imports_the_app(where, "from ..analysis import app\nfrom . import outputs\n")
 
 
 _BLAS_CALLS = {"dot", "vdot", "inner", "matmul", "outer", "kron", "trace"}
@@ -100,11 +135,13 @@ def test_the_blas_check_sees_a_matrix_product():
 
 
 def _module_name(path: Path) -> str:
-    return ".".join(path.relative_to(ROOT).with_suffix("").parts).removesuffix(".__init__")
+    """The installed module name of a source file (engine/x.py is sdbd.x, app/x.py sdbd.app.x)."""
+    folder, *rest = path.relative_to(ROOT).with_suffix("").parts
+    return ".".join([PACKAGES[folder], *rest]).removesuffix(".__init__")
 
 
 def _helpers() -> dict[str, set[str]]:
-    """Module -> names of its `engine.jit.helper` functions (no Python entry point)."""
+    """Module -> names of its `sdbd.jit.helper` functions (no Python entry point)."""
     found = {}
     for path in _sources("engine"):
         for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
@@ -163,22 +200,22 @@ def test_no_python_code_calls_an_inner_kernel():
 
 
 def test_the_inner_kernel_check_sees_a_python_call():
-    helpers = {"engine.geometry": {"unit", "dot"}, "engine.descent.rolling": {"cm_at"}}
+    helpers = {"sdbd.geometry": {"unit", "dot"}, "sdbd.descent.rolling": {"cm_at"}}
     source = (
         "from ..geometry import unit\nfrom .. import geometry as g\nfrom .rolling import cm_at\n"
         "@njit(cache=True)\ndef kernel(a):\n    return unit(a)\n"
         "def python(a):\n    return unit(a), g.dot(a, a), cm_at\n"
     )
-    uses = _python_uses_of_helpers(ast.parse(source), "engine.descent.settle", helpers)
-    assert uses == ["engine.descent.settle line 8: unit", "engine.descent.settle line 8: g.dot",
-                    "engine.descent.settle line 8: cm_at"]
+    uses = _python_uses_of_helpers(ast.parse(source), "sdbd.descent.settle", helpers)
+    assert uses == ["sdbd.descent.settle line 8: unit", "sdbd.descent.settle line 8: g.dot",
+                    "sdbd.descent.settle line 8: cm_at"]
 
 
 def test_every_static_file_the_app_reads_is_package_data():
     setuptools = PYPROJECT["tool"]["setuptools"]
-    assert "app.static" in setuptools["packages"]
-    assert setuptools["package-dir"]["app.static"] == "static"
-    patterns = setuptools["package-data"]["app.static"]
+    assert "sdbd.app.static" in setuptools["packages"]
+    assert setuptools["package-dir"]["sdbd.app.static"] == "static"
+    patterns = setuptools["package-data"]["sdbd.app.static"]
     read = set()
     for path in _sources("app"):
         for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
@@ -199,8 +236,8 @@ def test_sdbd_deposit_does_not_import_the_browser_app(tmp_path):
     (tmp_path / "input").write_text((ROOT / "tests" / "data" / "reference_input").read_text())
     for folder in ("positions", "details", "cms"):
         (tmp_path / folder).mkdir()
-    script = ("import sys; from app.cli import main; code = main(['deposit', '0.01', '1', '3', '1', '3', '1', 't', '--quiet']);"
-              "print(code, sorted(m for m in ('viser', 'app.server', 'app.gui', 'trimesh') if m in sys.modules))")
+    script = ("import sys; from sdbd.app.cli import main; code = main(['deposit', '0.01', '1', '3', '1', '3', '1', 't', '--quiet']);"
+              "print(code, sorted(m for m in ('viser', 'sdbd.app.server', 'sdbd.app.gui', 'trimesh') if m in sys.modules))")
     result = subprocess.run([sys.executable, "-c", script], cwd=tmp_path, capture_output=True, text=True, timeout=600)
     assert result.stdout.split() == ["0", "[]"], result.stdout + result.stderr
 
@@ -217,10 +254,10 @@ def _numba_imports(tree: ast.Module) -> list[str]:
 
 
 def test_every_engine_kernel_is_compiled_through_engine_jit():
-    """Every module takes njit from engine.jit, so numba is loaded without its BLAS probe first."""
+    """Every module takes njit from sdbd.jit, so numba is loaded without its BLAS probe first."""
     offenders = [f"{path.relative_to(ROOT)} {use}" for path in _sources("engine") if path.name != "jit.py"
                  for use in _numba_imports(ast.parse(path.read_text(encoding="utf-8")))]
-    assert not offenders, "take njit from engine.jit:\n" + "\n".join(offenders)
+    assert not offenders, "take njit from sdbd.jit:\n" + "\n".join(offenders)
 
 
 def test_the_numba_import_check_sees_a_direct_import():
@@ -260,7 +297,7 @@ def test_kernels_load_without_importing_scipy_linalg(warm_numba):
     """numba's BLAS probe would import all of scipy.linalg (0.3-0.5 s of every start); SciPy and
     numba's own BLAS (np.dot) still work afterwards in the same process."""
     pytest.importorskip("scipy")
-    engine_first = "from engine.deposition import Config, Deposition\nfrom engine.shapes import Shape"
+    engine_first = "from sdbd.deposition import Config, Deposition\nfrom sdbd.shapes import Shape"
     assert _load_and_report(engine_first) == ["False", "-2.0", "3.0"]
     # the control: with numba's array functions loaded before the engine, the probe runs as usual
     numba_first = "import numba.np.arraymath\n" + engine_first
@@ -269,7 +306,7 @@ def test_kernels_load_without_importing_scipy_linalg(warm_numba):
 
 def test_the_blas_probe_refusal_holds_only_in_its_own_thread(tmp_path, monkeypatch):
     """While numba's BLAS probe runs, another thread importing scipy.linalg gets it as usual."""
-    from engine.jit import _RefusedInThisThread
+    from sdbd.jit import _RefusedInThisThread
 
     (tmp_path / "refused_probe_module.py").write_text("VALUE = 1\n")
     monkeypatch.syspath_prepend(str(tmp_path))
@@ -289,3 +326,21 @@ def test_the_blas_probe_refusal_holds_only_in_its_own_thread(tmp_path, monkeypat
         assert seen == {"value": 1}
     finally:
         sys.modules.pop("refused_probe_module", None)
+
+
+def test_one_import_package_sdbd_mapped_onto_the_folders():
+    """The wheel's top level is ``sdbd`` alone (generic names such as ``engine`` and ``app`` clash
+    with users' own packages); the folders keep their names through package-dir."""
+    setuptools = PYPROJECT["tool"]["setuptools"]
+    assert all(name == "sdbd" or name.startswith("sdbd.") for name in setuptools["packages"])
+    assert setuptools["package-dir"] == {"sdbd": "engine", "sdbd.app": "app", "sdbd.app.static": "static"}
+    assert PYPROJECT["project"]["scripts"] == {"sdbd": "sdbd.app.cli:main"}
+
+
+def test_python_dash_m_sdbd_is_the_whole_command():
+    import subprocess
+
+    result = subprocess.run([sys.executable, "-m", "sdbd", "--help"], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    for command in ("deposit", "analyze", "verify", "export", "shape", "sweep", "serve", "screenshot"):
+        assert command in result.stdout, command

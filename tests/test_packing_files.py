@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from engine.errors import ConfigError
-from engine.packing import Packing
-from engine.packing_files import (
+from sdbd.errors import ConfigError
+from sdbd.packing import Packing
+from sdbd.packing_files import (
     format_positions,
     load_pile,
     read_packing,

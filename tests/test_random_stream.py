@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from numba import njit
 
-from engine.errors import ConfigError
-from engine.random_stream import (
+from sdbd.errors import ConfigError
+from sdbd.random_stream import (
     RandomStream,
     next_uint32,
     numpy_state,

@@ -1,4 +1,4 @@
-"""The contact re-detection (`engine.descent.settle.redetect`) against a naive twin that tries
+"""The contact re-detection (`sdbd.descent.settle.redetect`) against a naive twin that tries
 every cluster sphere against every fixed sphere in every periodic image.
 
 Random small piles on a small cell (a few grid cells per period), clusters near the corner of
@@ -14,11 +14,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from engine.config import TOLERANCES
-from engine.descent.modes import contact_list
-from engine.descent.settle import redetect
-from engine.descent.state import COLLAPSED, GROUND, LOCKED, MOVING, NONE, ON_GROUND, STATE, make_rules
-from engine.pile import Pile
+from sdbd.config import TOLERANCES
+from sdbd.descent.modes import contact_list
+from sdbd.descent.settle import redetect
+from sdbd.descent.state import COLLAPSED, GROUND, LOCKED, MOVING, NONE, ON_GROUND, STATE, make_rules
+from sdbd.pile import Pile
 
 from . import naive
 from .compiled import from_python

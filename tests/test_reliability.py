@@ -2,7 +2,7 @@
 exit 2 and one line naming the parameter (or the path and the reason), never a traceback; memory
 stays bounded by the input; a stop signal writes the particles settled so far.
 
-Commands run in-process (`engine.cli.main`) where they can; signals need a real process.
+Commands run in-process (`sdbd.cli.main`) where they can; signals need a real process.
 """
 
 from __future__ import annotations
@@ -21,13 +21,13 @@ import zipfile
 import numpy as np
 import pytest
 
-from engine import checkpoint as checkpoint_module
-from engine import export as export_module
-from engine.analysis import analyse
-from engine.cli import main
-from engine.config import DPHI_MIN, MAX_CLUSTER_SPHERES, memory_limit
-from engine.descent import batch
-from engine.packing_files import read_packing
+from sdbd import checkpoint as checkpoint_module
+from sdbd import export as export_module
+from sdbd.analysis import analyse
+from sdbd.cli import main
+from sdbd.config import DPHI_MIN, MAX_CLUSTER_SPHERES, memory_limit
+from sdbd.descent import batch
+from sdbd.packing_files import read_packing
 
 GOOD = ["0.01", "1", "3", "1", "4", "1", "t"]
 
@@ -174,7 +174,7 @@ def test_a_stop_signal_writes_the_particles_settled_so_far(tmp_path, warm_numba,
 def test_ctrl_c_while_the_particles_are_drawn(tmp_path, monkeypatch, capsys, tools):
     """A signal before the run's first kernel call (drawing a million particles takes seconds):
     the run ends at once, one line, nothing written."""
-    import engine.cli.deposit as deposit_cli
+    import sdbd.cli.deposit as deposit_cli
 
     real = deposit_cli.Deposition
 
@@ -191,12 +191,12 @@ def test_ctrl_c_while_the_particles_are_drawn(tmp_path, monkeypatch, capsys, too
 
 
 def test_ctrl_c_while_the_modules_load(tmp_path, monkeypatch, capsys, tools):
-    import engine.cli
+    from sdbd import cli as engine_cli
 
     def loading():
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(engine.cli, "_engine_commands", loading)
+    monkeypatch.setattr(engine_cli, "_engine_commands", loading)
     code, _, err = sdbd(tmp_path, monkeypatch, capsys, "deposit", *GOOD)
     assert code == 130
     tools.assert_clean_error(err, "interrupted")
@@ -402,7 +402,7 @@ def test_argparse_errors_are_one_line(tmp_path, monkeypatch, capsys, tools):
 
 
 def test_atomic_writes_never_replace_a_pipe_or_a_folder(tmp_path):
-    from engine.atomic import atomic_write
+    from sdbd.atomic import atomic_write
 
     os.mkfifo(tmp_path / "pipe")
     (tmp_path / "folder").mkdir()
@@ -417,7 +417,7 @@ def test_atomic_writes_never_replace_a_pipe_or_a_folder(tmp_path):
 def test_cluster_overlap_check_by_cell_list_matches_all_pairs():
     """The template check (cell-list candidates, exact test) against the all-pairs twin, on random
     clusters: spread, on the 60-lattice (touching, where the jitter rule decides), mixed radii."""
-    from engine import shapes
+    from sdbd import shapes
 
     rng = np.random.default_rng(3)
     found = 0
@@ -436,7 +436,7 @@ def test_cluster_overlap_check_by_cell_list_matches_all_pairs():
 
 
 def test_the_largest_clusters_are_checked_fast():
-    from engine.shapes import Shape
+    from sdbd.shapes import Shape
 
     started = time.perf_counter()
     assert len(Shape.spiky(1667).radii) == 9997  # all-pairs took ~12 s on a busy machine

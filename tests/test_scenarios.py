@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from engine.deposition import Config, Deposition
-from engine.descent.state import FALL_ON_SPHERE, LOCKED, ON_GROUND
-from engine.shapes import Shape
+from sdbd.deposition import Config, Deposition
+from sdbd.descent.state import FALL_ON_SPHERE, LOCKED, ON_GROUND
+from sdbd.shapes import Shape
 
 MID = 1500.0  # centre of the default 3000 x 3000 cell
 

@@ -7,7 +7,7 @@ from __future__ import annotations
 import pytest
 import trimesh
 
-from engine.mesh import convert, mesh_available
+from sdbd.mesh import convert, mesh_available
 
 from .shape_piles import check, configurations
 

@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from engine.errors import ConfigError
-from engine.random_stream import RandomStream, reference_state
-from engine.shapes import Shape, generate
+from sdbd.errors import ConfigError
+from sdbd.random_stream import RandomStream, reference_state
+from sdbd.shapes import Shape, generate
 
 
 def legacy_raws(seed: int, count: int) -> np.ndarray:

@@ -12,10 +12,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from engine.errors import ConfigError
-from engine.random_stream import RandomStream, reference_state
-from engine.shapes import Shape
-from engine.source import Particle, ParticleSource, random_rotation
+from sdbd.errors import ConfigError
+from sdbd.random_stream import RandomStream, reference_state
+from sdbd.shapes import Shape
+from sdbd.source import Particle, ParticleSource, random_rotation
 
 DATA = Path(__file__).parent / "data"
 L = 3000.0

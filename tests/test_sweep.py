@@ -19,10 +19,10 @@ import pandas as pd
 import pytest
 from distributed import WorkerPlugin
 
-from engine.cli import main
-from engine.errors import ConfigError
-from engine.sweep.spec import expand, load_spec
-from engine.sweep.table import build_table
+from sdbd.cli import main
+from sdbd.errors import ConfigError
+from sdbd.sweep.spec import expand, load_spec
+from sdbd.sweep.table import build_table
 
 REQUIRED_COLUMNS = (
     "shape n dphi seed count bulk_phi bulk_phi_error filling_height mean_contacts events_per_particle "
@@ -295,7 +295,7 @@ def test_sigkill_mid_sweep_then_resume_recomputes_only_what_is_missing(tmp_path,
     spec = write_spec(tmp_path, '[grid]\nshape = "spiky"\nn = 3\ncount = 300\ncell = 900\nseed = {first = 1, last = 16}\n')
     out = tmp_path / "out"
     sweep = subprocess.Popen(  # its own session: the test can find the workers it started
-        [sys.executable, "-m", "engine", "sweep", str(spec), "--out", str(out), "--workers", "2"],
+        [sys.executable, "-m", "sdbd", "sweep", str(spec), "--out", str(out), "--workers", "2"],
         cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True,
     )
     deadline = time.monotonic() + 300
@@ -345,7 +345,7 @@ def test_ctrl_c_stops_the_sweep_cleanly_and_writes_the_table_of_what_finished(tm
     spec = write_spec(tmp_path, '[grid]\nshape = "spiky"\nn = 3\ncount = 300\ncell = 900\nseed = {first = 1, last = 12}\n')
     out = tmp_path / "out"
     sweep = subprocess.Popen(
-        [sys.executable, "-m", "engine", "sweep", str(spec), "--out", str(out), "--workers", "2"],
+        [sys.executable, "-m", "sdbd", "sweep", str(spec), "--out", str(out), "--workers", "2"],
         cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True,
     )
     deadline = time.monotonic() + 300
@@ -384,8 +384,8 @@ def test_a_folder_of_other_parameters_under_a_case_name_is_an_error(tmp_path, to
 def test_a_failing_case_is_recorded_with_its_error_and_the_others_are_done(tmp_path, monkeypatch, warm_numba):
     from distributed import Client, LocalCluster
 
-    import engine.sweep.case as case_module
-    from engine.sweep import run_sweep
+    import sdbd.sweep.case as case_module
+    from sdbd.sweep import run_sweep
 
     real = case_module.deposit
 
@@ -423,7 +423,7 @@ class DieOnSeed2(WorkerPlugin):
     name = "test-die-on-seed-2"
 
     def setup(self, worker) -> None:
-        import engine.sweep.case as case_module
+        import sdbd.sweep.case as case_module
 
         real = case_module.deposit
 
@@ -439,8 +439,8 @@ class DieOnSeed2(WorkerPlugin):
 def test_a_case_that_kills_its_worker_is_recorded_and_the_others_are_done(tmp_path, warm_numba):
     from distributed import Client
 
-    from engine.sweep import run_sweep
-    from engine.sweep.runner import _warm_seconds, local_cluster
+    from sdbd.sweep import run_sweep
+    from sdbd.sweep.runner import _warm_seconds, local_cluster
 
     spec = {"grid": {"shape": "sphere", "count": 20, "seed": [1, 2, 3]}}
     messages = []
@@ -464,11 +464,11 @@ def numba_cache_stats(dask_worker=None) -> tuple[int, int, int]:
     loads of the main kernel (`settle_many`), in this process."""
     from numba.core.dispatcher import Dispatcher
 
-    from engine.descent.batch import settle_many
+    from sdbd.descent.batch import settle_many
 
     kernels = {
         id(value): value
-        for name, module in list(sys.modules.items()) if name.startswith("engine.") and module is not None
+        for name, module in list(sys.modules.items()) if name.startswith("sdbd.") and module is not None
         for value in vars(module).values() if isinstance(value, Dispatcher)
     }
     hits = sum(sum(k.stats.cache_hits.values()) for k in kernels.values())
@@ -499,7 +499,7 @@ def sweep_in_process(spec: dict, base: Path, out: Path) -> pd.DataFrame:
     """``run_sweep`` on one worker thread of this process (no worker processes to start)."""
     from distributed import Client, LocalCluster
 
-    from engine.sweep import run_sweep
+    from sdbd.sweep import run_sweep
 
     cases = expand(spec, base)
     with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
@@ -577,7 +577,7 @@ def test_library_shape_mixture_and_size_cases_equal_sdbd_deposit(tmp_path, monke
 def test_a_mesh_case_equals_sdbd_deposit_mesh_and_its_identity_is_the_file_and_options(
     tmp_path, monkeypatch, capsys, warm_numba
 ):
-    from engine.mesh import mesh_available
+    from sdbd.mesh import mesh_available
 
     if not mesh_available():
         pytest.skip("the optional multisphere package ([mesh] extra) is not installed")

@@ -9,10 +9,10 @@ import uuid
 import pytest
 from viser._messages import FileTransferPart, FileTransferPartAck, FileTransferStartUpload
 
-from app.server import App
-from app.uploads import PART_BYTES, UploadGuard
-from engine.deposition import Config
-from engine.shapes import Shape
+from sdbd.app.server import App
+from sdbd.app.uploads import PART_BYTES, UploadGuard
+from sdbd.deposition import Config
+from sdbd.shapes import Shape
 
 
 class Clock:

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from engine.voxels import dice, mesh_properties, union_properties
+from sdbd.voxels import dice, mesh_properties, union_properties
 
 
 def lens_volume(r: float, d: float) -> float:
@@ -59,10 +59,10 @@ def test_dice_of_a_sphere_with_itself_and_with_a_far_one():
 def test_packing_fractions_count_a_clusters_overlap_once():
     """A pile of overlapping dimers: phi(z) integrates to the particles' union volumes, not to
     their spheres' summed volume (checked with the exact lens formula)."""
-    from engine.analysis import analyse, phi_profile, sphere_volume_weights
-    from engine.config import Cell
-    from engine.deposition import Config, Deposition
-    from engine.shapes import Shape
+    from sdbd.analysis import analyse, phi_profile, sphere_volume_weights
+    from sdbd.config import Cell
+    from sdbd.deposition import Config, Deposition
+    from sdbd.shapes import Shape
 
     run = Deposition(Config(shape=Shape.dimer(0.5), count=60, cell=Cell.square(600.0), seed=3))
     run.run()

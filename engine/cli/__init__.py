@@ -4,7 +4,7 @@
 a sphere cluster; ``analyze`` and ``export`` read any pile; ``sweep`` runs many depositions on Dask.
 The full ``sdbd`` command (these plus the browser app's ``serve`` and ``screenshot``) is assembled
 in ``app/cli.py``, where both packages are visible: the engine never imports the app.
-``python -m engine`` runs the engine's commands alone.
+``python -m sdbd`` runs the engine's commands alone.
 """
 
 from __future__ import annotations
@@ -97,5 +97,5 @@ def _one_line(text: str) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """The engine's commands alone (``python -m engine``)."""
+    """The engine's commands alone, without the app's ``serve`` and ``screenshot`` (``python -m sdbd`` is the whole command, `sdbd.app.cli.main`)."""
     return dispatch(build_parser, argv)

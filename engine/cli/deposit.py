@@ -290,7 +290,7 @@ def output_names(inputs, tag: str, args: argparse.Namespace) -> dict[str, str]:
 
 
 def check_outputs(names: dict[str, str]) -> None:
-    """Before the run: distinct files, each writable (tried, see `engine.cli.outputs`)."""
+    """Before the run: distinct files, each writable (tried, see `sdbd.cli.outputs`)."""
     outputs.check_distinct(names)
     for label, name in names.items():
         outputs.probe(label, name, append=label in ("state file", "cms file"))

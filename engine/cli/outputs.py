@@ -16,7 +16,7 @@ from pathlib import Path
 from ..errors import ConfigError
 
 TEMPORARY_SUFFIX = ".tmp"
-"""Suffix of the temporary files of `engine.atomic` (ignored, never taken for outputs)."""
+"""Suffix of the temporary files of `sdbd.atomic` (ignored, never taken for outputs)."""
 NAME_RESERVE = 40
 """Characters of a file name kept free for the temporary copy's prefix, pid and random part."""
 

@@ -1,6 +1,6 @@
 """``sdbd sweep SPEC.toml --out DIR``: many depositions as Dask tasks, one results table, plots.
 
-The spec's lists are swept as a grid (see `engine.sweep.spec`); each case is the run ``sdbd
+The spec's lists are swept as a grid (see `sdbd.sweep.spec`); each case is the run ``sdbd
 deposit`` makes with the same parameters. By default a local Dask cluster of one single-threaded
 worker process per core runs them; ``--scheduler ADDRESS`` uses a running cluster. Rerunning skips
 the complete cases; failed ones are recorded with their error and retried on the next run.

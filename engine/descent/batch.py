@@ -75,7 +75,7 @@ def settle_many(particles, first, last, dropping, pile, pile_size, rules, rng, s
     rng : (625,) uint32
         Random stream.
     stop_flag : (1,) int64
-        When non-zero (looked at every `engine.descent.settle.STOP_CHECK` events), the kernel
+        When non-zero (looked at every `sdbd.descent.settle.STOP_CHECK` events), the kernel
         returns STOP leaving the current particle unsettled and the stream as before it.
     out : Outcomes
         Receives rows ``first .. next-1``.

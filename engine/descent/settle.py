@@ -19,7 +19,7 @@ Loop, per event::
     record the event in the trace (while it has rows left)
 
 Nothing is allocated per event: the scratch (`Scratch`) is made once per call (per batch in
-`engine.descent.batch`), vectors are tuples.
+`sdbd.descent.batch`), vectors are tuples.
 """
 
 from __future__ import annotations

@@ -106,7 +106,7 @@ TRACE_EVENT = np.dtype(
 
 
 class Rules(NamedTuple):
-    """The step, the tolerances (`engine.config.Tolerances`, spec §7.5) and the limits of a
+    """The step, the tolerances (`sdbd.config.Tolerances`, spec §7.5) and the limits of a
     descent, as the kernels read them."""
 
     dphi: float

@@ -146,7 +146,7 @@ def _offer_horizontal(frame, d_up, p_up, d_other, p_other, eps_z, best, variant)
 def roll_on_two(world, radii, centre, pile, state, rules, rng, contacts):
     """Find the end of the rotation on contacts 0 and 1 of ``state`` (cluster spheres
     ``state.contact_sphere[:2]`` touching fixed spheres ``state.fixed_sphere[:2]``); update
-    ``state``. Arguments as `engine.descent.one_contact.roll_on_one`.
+    ``state``. Arguments as `sdbd.descent.one_contact.roll_on_one`.
 
     Returns
     -------

@@ -2,7 +2,7 @@
 
 ::
 
-    from engine.sweep import run_sweep
+    from sdbd.sweep import run_sweep
     table = run_sweep("sweep.toml", "out", workers=2)   # a pandas DataFrame, one row per case
 
 `spec` expands a TOML spec into cases, `case` runs one case on a worker (as ``sdbd deposit``

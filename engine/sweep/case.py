@@ -2,7 +2,7 @@
 
 `run_case` is the Dask task. It never raises for a failing case: the error comes back in the
 `Outcome` so the sweep records it and goes on. The pile comes back as a `Packing` and the client
-writes the case folder (`engine.sweep.store`), so workers need no shared filesystem.
+writes the case folder (`sdbd.sweep.store`), so workers need no shared filesystem.
 """
 
 from __future__ import annotations

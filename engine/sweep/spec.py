@@ -21,7 +21,7 @@ name, PARTICLE number or library spec such as ``"rod:aspect=4"``), ``custom`` (a
 deposit --mesh``) or ``species`` (a mixture: ``[[SHAPE, FRACTION], ...]`` or tables ``{shape,
 fraction, size}``, as ``--species`` takes; a list of mixtures is swept); ``size`` is a size
 distribution as ``--size-distribution`` takes. They are parsed by the engine's own parsers
-(`engine.mixture`, `engine.mesh`, the deposit command's mesh options). Every case is validated
+(`sdbd.mixture`, `sdbd.mesh`, the deposit command's mesh options). Every case is validated
 here, before anything runs, by building its engine `Config`; an error names the block, the key,
 the value and what is allowed (`ConfigError`).
 """

@@ -1,7 +1,7 @@
 """The sweep's folder: one folder per case under ``DIR/cases``, each written whole or not at all.
 
 A case folder holds ``positions`` (the original's format, written by
-`engine.packing_files.write_positions`, as ``sdbd deposit`` writes it) and ``case.json`` (status,
+`sdbd.packing_files.write_positions`, as ``sdbd deposit`` writes it) and ``case.json`` (status,
 parameters, identity, figures, run figures, the positions file's SHA-256). It is assembled in a
 hidden ``.partial-*`` folder beside it, synced, then renamed into place: a crash (even SIGKILL)
 leaves either the previous state or the whole case. A folder counts as complete only when its
