@@ -28,6 +28,7 @@ from sdbd.deposition import Config
 from sdbd.errors import ConfigError
 from sdbd.packing import Packing
 from sdbd.packing_files import load_pile, read_packing
+from sdbd.reading import head
 from sdbd.shape_library import LIBRARY
 from sdbd.shapes import Shape
 
@@ -162,9 +163,8 @@ def pile_file_species(path) -> tuple[np.ndarray, tuple[str, ...]] | None:
     """The species index of each particle and the species' names recorded in a pile file by
     ``sdbd deposit --pile`` (a mixture or a size distribution), or None (none recorded, or a
     positions file)."""
-    with open(path, "rb") as handle:
-        if handle.read(4) != b"PK\x03\x04":
-            return None
+    if head(path, "pile file") != b"PK\x03\x04":
+        return None
     _, metadata = load_pile(path)
     if "particle_species" not in metadata or "species" not in metadata:
         return None

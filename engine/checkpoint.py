@@ -11,8 +11,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import zipfile
-import zlib
 
 import numpy as np
 
@@ -20,7 +18,7 @@ from .atomic import atomic_write
 from .deposition import Deposition
 from .errors import ConfigError
 from .packing import Packing
-from .packing_files import check_npz_sizes
+from .packing_files import load_npz
 
 FORMAT = "sdbd-checkpoint-1"
 ARRAYS = ("centres", "radii", "particle", "stream")
@@ -63,15 +61,10 @@ def load_checkpoint(path: str | os.PathLike, run: Deposition, fingerprint: dict)
     """Restore a fresh ``run`` from ``path``; the checkpoint must carry the same ``fingerprint``."""
     if not os.path.exists(path):
         raise ConfigError("checkpoint", str(path), "an existing checkpoint file to resume from")
-    check_npz_sizes(path, "checkpoint")
+    arrays = load_npz(path, "checkpoint", ARRAYS + ("meta",))
     try:
-        with np.load(path, allow_pickle=False) as data:
-            meta = json.loads(bytes(data["meta"]).decode())
-            arrays = {name: data[name] for name in ARRAYS}
-    except FileNotFoundError:
-        raise ConfigError("checkpoint", str(path), "an existing checkpoint file to resume from") from None
-    except (OSError, ValueError, KeyError, zipfile.BadZipFile, UnicodeDecodeError, EOFError, zlib.error,
-            RecursionError) as error:
+        meta = json.loads(bytes(arrays.pop("meta")).decode())
+    except (ValueError, TypeError, UnicodeDecodeError, RecursionError) as error:
         raise ConfigError("checkpoint", str(path), f"a checkpoint written by sdbd (unreadable: {error})") from None
     if not isinstance(meta, dict) or meta.get("format") != FORMAT:
         raise ConfigError("checkpoint", str(path), f"a checkpoint of format {FORMAT}")

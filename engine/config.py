@@ -70,6 +70,25 @@ ANALYSIS_BYTES_PER_SPHERE = 1500
 MEMORY_SHARE = 0.5
 """Share of the machine's physical memory one run may plan to use."""
 
+# ---- files read (`sdbd.reading`): regular files only, each kind bounded in bytes and lines ----
+
+LINE_BYTES = 2**20
+"""Longest line of any text file read (1 MiB): a positions line has about 70 bytes, a sweep spec's
+longest list a few kB; a longer line is refused as it streams in, never held whole."""
+TEXT_SHARE = 0.1
+"""A positions file's text (after gunzip) may take this share of `memory_limit`: parsing it
+takes a few times its size, and a gzip of repeated lines expands a thousandfold."""
+INPUT_FILE_BYTES = 100_000
+"""Largest `input` file read (the original's has 15 short lines)."""
+CLUSTER_FILE_BYTES = 10_000_000
+"""Largest cluster file read (10 000 sphere lines with long comments fit)."""
+SIZE_TABLE_BYTES = 10_000_000
+"""Largest size table read (``size fraction`` lines)."""
+SPEC_FILE_BYTES = 10_000_000
+"""Largest sweep spec (TOML) read, and largest case record (``case.json``) of a sweep folder."""
+MESH_FILE_BYTES = 2**28
+"""Largest mesh file handed to trimesh (256 MiB: a binary STL of 5 million triangles)."""
+
 
 def memory_limit() -> int:
     """Bytes a run may need: `MEMORY_SHARE` of the machine's physical memory (8 GiB if unknown)."""
@@ -78,6 +97,11 @@ def memory_limit() -> int:
     except (ValueError, OSError, AttributeError):
         total = 16 * 2**30
     return int(MEMORY_SHARE * total)
+
+
+def positions_text_limit() -> int:
+    """Bytes of positions text (after gunzip) a file may hold: `TEXT_SHARE` of `memory_limit`."""
+    return int(TEXT_SHARE * memory_limit())
 
 
 def max_read_spheres() -> int:
@@ -230,8 +254,6 @@ _INPUT_KEYS = {
     "detailsfile": "details_prefix",
 }
 _INTEGER_KEYS = {"count", "nx", "ny", "nz"}
-INPUT_CHARACTERS = 100_000
-"""Largest `input` file read (the original's has 15 short lines)."""
 _TEXT_KEYS = {"cms_prefix", "positions_prefix", "details_prefix"}
 
 
@@ -244,13 +266,9 @@ def read_input_file(path: str | os.PathLike) -> InputFile:
     path = Path(path)
     values: dict[str, object] = {}
     lines: dict[str, int] = {}  # line number of each key, for errors found after parsing
-    try:
-        with open(path, encoding="utf-8", errors="replace") as handle:
-            text = handle.read(INPUT_CHARACTERS + 1)
-    except OSError as error:
-        raise ConfigError("input", str(path), f"a readable file is needed ({error.strerror})") from None
-    if len(text) > INPUT_CHARACTERS:
-        raise ConfigError("input", str(path), f"an input file of at most {INPUT_CHARACTERS} characters (15 'key: value' lines)")
+    from .reading import read_text  # here: sdbd.reading imports this module's limits
+
+    text = read_text(path, "input", INPUT_FILE_BYTES, why="15 'key: value' lines")
     for number, raw in enumerate(text.splitlines(), start=1):
         line = raw.strip()
         if not line:
@@ -291,9 +309,12 @@ def read_input_file(path: str | os.PathLike) -> InputFile:
 
 
 def default_input(directory: str | os.PathLike = ".") -> InputFile:
-    """The `input` file of ``directory`` when there is one, else the original's defaults."""
+    """The `input` file of ``directory`` when there is one, else the original's defaults (a
+    folder named ``input`` is not one; a FIFO or device of that name is refused, never read)."""
     path = Path(directory) / "input"
-    return read_input_file(path) if path.is_file() else InputFile()
+    if path.is_dir() or not (path.exists() or path.is_symlink()):
+        return InputFile()
+    return read_input_file(path)
 
 
 def parse_number(name: str, text: str, kind: type):

@@ -36,8 +36,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import parse_number
+from .config import MESH_FILE_BYTES, parse_number
 from .errors import ConfigError
+from .reading import check_file
 from .shapes import Shape
 from .voxels import DEFAULT_CELLS, dice, union_properties
 
@@ -109,8 +110,9 @@ def load_mesh(source):
         mesh = source.copy()
     else:
         path = Path(source)
-        if not path.is_file():
+        if not path.exists():
             raise ConfigError("mesh", str(path), "an existing mesh file (STL, OBJ, PLY, OFF, GLB ...)")
+        check_file(path, "mesh", MESH_FILE_BYTES, why="a binary STL of 5 million triangles")
         try:
             loaded = trimesh.load(path, force="mesh")
         except Exception as error:  # trimesh raises many kinds on bad files

@@ -26,7 +26,9 @@ from pathlib import Path
 
 import numpy as np
 
+from .config import SIZE_TABLE_BYTES
 from .errors import ConfigError
+from .reading import read_text
 from .shapes import Shape
 
 KINDS = ("uniform", "normal", "lognormal", "table")
@@ -183,10 +185,7 @@ class SpeciesDraw:
 def read_size_table(path: str | os.PathLike) -> SizeDistribution:
     """A size table file: lines ``size fraction`` ('#' comments, blank lines ignored)."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8", errors="replace")
-    except OSError as error:
-        raise ConfigError("size table", str(path), f"a readable file ({error.strerror})") from None
+    text = read_text(path, "size table", SIZE_TABLE_BYTES)
     sizes, fractions = [], []
     for number, raw in enumerate(text.splitlines(), start=1):
         fields = raw.split("#", 1)[0].split()

@@ -8,7 +8,6 @@ the periods of the cell. The pile file (``.npz``) keeps everything: arrays, cell
 
 from __future__ import annotations
 
-import gzip
 import io
 import json
 import math
@@ -20,45 +19,24 @@ from pathlib import Path
 import numpy as np
 
 from .atomic import atomic_write
-from .config import ANALYSIS_BYTES_PER_SPHERE, MAX_LENGTH, default_input, max_read_spheres, memory_limit, size_text
+from .config import (
+    ANALYSIS_BYTES_PER_SPHERE, MAX_LENGTH, TEXT_SHARE, default_input, max_read_spheres, memory_limit,
+    positions_text_limit, size_text,
+)
 from .errors import ConfigError
 from .packing import Packing
+from .reading import head, open_regular, read_text
 
 PILE_FORMAT = "sdbd-pile"
 PILE_VERSION = 1
-_GZIP_MAGIC = b"\x1f\x8b"
 _ZIP_MAGIC = b"PK\x03\x04"
-TEXT_SHARE = 0.1
-"""A positions file's text (after gunzip) may take this share of `memory_limit`: parsing it
-takes a few times its size, and a gzip of repeated lines expands a thousandfold."""
-
-
-def text_limit() -> int:
-    return int(TEXT_SHARE * memory_limit())
 
 
 def _read_text(path: Path) -> str:
-    """The text of a file, gunzipped when it is gzip-compressed (by content, not by suffix), at
-    most `text_limit` bytes of it."""
-    limit = text_limit()
-    try:
-        with open(path, "rb") as handle:
-            compressed = handle.read(2) == _GZIP_MAGIC
-            handle.seek(0)
-            if compressed:
-                with gzip.GzipFile(fileobj=handle) as unzipped:
-                    raw = unzipped.read(limit + 1)
-            else:
-                raw = handle.read(limit + 1)
-    except (OSError, EOFError, gzip.BadGzipFile, zlib.error) as error:
-        raise ConfigError("file", str(path), f"a readable (optionally gzipped) file ({error})") from None
-    if len(raw) > limit:
-        raise ConfigError(
-            "file", str(path),
-            f"a positions text of at most {size_text(limit)} (reading it takes a few times its size; "
-            f"{TEXT_SHARE:g} of the memory a run may use)",
-        )
-    return raw.decode("ascii", errors="replace")
+    """The text of a positions file, gunzipped when it is gzip-compressed (by content, not by
+    suffix), at most `positions_text_limit` bytes of it (`sdbd.reading`)."""
+    why = f"a positions text after gunzip; reading it takes a few times its size: {TEXT_SHARE:g} of the memory a run may use"
+    return read_text(path, "file", positions_text_limit(), why=why, gunzip=True, encoding="ascii")
 
 
 def _check_sphere_count(spheres: int, path: Path, label: str = "file") -> None:
@@ -73,13 +51,27 @@ def _check_sphere_count(spheres: int, path: Path, label: str = "file") -> None:
         )
 
 
-def check_npz_sizes(path: Path, label: str) -> None:
-    """Refuse an .npz whose arrays would need more than `memory_limit` once loaded (a compressed
-    archive can declare a huge array in a few bytes): the sizes are read from the members'
-    headers, before any data."""
+def load_npz(path: str | os.PathLike, label: str, names: tuple[str, ...]) -> dict[str, np.ndarray]:
+    """The arrays ``names`` of an .npz file (a regular file of at most `memory_limit` bytes),
+    refused when they would need more than `memory_limit` once loaded: a compressed archive can
+    declare a huge array in a few bytes, so the sizes are read from the members' headers first."""
+    path = Path(path)
+    why = "what a run may use"
+    with open_regular(path, label, memory_limit(), why) as handle:
+        _check_npz_sizes(handle, path, label)
+        handle.seek(0)
+        try:
+            with np.load(handle, allow_pickle=False) as npz:
+                return {name: npz[name] for name in names}
+        except (OSError, KeyError, ValueError, zipfile.BadZipFile, EOFError, zlib.error) as error:
+            raise ConfigError(label, str(path), f"an .npz written by sdbd ({error})") from None
+
+
+def _check_npz_sizes(handle, path: Path, label: str) -> None:
+    """The arrays' sizes from the members' headers of the open .npz ``handle``, before any data."""
     limit, total, spheres = memory_limit(), 0, 0
     try:
-        with zipfile.ZipFile(path) as archive:
+        with zipfile.ZipFile(handle) as archive:
             for info in archive.infolist():
                 with archive.open(info) as member:
                     major, _ = np.lib.format.read_magic(member)
@@ -234,12 +226,7 @@ def load_pile(path: str | os.PathLike) -> tuple[Packing, dict]:
     """Load a pile file written by `save_pile`: ``(packing, metadata)``; anything else, damaged
     or inconsistent (non-finite centres, radii <= 0, spheres outside the cell) is a `ConfigError`."""
     path = Path(path)
-    check_npz_sizes(path, "pile file")
-    try:
-        with np.load(path, allow_pickle=False) as npz:
-            arrays = {name: npz[name] for name in ("centres", "radii", "particle", "box", "header")}
-    except (OSError, KeyError, ValueError, zipfile.BadZipFile, EOFError, zlib.error) as error:
-        raise ConfigError("pile file", str(path), f"an .npz written by sdbd ({error})") from None
+    arrays = load_npz(path, "pile file", ("centres", "radii", "particle", "box", "header"))
     try:
         header = json.loads(str(arrays["header"]))
     except (json.JSONDecodeError, RecursionError):
@@ -283,10 +270,9 @@ def pile_species(path: str | os.PathLike) -> np.ndarray | None:
     """The species index of each particle recorded in a pile file by ``sdbd deposit --pile``
     (mixtures and size distributions), or None (no species, or not a pile file)."""
     try:
-        with open(path, "rb") as handle:
-            if handle.read(4) != _ZIP_MAGIC:
-                return None
-    except OSError:
+        if head(path, "pile file") != _ZIP_MAGIC:
+            return None
+    except ConfigError:
         return None
     _, metadata = load_pile(path)
     species = metadata.get("particle_species")
@@ -303,11 +289,7 @@ def read_packing(
     own particles and cell; a ``per_particle`` or ``box`` that contradicts them is an error.
     """
     path = Path(path)
-    try:
-        with open(path, "rb") as handle:
-            magic = handle.read(4)
-    except OSError as error:
-        raise ConfigError("file", str(path), f"a readable file ({error.strerror})") from None
+    magic = head(path, "file")
     if magic != _ZIP_MAGIC and path.suffix != ".npz":
         if box is None:
             box = default_input(".").cell.box

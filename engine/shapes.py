@@ -22,11 +22,12 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import MAX_CLUSTER_SPHERES, MAX_LENGTH, MIN_RADIUS
+from .config import CLUSTER_FILE_BYTES, MAX_CLUSTER_SPHERES, MAX_LENGTH, MIN_RADIUS
 from .errors import ConfigError
 from .jit import njit
 from .packing import Packing
 from .random_stream import symmetric, uniform
+from .reading import read_text
 
 EPS_SHAPE = 60 * 1e-4
 """Jitter size: centre shifts in [-eps, eps) per axis, radius shrink in [0, eps)."""
@@ -118,20 +119,6 @@ def _first_overlap_of_all_pairs(
         if bad.size:
             return i, i + 1 + int(bad[0])
     return None
-
-
-CLUSTER_FILE_CHARACTERS = 10_000_000
-"""Largest cluster file read (10 000 sphere lines with long comments fit)."""
-
-
-def _bounded_lines(path: Path) -> list[str]:
-    """The lines of a cluster file, read only up to `CLUSTER_FILE_CHARACTERS` (a larger file is a
-    `ConfigError`), so a huge file is never read whole."""
-    with open(path, encoding="utf-8", errors="replace") as handle:
-        text = handle.read(CLUSTER_FILE_CHARACTERS + 1)
-    if len(text) > CLUSTER_FILE_CHARACTERS:
-        raise ConfigError("shape file", str(path), f"a file of at most {CLUSTER_FILE_CHARACTERS} characters")
-    return text.splitlines()
 
 
 def _check_n(n: object, minimum: int = 1) -> int:
@@ -379,11 +366,7 @@ class Shape:
         arguments, when given, win.
         """
         path = Path(path)
-        try:
-            text = _bounded_lines(path)
-        except OSError as error:
-            allowed = f"a readable file is needed ({error.strerror})"
-            raise ConfigError("shape file", str(path), allowed) from None
+        text = read_text(path, "shape file", CLUSTER_FILE_BYTES).splitlines()
         rows: list[list[float]] = []
         line_numbers: list[int] = []
         directives: dict[str, np.ndarray] = {}

@@ -15,6 +15,7 @@ from ..analysis import Analysis, analyse
 from ..atomic import atomic_write
 from ..errors import ConfigError
 from ..packing_files import load_pile, read_packing
+from ..reading import head
 from ..segregation import SpeciesFigures, species_figures
 from . import outputs
 
@@ -148,11 +149,7 @@ def write_plots(analysis: Analysis, directory: Path) -> list[Path]:
 def read_species(path) -> SpeciesFigures | None:
     """The species figures of a pile file written with a mixture (or a size distribution); None
     for other files."""
-    try:
-        with open(path, "rb") as handle:
-            if handle.read(4) != b"PK\x03\x04":
-                return None
-    except OSError:
+    if head(path, "file") != b"PK\x03\x04":
         return None
     packing, metadata = load_pile(path)
     if "species" not in metadata:

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import hashlib
 import signal
 import sys
 import threading
@@ -23,13 +22,14 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from ..atomic import append_line
 from ..checkpoint import load_checkpoint, save_checkpoint
-from ..config import default_input, parse_number
+from ..config import CLUSTER_FILE_BYTES, MESH_FILE_BYTES, default_input, parse_number, positions_text_limit
 from ..deposition import Config, Deposition
 from ..errors import ConfigError
 from ..mesh import conversion_options as mesh_options
 from ..mesh import convert
 from ..mixture import parse_size, parse_species
 from ..packing_files import read_positions, save_pile, write_positions
+from ..reading import file_digest
 from ..shapes import Shape
 from . import outputs
 
@@ -86,13 +86,6 @@ def add_mesh_arguments(parser, flag: str, text: str) -> None:
     group.add_argument("--no-volume-match", action="store_true", help="keep multisphere's radii (by default they are offset so the union has the mesh's volume)")
 
 
-def _digest(path: str) -> str:
-    try:
-        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
-    except OSError as error:
-        raise ConfigError("file", path, f"a readable file ({error.strerror})") from None
-
-
 def particle_configuration(args) -> tuple[dict, str]:
     """The shape keywords of `Config` (shape, size, species) and an id for checkpoints."""
     options = mesh_options(args)
@@ -109,12 +102,12 @@ def particle_configuration(args) -> tuple[dict, str]:
     elif args.mesh:
         fit = convert(args.mesh, **options)
         keywords["shape"] = fit.shape
-        shape_id = "mesh:" + _digest(args.mesh) + ":" + json_options(options)
+        shape_id = "mesh:" + file_digest(args.mesh, "mesh", MESH_FILE_BYTES) + ":" + json_options(options)
         if not args.quiet:
             print("\n".join(f"mesh {args.mesh}: {line}" for line in fit.report.lines()), file=sys.stderr)
     elif args.custom:
         keywords["shape"] = Shape.from_file(args.custom)
-        shape_id = "custom:" + _digest(args.custom)
+        shape_id = "custom:" + file_digest(args.custom, "custom", CLUSTER_FILE_BYTES)
     else:
         n = parse_number("n", args.n, int)
         text = str(args.particle).strip()
@@ -239,7 +232,7 @@ def configuration(args: argparse.Namespace) -> tuple[Config, dict, object]:
     if args.boundary:
         fixed = read_positions(args.boundary, 1, inputs.cell.box)
         boundary = (fixed.centres, fixed.radii)
-        boundary_id = hashlib.sha256(Path(args.boundary).read_bytes()).hexdigest()
+        boundary_id = file_digest(args.boundary, "boundary", positions_text_limit())
     try:
         config = Config(
             count=count, dphi=dphi, seed=seed, redrop=bool(redrop), cell=inputs.cell,

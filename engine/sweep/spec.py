@@ -47,11 +47,12 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
-from ..config import Cell
+from ..config import CLUSTER_FILE_BYTES, MESH_FILE_BYTES, SPEC_FILE_BYTES, Cell, positions_text_limit
 from ..deposition import Config
 from ..errors import ConfigError
 from ..mixture import SizeDistribution, parse_size, parse_species
 from ..packing_files import read_positions
+from ..reading import file_digest, read_text
 from ..shape_library import ALIASES, LIBRARY
 from ..shapes import Shape
 
@@ -104,10 +105,7 @@ class Case:
 def load_spec(path: str | os.PathLike) -> list[Case]:
     """The cases of the TOML spec at ``path`` (file paths in it are relative to its folder)."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as error:
-        raise ConfigError("spec", str(path), f"a readable TOML file ({getattr(error, 'strerror', error)})") from None
+    text = read_text(path, "spec", SPEC_FILE_BYTES, errors="strict")
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as error:
@@ -479,7 +477,7 @@ class _FileCache:
                 shape = Shape.from_file(path)
             except ConfigError as error:
                 raise ConfigError(f"{where}.custom", value, f"{error.parameter}: {error.allowed}") from None
-            self.shapes[value] = (shape, hashlib.sha256(path.read_bytes()).hexdigest())
+            self.shapes[value] = (shape, file_digest(path, f"{where}.custom", CLUSTER_FILE_BYTES))
         return self.shapes[value]
 
     def boundary(self, where: str, value, cell: Cell) -> tuple[tuple, str]:
@@ -490,7 +488,7 @@ class _FileCache:
                 fixed = read_positions(path, 1, cell.box)
             except ConfigError as error:
                 raise ConfigError(f"{where}.boundary", value, f"{error.parameter}: {error.allowed}") from None
-            digest = hashlib.sha256(path.read_bytes()).hexdigest()
+            digest = file_digest(path, f"{where}.boundary", positions_text_limit())
             self.boundaries[key] = ((fixed.centres, fixed.radii), digest)
         return self.boundaries[key]
 
@@ -517,7 +515,7 @@ class _FileCache:
                 from ..mesh import convert
 
                 shape = convert(path, **options).shape
-                self.meshes[cache_key] = (shape, hashlib.sha256(path.read_bytes()).hexdigest())
+                self.meshes[cache_key] = (shape, file_digest(path, f"{where}.mesh", MESH_FILE_BYTES))
         except ConfigError as error:
             raise ConfigError(f"{where}.mesh", value, _allowed(error, "")) from None
         shape, digest = self.meshes[cache_key]

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
-import hashlib
 import json
 import os
 import shutil
@@ -20,8 +19,10 @@ import tempfile
 from pathlib import Path
 
 from ..atomic import atomic_write
+from ..config import SPEC_FILE_BYTES, positions_text_limit
 from ..errors import ConfigError
 from ..packing_files import write_positions
+from ..reading import file_digest, read_text
 from .case import Outcome
 from .spec import Case
 
@@ -44,8 +45,8 @@ def read_record(out: Path, case: Case) -> dict | None:
     """
     folder = case_folder(out, case)
     try:
-        record = json.loads((folder / CASE_FILE).read_text(encoding="utf-8"))
-    except (OSError, ValueError):
+        record = json.loads(read_text(folder / CASE_FILE, "case record", SPEC_FILE_BYTES, errors="strict"))
+    except (ConfigError, ValueError, RecursionError):  # missing, not a regular file, damaged
         return None
     if not isinstance(record, dict):
         return None
@@ -63,8 +64,8 @@ def is_complete(out: Path, case: Case, record: dict | None) -> bool:
     if record is None or record.get("status") != "done":
         return False
     try:
-        digest = _sha256(case_folder(out, case) / POSITIONS)
-    except OSError:
+        digest = file_digest(case_folder(out, case) / POSITIONS, "positions", positions_text_limit())
+    except ConfigError:
         return False
     return digest == record.get("positions_sha256")
 
@@ -88,7 +89,7 @@ def write_case(out: Path, case: Case, outcome: Outcome) -> dict:
         }
         if outcome.packing is not None:
             write_positions(partial / POSITIONS, outcome.packing)
-            record["positions_sha256"] = _sha256(partial / POSITIONS)
+            record["positions_sha256"] = file_digest(partial / POSITIONS, "positions")
         with atomic_write(partial / CASE_FILE, "w", encoding="utf-8") as handle:
             json.dump(record, handle, indent=1, allow_nan=False)
         os.chmod(partial, 0o777 & ~_umask())
@@ -139,10 +140,6 @@ def locked(out: Path):
             yield
         finally:
             fcntl.flock(handle, fcntl.LOCK_UN)
-
-
-def _sha256(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 def _umask() -> int:

@@ -7,6 +7,9 @@ from pathlib import Path
 import pandas as pd
 
 from ..atomic import atomic_write
+from ..config import positions_text_limit
+from ..errors import ConfigError
+from ..reading import read_text
 from .spec import Case
 
 PARAMETER_COLUMNS = (
@@ -56,8 +59,9 @@ def write_table(table: pd.DataFrame, out: Path) -> bool:
     csv_text = table.to_csv(index=False)
     csv_path, parquet_path = out / "results.csv", out / "results.parquet"
     try:
-        unchanged = csv_path.read_text(encoding="utf-8") == csv_text and parquet_path.is_file()
-    except OSError:
+        unchanged = read_text(csv_path, "results", positions_text_limit(), errors="strict") == csv_text
+        unchanged = unchanged and parquet_path.is_file()
+    except ConfigError:  # missing, not a regular file, damaged: written again
         unchanged = False
     if unchanged:
         return False
