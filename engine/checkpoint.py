@@ -18,7 +18,7 @@ from .atomic import atomic_write
 from .deposition import Deposition
 from .errors import ConfigError
 from .packing import Packing
-from .packing_files import load_npz
+from .packing_files import load_npz, sphere_problem
 
 FORMAT = "sdbd-checkpoint-1"
 ARRAYS = ("centres", "radii", "particle", "stream")
@@ -87,8 +87,9 @@ def load_checkpoint(path: str | os.PathLike, run: Deposition, fingerprint: dict)
         packing = Packing(arrays["centres"], arrays["radii"], arrays["particle"], run.config.cell.box)
     except (ValueError, TypeError) as error:
         raise ConfigError("checkpoint", str(path), f"a checkpoint written by sdbd (damaged arrays: {error})") from None
-    if not (np.isfinite(packing.centres).all() and np.isfinite(packing.radii).all() and (packing.radii > 0).all()):
-        raise ConfigError("checkpoint", str(path), "a checkpoint written by sdbd (non-finite centres or radii <= 0)")
+    problem = sphere_problem(packing.centres, packing.radii)
+    if problem:
+        raise ConfigError("checkpoint", str(path), f"a checkpoint written by sdbd ({problem})")
     if packing.n_particles != meta["settled"]:
         raise ConfigError("checkpoint", str(path), "a consistent checkpoint (particle count differs)")
     run.restore(packing, arrays["stream"], int(meta["events"]), int(meta["redrops"]))

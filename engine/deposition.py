@@ -113,6 +113,8 @@ class Config:
             raise ConfigError("redrop", self.redrop, "0 (freeze) or 1 (redrop) is allowed")
         if self.rng not in ("reference", "numpy"):
             raise ConfigError("rng", self.rng, "'reference' or 'numpy' is allowed")
+        for species in self.mixture or ():
+            _check_scaled_radii(species, "size" if not self.species else "species size")
         if self.boundary is not None:
             _check_boundary(self.boundary, self.rmax)
         fixed = 0 if self.boundary is None else np.asarray(self.boundary[1]).size
@@ -163,6 +165,23 @@ def _is_int(value) -> bool:
 
 def _is_real(value) -> bool:
     return isinstance(value, (int, float, np.floating)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _check_scaled_radii(species: Species, name: str) -> None:
+    """The radii a size distribution makes stay in [`MIN_RADIUS`, `MAX_LENGTH`], as every radius
+    must (checked before anything is drawn)."""
+    if species.size is None:
+        return
+    shape = species.shape
+    least = float(shape.radii.min()) - (shape.jitter_size if shape.jitter else 0.0)  # after the jitter's shrink
+    most = float(shape.radii.max())
+    lower, upper = species.size.lower, species.size.upper
+    if not (MIN_RADIUS <= least * lower and most * upper <= MAX_LENGTH):
+        radii = f"radius {most:g}" if least == most else f"radii {least:g} to {most:g}"
+        allowed = (f"scale factors in [{MIN_RADIUS / least:.3g}, {MAX_LENGTH / most:.3g}] for {species.name} "
+                   f"({radii}): every scaled radius in [{MIN_RADIUS:g}, {MAX_LENGTH:g}]; this one draws "
+                   f"factors in [{lower:.3g}, {upper:.3g}]")
+        raise ConfigError(name, species.size.describe(), allowed)
 
 
 def _check_boundary(boundary, rmax) -> None:

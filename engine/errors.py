@@ -17,7 +17,10 @@ class ConfigError(ValueError):
         self.parameter = parameter
         self.value = value
         self.allowed = allowed
-        shown = repr(value)
+        try:
+            shown = repr(value)
+        except RecursionError:  # a list nested thousands deep (a sweep spec)
+            shown = f"<a {type(value).__name__} nested too deep to show>"
         if len(shown) > VALUE_CHARACTERS:  # a 300-digit number, a whole file's line
             shown = f"{shown[:VALUE_CHARACTERS // 2]}...({len(shown)} characters)"
         super().__init__(f"{parameter}: {shown} is not allowed; {allowed}")

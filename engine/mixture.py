@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import SIZE_TABLE_BYTES
+from .config import SIZE_TABLE_BYTES, parse_number
 from .errors import ConfigError
 from .reading import read_text
 from .shapes import Shape
@@ -265,11 +265,8 @@ def parse_species(spec: str, fraction: str | float, n: int = 3, mesh_options: di
         for key, value_text in parameters.items():
             if key not in ("diameter", "scale", "spheres", "precision", "resolution"):
                 raise ConfigError(f"species {spec}", key, "mesh options: path, diameter, scale, spheres, precision, resolution")
-            try:
-                number = float(value_text)
-            except ValueError:
-                raise ConfigError(f"species {spec}: {key}", value_text, "a number") from None
-            options["size" if key == "diameter" else key] = int(number) if key in ("spheres", "resolution") else number
+            kind = int if key in ("spheres", "resolution") else float
+            options["size" if key == "diameter" else key] = parse_number(f"species {spec}: {key}", value_text, kind)
         shape = convert(path, **options).shape
     else:
         shape = build(label, n)

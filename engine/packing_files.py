@@ -89,8 +89,22 @@ def _check_npz_sizes(handle, path: Path, label: str) -> None:
                           f"more than the {size_text(limit)} allowed")
 
 
+def sphere_problem(centres: np.ndarray, radii: np.ndarray) -> str:
+    """What makes spheres read from a file unfit for the engine ('' when nothing): every centre
+    and radius finite, radii > 0, every coordinate and radius within `MAX_LENGTH` (the lengths
+    limit of every input). The same rule for positions, pile and boundary files and checkpoints."""
+    if not (np.isfinite(centres).all() and np.isfinite(radii).all()):
+        return "non-finite centres or radii"
+    if (radii <= 0).any():
+        return "radii <= 0"
+    if (np.abs(centres) > MAX_LENGTH).any() or (radii > MAX_LENGTH).any():
+        return f"coordinates and radii up to {MAX_LENGTH:g} only"
+    return ""
+
+
 def _first_bad_line(text: str, path: Path) -> ConfigError:
-    """The error for the first line that is not ``x y z R`` with finite numbers and R > 0."""
+    """The error for the first line that is not ``x y z R`` with finite numbers up to
+    `MAX_LENGTH` in size and R > 0."""
     for number, raw in enumerate(text.splitlines(), start=1):
         fields = raw.split()
         if not fields:
@@ -106,6 +120,8 @@ def _first_bad_line(text: str, path: Path) -> ConfigError:
             return ConfigError(where, raw, "finite numbers only")
         if values[3] <= 0:
             return ConfigError(where, raw, "a radius R > 0")
+        if max(abs(v) for v in values) > MAX_LENGTH:
+            return ConfigError(where, raw, f"coordinates and radii up to {MAX_LENGTH:g} (the lengths limit)")
     return ConfigError(f"positions file {path}", "?", "lines 'x y z R'")
 
 
@@ -135,7 +151,7 @@ def read_positions(
             data = np.loadtxt(io.StringIO(text), dtype=np.float64, ndmin=2)
         except ValueError:
             raise _first_bad_line(text, path) from None
-        if data.shape[1] != 4 or not np.isfinite(data).all() or (data[:, 3] <= 0).any():
+        if data.shape[1] != 4 or sphere_problem(data[:, :3], data[:, 3]):
             raise _first_bad_line(text, path)
     if (
         isinstance(per_particle, bool)
@@ -249,12 +265,9 @@ def load_pile(path: str | os.PathLike) -> tuple[Packing, dict]:
 def _pile_problem(packing: Packing) -> str:
     """What makes a packing not a pile ('' when nothing): the analysis relies on each of these."""
     lx, ly = packing.box
-    if not (np.isfinite(packing.centres).all() and np.isfinite(packing.radii).all()):
-        return "non-finite centres or radii"
-    if (packing.radii <= 0).any():
-        return "radii <= 0"
-    if (np.abs(packing.centres) > MAX_LENGTH * 10).any() or (packing.radii > MAX_LENGTH).any():
-        return f"lengths beyond {MAX_LENGTH * 10:g}"
+    problem = sphere_problem(packing.centres, packing.radii)
+    if problem:
+        return problem
     x, y = packing.centres[:, 0], packing.centres[:, 1]
     slack = 1e-9  # as read_positions allows
     if len(x) and (x.min() < -slack * lx or x.max() > lx * (1 + slack) or y.min() < -slack * ly

@@ -27,6 +27,7 @@ from sdbd.analysis import analyse
 from sdbd.cli import main
 from sdbd.config import DPHI_MIN, MAX_CLUSTER_SPHERES, memory_limit
 from sdbd.descent import batch
+from sdbd.errors import ConfigError
 from sdbd.packing_files import read_packing
 
 GOOD = ["0.01", "1", "3", "1", "4", "1", "t"]
@@ -441,3 +442,73 @@ def test_the_largest_clusters_are_checked_fast():
     started = time.perf_counter()
     assert len(Shape.spiky(1667).radii) == 9997  # all-pairs took ~12 s on a busy machine
     assert time.perf_counter() - started < 10
+
+
+# ---- 11. numbers from every source: finite and in range, one line naming the parameter ------------
+
+
+@pytest.mark.parametrize("line", ["100 100 1e300 30", "100 100 30 1e300", "1e7 100 30 30", "100 100 -2e6 30"])
+@pytest.mark.parametrize("command", ["analyze", "verify", "export"])
+def test_positions_beyond_the_lengths_limit(tmp_path, monkeypatch, capsys, tools, command, line):
+    """A sphere at z = 1e300 made the analysis allocate past numpy's limit (ValueError), one of
+    R = 1e300 printed a JSON NaN; every coordinate and radius is now held to 1e6 as read."""
+    (tmp_path / "p.txt").write_text("100 100 30 30\n" + line + "\n")
+    args = {"analyze": ["--json"], "verify": ["0.01", "1", "1", "0"], "export": ["--out", "o.csv"]}[command]
+    refused(sdbd(tmp_path, monkeypatch, capsys, command, "p.txt", *args), tools, "p.txt line 2", "1e+06")
+
+
+def test_a_pile_file_beyond_the_lengths_limit(tmp_path, monkeypatch, capsys, tools):
+    _pile(tmp_path, centres=np.array([[100.0, 100.0, 5e6]]))
+    refused(sdbd(tmp_path, monkeypatch, capsys, "analyze", "p.npz", "--json"), tools, "p.npz", "1e+06")
+
+
+@pytest.mark.parametrize("size, name", [
+    ("normal(1e-320,0)", "size-distribution"),  # an OverflowError in the grid's columns
+    ("normal(1e-4,0)", "size-distribution"),  # R = 0.003, below the radius floor
+    ("uniform(1e300,1e299)", "size-distribution"),
+    ("lognormal(1,1e200)", "size-distribution"),
+])
+def test_size_factors_keep_radii_in_range(tmp_path, monkeypatch, capsys, tools, size, name):
+    (tmp_path / "input").write_text("nx: 4\nny: 4\n")  # a small cell: the grid's memory check says nothing
+    line = refused(sdbd(tmp_path, monkeypatch, capsys, "deposit", *GOOD, "--size-distribution", size), tools,
+                   name, "0.03")
+    assert "scale factors in" in line
+    assert not (tmp_path / "positions").exists()
+
+
+def test_species_sizes_keep_radii_in_range(tmp_path, monkeypatch, capsys, tools):
+    refused(sdbd(tmp_path, monkeypatch, capsys, "deposit", *GOOD, "--species", "spiky:size=normal(1e-4,0)", "1"),
+            tools, "species size", "0.03")
+
+
+def test_a_size_table_of_tiny_factors(tmp_path, monkeypatch, capsys, tools):
+    (tmp_path / "s.txt").write_text("1e-300 1\n")
+    refused(sdbd(tmp_path, monkeypatch, capsys, "deposit", *GOOD, "--size-distribution", "table(s.txt)"),
+            tools, "size-distribution", "1e-300")
+
+
+@pytest.mark.parametrize("value", ["inf", "nan", "1e400", "2.5"])
+def test_mesh_species_numbers(tmp_path, monkeypatch, capsys, tools, value):
+    """``spheres=inf`` was int(inf): an OverflowError (nan: a ValueError)."""
+    refused(sdbd(tmp_path, monkeypatch, capsys, "deposit", *GOOD, "--species", f"mesh:path=m.stl,spheres={value}",
+                 "1"), tools, "spheres")
+
+
+def test_a_sweep_array_nested_thousands_deep(tmp_path, monkeypatch, capsys, tools):
+    (tmp_path / "s.toml").write_text('[grid]\nshape = "sphere"\nseed = ' + "[" * 5000 + "1" + "]" * 5000 + "\n")
+    refused(sdbd(tmp_path, monkeypatch, capsys, "sweep", "s.toml", "--out", "o"), tools, "s.toml", "nested")
+    from sdbd.sweep.spec import expand
+
+    deep = 1
+    for _ in range(5000):
+        deep = [deep]
+    with pytest.raises(ConfigError, match="nested"):
+        expand({"grid": {"shape": "sphere", "seed": deep}})
+
+
+@pytest.mark.parametrize("address", ["nothing:xx", "127.0.0.1:99999", ":8787", "8787", "127.0.0.1:-1"])
+def test_a_dashboard_address_is_checked_before_the_cluster(tmp_path, monkeypatch, capsys, tools, address):
+    (tmp_path / "s.toml").write_text('[grid]\nshape = "sphere"\ncount = 2\n')
+    refused(sdbd(tmp_path, monkeypatch, capsys, "sweep", "s.toml", "--out", "o", "--dashboard", address),
+            tools, "dashboard", "65535")
+    assert not (tmp_path / "o").exists()

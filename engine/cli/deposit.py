@@ -239,6 +239,8 @@ def configuration(args: argparse.Namespace) -> tuple[Config, dict, object]:
             rng=args.rng, boundary=boundary, **keywords,
         )
     except ConfigError as error:
+        if error.parameter == "size":
+            raise ConfigError("size-distribution", args.size_distribution, error.allowed) from None
         if error.parameter != "cell":
             raise
         if Path("input").is_file():

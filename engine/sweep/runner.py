@@ -79,10 +79,28 @@ def local_cluster(workers: int, dashboard: str | None = "127.0.0.1:0") -> LocalC
     """
     settings = {"distributed.scheduler.worker-saturation": 1.0, "distributed.scheduler.allowed-failures": 1}
     with dask.config.set(settings):
-        return LocalCluster(
-            n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-            dashboard_address=dashboard, silence_logs=logging.ERROR,  # no shutdown chatter
-        )
+        try:
+            return LocalCluster(
+                n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                dashboard_address=dashboard, silence_logs=logging.ERROR,  # no shutdown chatter
+            )
+        except RuntimeError as error:  # "Cluster failed to start"
+            if not isinstance(error.__cause__, OSError):  # not an address that cannot be bound
+                raise
+            raise ConfigError("dashboard", dashboard, f"{DASHBOARD_ALLOWED} ({error.__cause__})") from None
+
+
+DASHBOARD_ALLOWED = "HOST:PORT, an address of this machine and a port in 0..65535 (0: a free one), e.g. 127.0.0.1:8787"
+
+
+def check_dashboard(address: str | None) -> None:
+    """``HOST:PORT`` with a port in 0..65535 (None: no dashboard), else a `ConfigError`; whether
+    HOST is this machine's shows when the cluster starts (`local_cluster`)."""
+    if address is None:
+        return
+    host, sep, port = str(address).rpartition(":")
+    if not (isinstance(address, str) and sep and host.strip() and port.isdigit() and int(port) <= 65535):
+        raise ConfigError("dashboard", address, DASHBOARD_ALLOWED)
 
 
 def run_sweep(
@@ -104,6 +122,7 @@ def run_sweep(
     ``out/results.csv``, ``out/results.parquet`` and ``out/plots/*.png``.
     """
     echo = echo or (lambda text: print(text, file=sys.stderr))
+    check_dashboard(dashboard)
     cases = spec if isinstance(spec, list) else expand(spec) if isinstance(spec, dict) else load_spec(spec)
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise ConfigError("workers", workers, "a whole number >= 1")

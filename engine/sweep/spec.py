@@ -110,11 +110,23 @@ def load_spec(path: str | os.PathLike) -> list[Case]:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as error:
         raise ConfigError(f"spec {path}", "TOML syntax", f"valid TOML ({error})") from None
+    except RecursionError:
+        raise ConfigError(f"spec {path}", "arrays or tables nested too deep", NESTING_ALLOWED) from None
     return expand(data, path.parent)
+
+
+NESTING_ALLOWED = "values nested a few levels deep (a list of mixtures is the deepest a spec needs: 4)"
 
 
 def expand(data: dict, base: str | os.PathLike = ".") -> list[Case]:
     """The cases of a spec given as a dict (the parsed TOML); duplicates are dropped."""
+    try:
+        return _expand(data, base)
+    except RecursionError:  # a value nested thousands deep, given as a dict
+        raise ConfigError("spec", "values nested too deep", NESTING_ALLOWED) from None
+
+
+def _expand(data: dict, base: str | os.PathLike) -> list[Case]:
     if not isinstance(data, dict):
         raise ConfigError("spec", type(data).__name__, "a table of [defaults], [grid], [[cases]]")
     for name in data:
