@@ -512,3 +512,173 @@ def test_a_dashboard_address_is_checked_before_the_cluster(tmp_path, monkeypatch
     refused(sdbd(tmp_path, monkeypatch, capsys, "sweep", "s.toml", "--out", "o", "--dashboard", address),
             tools, "dashboard", "65535")
     assert not (tmp_path / "o").exists()
+
+
+# ---- 12. the top-level guard: an unexpected exception is one line, exit 70 ------------------------
+
+
+def _broken_command(monkeypatch, error: BaseException) -> None:
+    import sdbd.cli.analyze as analyze_cli
+
+    def broken(args):
+        raise error
+
+    monkeypatch.setattr(analyze_cli, "run", broken)
+
+
+@pytest.mark.parametrize("error", [RuntimeError("boom"), RecursionError("maximum recursion depth exceeded"),
+                                   AttributeError("'list' object has no attribute 'get'"), ZeroDivisionError("x")])
+def test_an_unexpected_exception_is_one_line_with_where_its_traceback_went(
+        tmp_path, monkeypatch, capsys, tools, error):
+    from sdbd.cli import INTERNAL_ERROR
+
+    monkeypatch.delenv("SDBD_DEBUG", raising=False)
+    monkeypatch.setenv("TMPDIR", str(tmp_path))
+    import tempfile
+
+    monkeypatch.setattr(tempfile, "tempdir", None)  # TMPDIR read again
+    _broken_command(monkeypatch, error)
+    code, out, err = sdbd(tmp_path, monkeypatch, capsys, "analyze", "p.txt")
+    assert code == INTERNAL_ERROR == 70
+    line = tools.assert_clean_error(err, "sdbd analyze: internal error", type(error).__name__, "report", "SDBD_DEBUG")
+    saved = list(tmp_path.glob("sdbd-traceback-*.txt"))
+    assert len(saved) == 1 and str(saved[0]) in line
+    text = saved[0].read_text()
+    assert text.startswith("sdbd analyze p.txt\n") and "Traceback" in text and type(error).__name__ in text
+
+
+def test_sdbd_debug_shows_the_traceback(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("SDBD_DEBUG", "1")
+    _broken_command(monkeypatch, RuntimeError("boom"))
+    code, _, err = sdbd(tmp_path, monkeypatch, capsys, "analyze", "p.txt")
+    assert code == 70
+    assert "Traceback (most recent call last)" in err and "RuntimeError: boom" in err
+    assert err.rstrip().splitlines()[-1].startswith("sdbd analyze: internal error: RuntimeError: boom")
+
+
+def test_the_guard_covers_the_parser_and_the_apps_commands(tmp_path, monkeypatch, capsys, tools):
+    from sdbd import cli as engine_cli
+    from sdbd.app import cli as app_cli
+
+    monkeypatch.delenv("SDBD_DEBUG", raising=False)
+
+    def broken_build():
+        raise TypeError("a broken parser")
+
+    monkeypatch.chdir(tmp_path)
+    assert engine_cli.dispatch(broken_build, ["analyze", "x"]) == 70
+    tools.assert_clean_error(capsys.readouterr().err, "sdbd: internal error", "TypeError")
+
+    def broken(args):
+        raise ValueError("in screenshot")
+
+    monkeypatch.setattr(app_cli, "run_screenshot", broken)
+    assert app_cli.main(["screenshot", "--out", "x.png"]) == 70
+    tools.assert_clean_error(capsys.readouterr().err, "sdbd screenshot: internal error", "ValueError: in screenshot")
+
+
+def test_bad_input_stays_exit_2(tmp_path, monkeypatch, capsys, tools):
+    refused(sdbd(tmp_path, monkeypatch, capsys, "analyze", "missing.txt"), tools, "missing.txt")
+
+
+# ---- 13. a closed or full stderr never changes what is written or the exit code ------------------
+
+
+def _run_with_stderr(tools, args, cwd, stderr: str, timeout: float = 600) -> subprocess.CompletedProcess:
+    """``sdbd ARGS`` with stderr closed (``2>&-``), on /dev/full, or captured ("pipe")."""
+    kwargs = {"stdout": subprocess.PIPE, "cwd": cwd, "timeout": timeout}
+    if stderr == "closed":
+        kwargs["preexec_fn"] = lambda: os.close(2)
+        return subprocess.run([*tools.run.__globals__["SDBD"], *map(str, args)], **kwargs)
+    if stderr == "full":
+        with open("/dev/full", "w") as full:
+            return subprocess.run([*tools.run.__globals__["SDBD"], *map(str, args)], stderr=full, **kwargs)
+    return subprocess.run([*tools.run.__globals__["SDBD"], *map(str, args)], stderr=subprocess.PIPE, **kwargs)
+
+
+def _files(folder) -> dict[str, bytes]:
+    return {p.relative_to(folder).as_posix(): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def _sweep_outputs(name: str) -> bool:
+    """The files of a sweep folder that hold no timings, host or pid (those differ run to run)."""
+    return name.startswith("o/cases/") and name.endswith("/positions")
+
+
+def _same_with_stderr_closed_or_full(tools, tmp_path, args, inputs: dict | None = None, ignore=()):
+    """Run ``args`` with stderr captured, closed and on /dev/full, each in a folder of its own:
+    the same exit code (0), the same stdout, the same files."""
+    results = {}
+    for mode in ("pipe", "closed", "full"):
+        folder = tmp_path / mode
+        folder.mkdir(parents=True)
+        for name, content in (inputs or {}).items():
+            (folder / name).write_bytes(content)
+        done = _run_with_stderr(tools, args, folder, mode)
+        files = {k: v for k, v in _files(folder).items()
+                 if not any(k.startswith(i) for i in ignore if isinstance(i, str)) and all(
+                     i(k) for i in ignore if callable(i))}
+        results[mode] = (done.returncode, done.stdout, files)
+    assert results["pipe"][0] == 0, results["pipe"]
+    for mode in ("closed", "full"):
+        assert results[mode][0] == 0, f"stderr {mode}: exit {results[mode][0]}"
+        assert results[mode][1] == results["pipe"][1], f"stderr {mode}: stdout differs"
+        assert results[mode][2].keys() == results["pipe"][2].keys(), f"stderr {mode}: other files"
+        for name, content in results["pipe"][2].items():
+            assert results[mode][2][name] == content, f"stderr {mode}: {name} differs"
+    return results["pipe"]
+
+
+def test_deposit_with_stderr_closed_or_full(tmp_path, warm_numba, tools):
+    """``2>&-`` made deposit exit 1 and write nothing (sys.stderr.isatty() on None, even with
+    --quiet); ``2>/dev/full`` exited 1 after writing every output (the summary line failed)."""
+    for extra in ([], ["--quiet"]):
+        folder = tmp_path / ("quiet" if extra else "loud")
+        folder.mkdir()
+        _same_with_stderr_closed_or_full(tools, folder, ["deposit", *GOOD, "--pile", "p.npz", *extra],
+                                         ignore=("p.npz",))
+
+
+def test_analyze_with_stderr_closed_or_full(tmp_path, warm_numba, tools):
+    pile = {"p.txt": b"100 100 30 30\n400 400 30 30\n"}
+    _same_with_stderr_closed_or_full(tools, tmp_path / "json", ["analyze", "p.txt", "--json"], pile)
+    _same_with_stderr_closed_or_full(tools, tmp_path / "table", ["analyze", "p.txt", "--plots", "plots"], pile,
+                                     ignore=("plots/",))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("command", ["verify", "export", "shape", "sweep"])
+def test_other_commands_with_stderr_closed_or_full(tmp_path, warm_numba, tools, command):
+    positions = gzip.decompress(tools.SPHERES_1000.read_bytes())
+    args, inputs, ignore = {
+        "verify": (["verify", "p.txt", "0.01", "1", "1", "0", "--count", "3"], {"p.txt": positions}, ()),
+        "export": (["export", "p.txt", "--out", "p.xyz"], {"p.txt": positions}, ()),
+        "shape": (["shape", "rod:aspect=4", "--out", "rod.txt"], {}, ()),
+        "sweep": (["sweep", "s.toml", "--out", "o", "--workers", "1"],
+                  {"s.toml": b'[grid]\nshape = "sphere"\ncount = 3\ncell = 600\n'},
+                  (lambda name: not name.startswith("o/") or _sweep_outputs(name),)),
+    }[command]
+    _same_with_stderr_closed_or_full(tools, tmp_path, args, inputs, ignore)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("stderr", ["closed", "full"])
+def test_serve_with_stderr_closed_or_full(tmp_path, warm_numba, tools, stderr):
+    import urllib.request
+
+    kwargs = {"preexec_fn": lambda: os.close(2)} if stderr == "closed" else {"stderr": open("/dev/full", "w")}
+    process = subprocess.Popen([*tools.run.__globals__["SDBD"], "serve", "--port", "0", "--count", "20"],
+                               cwd=tmp_path, stdout=subprocess.PIPE, text=True, **kwargs)
+    try:
+        line = process.stdout.readline()
+        assert "serving on http://" in line, line
+        url = line.split("serving on ", 1)[1].split()[0]
+        with urllib.request.urlopen(url, timeout=60) as page:
+            assert page.status == 200
+        process.send_signal(signal.SIGTERM)
+        process.communicate(timeout=60)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.communicate()
+    assert process.returncode == 0
