@@ -16,14 +16,12 @@ import sys
 import time
 from typing import TYPE_CHECKING
 
-from sdbd.config import Cell, parse_number
+from sdbd.config import Cell, Config, parse_number
 from sdbd.errors import ConfigError
 
 # numpy and numba (sdbd.deposition, sdbd.shapes, sdbd.packing_files) are imported where
 # used: ``sdbd`` handles Ctrl-C from its first line on (sdbd.cli.dispatch)
 if TYPE_CHECKING:  # pragma: no cover
-    from sdbd.deposition import Config
-
     from .server import OpenedPile
 
 
@@ -61,7 +59,6 @@ def config_from_args(args: argparse.Namespace) -> Config:
     """The validated `Config` of the pile options (a new pile deposits in a square cell of side
     LX)."""
     box = cell_from_args(args)
-    from sdbd.deposition import Config
     from sdbd.shapes import Shape
 
     if box is not None and box[0] != box[1] and not args.load:

@@ -23,8 +23,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from sdbd.config import Cell
-from sdbd.deposition import Config
+from sdbd.config import Cell, Config
 from sdbd.errors import ConfigError
 from sdbd.packing import Packing
 from sdbd.packing_files import load_pile, read_packing

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from sdbd.deposition import Config
+from sdbd.config import Config
 from sdbd.errors import ConfigError
 
 from .figures import Figures, RunLine, status_markdown

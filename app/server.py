@@ -31,8 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sdbd.config import Cell
-from sdbd.deposition import Config
+from sdbd.config import Cell, Config
 from sdbd.errors import ConfigError
 from sdbd.packing import Packing
 from sdbd.shapes import Shape

@@ -20,7 +20,8 @@ import traceback
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from sdbd.deposition import Config, Deposition
+from sdbd.config import Config
+from sdbd.deposition import Deposition
 
 log = logging.getLogger("sdbd.app")
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 import statistics
 import time
 
-from sdbd.config import Cell
-from sdbd.deposition import Config, Deposition
+from sdbd.config import Cell, Config
+from sdbd.deposition import Deposition
 from sdbd.shapes import Shape
 
 CASES = {

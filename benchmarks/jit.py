@@ -34,9 +34,13 @@ from _common import spread
 PROBE = """
 import time
 start, cpu = time.perf_counter(), time.process_time()
-from engine.deposition import Config, Deposition
+try:
+    from engine.config import Config
+except ImportError:  # a version from before Config moved out of engine/deposition.py
+    from engine.deposition import Config
+from engine.deposition import Deposition
 from engine.shapes import Shape
-run = Deposition(Config(shape=Shape.spiky(3), count=3))
+run = Deposition(Config(shape=Shape.from_name("spiky", 3), count=3))
 run.run(2)
 run.trace_next()
 print(time.process_time() - cpu, time.perf_counter() - start)

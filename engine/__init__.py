@@ -9,7 +9,7 @@ it made (`Packing`); bad input raises `ConfigError`. Analysis, exports and files
 import importlib
 import os
 
-from .config import Cell, Tolerances
+from .config import Cell, Config, Tolerances
 from .errors import ConfigError
 from .kernel_cache import drop_stale_kernels
 
@@ -18,7 +18,7 @@ if not os.environ.get("NUMBA_CACHE_DIR"):  # numba's cache is then the package's
 
 # imported when first used: numpy and numba take a second, and ``sdbd`` (which imports this
 # package first) must already handle Ctrl-C by then
-_LAZY = {"Config": "deposition", "Deposition": "deposition", "Settled": "deposition", "Trace": "trace",
+_LAZY = {"Deposition": "deposition", "Settled": "deposition", "Trace": "trace",
          "Packing": "packing", "Shape": "shapes", "SizeDistribution": "mixture", "Species": "mixture"}
 
 

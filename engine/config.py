@@ -1,4 +1,5 @@
-"""Configuration: the cell, the tolerances (named once), the original's `input` file.
+"""Configuration: a deposition's `Config`, the cell, the tolerances and limits (named once), the
+original's `input` file.
 
 Everything the user sets is validated here, with errors that name the parameter as the command
 line calls it (`sdbd.errors.ConfigError`).
@@ -9,9 +10,19 @@ from __future__ import annotations
 import math
 import os
 from dataclasses import dataclass, field, replace
+from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from .errors import ConfigError
+
+# numpy, the shapes and the mixtures are imported where used: ``sdbd`` imports this module
+# before numpy and numba (it handles Ctrl-C from its first line on, `sdbd.cli.dispatch`)
+if TYPE_CHECKING:  # pragma: no cover
+    import numpy as np
+
+    from .mixture import SizeDistribution, Species
+    from .shapes import Shape
 
 
 @dataclass(frozen=True)
@@ -197,6 +208,177 @@ class Cell:
 def _is_number(value) -> bool:
     """A finite int or float (not a bool)."""
     return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _default_shape() -> Shape:
+    """The original's default particle, spiky n = 3 (imported when first needed: shapes bring
+    numpy and numba)."""
+    from .shapes import Shape
+
+    return Shape.spiky(3)
+
+
+@dataclass(frozen=True)
+class Config:
+    """A deposition, validated; names as on the original's command line.
+
+    Parameters
+    ----------
+    shape : Shape
+        The particle template (``Shape.sphere()``, ``Shape.spiky(n)``, ``Shape.cube(n)``, custom).
+    count : int
+        Number of particles to deposit (all are drawn up front).
+    dphi : float
+        The Δφ step in radians, in [`sdbd.config.DPHI_MIN`, π/2) (the lower bound keeps the
+        events of a roll within the slow-progress window).
+    seed : int
+        Seed of the random stream.
+    redrop : bool
+        Redrop a collapsed particle (True) or freeze it where it stopped.
+    cell : Cell
+        The periodic cell (default: the original's 3000 x 3000).
+    rng : str
+        ``"reference"`` (the original's stream) or ``"numpy"``.
+    boundary : (M, 3) and (M,) arrays, optional
+        Fixed spheres placed before deposition (a rough floor, walls).
+    drop_position : callable, optional
+        ``(stream, (Lx, Ly)) -> (x, y)`` replacing the uniform drop position.
+    size : SizeDistribution, optional
+        Scale factor of each particle of ``shape`` (polydispersity).
+    species : tuple of Species, optional
+        A mixture (shapes, number fractions, size distributions); replaces ``shape`` and ``size``.
+        The draw order of species and sizes is in `sdbd.mixture`.
+    """
+
+    shape: Shape = field(default_factory=_default_shape)
+    count: int = 1000
+    dphi: float = 0.01
+    seed: int = 1
+    redrop: bool = True
+    cell: Cell = field(default_factory=Cell)
+    rng: str = "reference"
+    boundary: tuple[np.ndarray, np.ndarray] | None = None
+    drop_position: Callable | None = None
+    tolerances: Tolerances = TOLERANCES
+    size: SizeDistribution | None = None
+    species: tuple[Species, ...] = ()
+
+    def __post_init__(self) -> None:
+        import numpy as np
+
+        from .mixture import SizeDistribution, check_species
+        from .shapes import Shape
+
+        if not isinstance(self.shape, Shape):
+            raise ConfigError("shape", self.shape, "a Shape (sphere, spiky, cube or custom)")
+        if self.size is not None and not isinstance(self.size, SizeDistribution):
+            raise ConfigError("size", self.size, "a SizeDistribution")
+        object.__setattr__(self, "species", tuple(self.species))
+        if self.species:
+            if self.size is not None:
+                raise ConfigError("size", self.size.describe(), "a size per species (size=...) in a mixture")
+            check_species(self.species)
+        if not _is_int(self.count) or self.count < 1:
+            raise ConfigError("count", self.count, "a whole number >= 1 is allowed")
+        if not (_is_real(self.dphi) and DPHI_MIN <= self.dphi < math.pi / 2):
+            raise ConfigError(
+                "dphi", self.dphi,
+                f"a number in [{DPHI_MIN:.3g}, pi/2) radians is allowed (below pi/1e6 a roll "
+                "outlasts the slow-progress window of 1e6 events)",
+            )
+        if not _is_int(self.seed) or not 0 <= self.seed < 2**32:
+            raise ConfigError("seed", self.seed, "a whole number in [0, 2**32) is allowed")
+        if self.redrop not in (0, 1):
+            raise ConfigError("redrop", self.redrop, "0 (freeze) or 1 (redrop) is allowed")
+        if self.rng not in ("reference", "numpy"):
+            raise ConfigError("rng", self.rng, "'reference' or 'numpy' is allowed")
+        if self.boundary is not None:
+            _check_boundary(self.boundary, self.rmax)
+        fixed = 0 if self.boundary is None else np.asarray(self.boundary[1]).size
+        shapes = [self.shape] if self.mixture is None else [s.shape for s in self.mixture]
+        check_memory(self.count, max(len(s.radii) for s in shapes), self.cell.box, self.rmax, fixed)
+        needed = 2.0 * (2.0 * self.extent + 3.0 * self.rmax)
+        side = min(self.cell.lx, self.cell.ly)
+        if side <= needed:
+            raise ConfigError(
+                "cell",
+                f"{self.cell.lx:g} x {self.cell.ly:g}",
+                f"a cell wider than {needed:g} for this particle (periodic images need twice "
+                f"(2 x extent {self.extent:g} + 3 x search margin {self.rmax:g}))",
+            )
+
+    @property
+    def mixture(self) -> tuple[Species, ...] | None:
+        """The species drawn per particle, or None for one shape at its own size (the original's
+        draws only)."""
+        if self.species:
+            return self.species
+        if self.size is not None:
+            from .mixture import Species
+
+            return (Species(self.shape, 1.0, self.size),)
+        return None
+
+    @property
+    def extent(self) -> float:
+        """Largest distance of a sphere surface from its particle's centre of mass, over all
+        species and sizes."""
+        if self.mixture is None:
+            return self.shape.extent
+        return max(s.shape.extent * s.largest_factor for s in self.mixture)
+
+    @property
+    def rmax(self) -> float:
+        """Search margin: the largest radius of any fixed sphere (derived from the data)."""
+        radius = self.shape.max_radius
+        if self.mixture is not None:
+            radius = max(s.shape.max_radius * s.largest_factor for s in self.mixture)
+        if self.boundary is not None and len(self.boundary[1]):
+            import numpy as np
+
+            radius = max(radius, float(np.max(self.boundary[1])))
+        return radius
+
+
+def _is_int(value) -> bool:
+    import numpy as np
+
+    return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
+
+
+def _is_real(value) -> bool:
+    import numpy as np
+
+    return isinstance(value, (int, float, np.floating)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _check_boundary(boundary, rmax) -> None:
+    import numpy as np
+
+    from .packing import Packing
+
+    centres = np.asarray(boundary[0], dtype=np.float64).reshape(-1, 3)
+    radii = np.asarray(boundary[1], dtype=np.float64).reshape(-1)
+    if len(centres) != len(radii):
+        raise ConfigError("boundary", f"{len(centres)} centres, {len(radii)} radii", "equal counts")
+    if not (np.all(np.isfinite(centres)) and np.all(np.isfinite(radii)) and np.all(radii > 0)):
+        raise ConfigError("boundary", "non-finite or non-positive values", "finite centres, radii > 0")
+    if np.any(radii < MIN_RADIUS) or np.any(radii > MAX_LENGTH) or np.any(np.abs(centres) > MAX_LENGTH):
+        raise ConfigError("boundary", "a sphere out of range",
+                          f"radii in [{MIN_RADIUS:g}, {MAX_LENGTH:g}], coordinates up to {MAX_LENGTH:g}")
+    if np.any(centres[:, 2] < radii - TOLERANCES.overlap):
+        raise ConfigError("boundary", "a sphere below the floor", "every sphere with z >= R")
+    # overlap audit of the boundary itself, with the analysis' bounded pair search (no periodic
+    # images here: the box is made wide enough that none can be nearer)
+    span = np.ptp(centres[:, :2], axis=0) + 4.0 * float(radii.max()) + 1.0
+    packing = Packing(centres - centres.min(axis=0) * [1, 1, 0], radii, np.full(len(radii), -1),
+                      (float(2 * span[0]), float(2 * span[1])))
+    from .analysis import _near_pairs  # only for a boundary: the analysis module takes a while to import
+
+    near = _near_pairs(packing, -TOLERANCES.overlap)
+    if near.close:
+        where = f"spheres {near.i[0]} and {near.j[0]}" if len(near.i) else f"{near.close} pairs of spheres"
+        raise ConfigError("boundary", f"{where} overlap", "non-overlapping fixed spheres")
 
 
 @dataclass(frozen=True)

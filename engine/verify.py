@@ -12,8 +12,8 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from .config import Cell
-from .deposition import Config, Deposition
+from .config import Cell, Config
+from .deposition import Deposition
 from .errors import ConfigError
 from .packing import Packing
 from .shapes import Shape

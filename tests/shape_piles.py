@@ -8,8 +8,8 @@ import math
 
 import numpy as np
 
-from sdbd.config import TOLERANCES, Cell
-from sdbd.deposition import Config, Deposition
+from sdbd.config import TOLERANCES, Cell, Config
+from sdbd.deposition import Deposition
 from sdbd.descent.state import COLLAPSED, ON_GROUND, STALLED
 from sdbd.mixture import SizeDistribution, Species
 from sdbd.shapes import Shape

@@ -11,7 +11,8 @@ import sys
 PROBE = """
 import json
 from numba.core.runtime import rtsys
-from sdbd.deposition import Config, Deposition
+from sdbd.config import Config
+from sdbd.deposition import Deposition
 from sdbd.shapes import Shape
 
 def allocations(action):

@@ -23,7 +23,7 @@ from sdbd.app.export import render
 from sdbd.app.scene import frame_pile
 from sdbd.app.server import App
 from sdbd.app.worker import PAUSED, RUNNING
-from sdbd.deposition import Config
+from sdbd.config import Config
 from sdbd.shapes import Shape
 
 from .waiting import wait_for

@@ -28,8 +28,7 @@ from sdbd.app.camera import panel_fraction
 from sdbd.app.run import SOFTWARE_SPHERE_BUDGET
 from sdbd.app.scene import UNIT, CameraView
 from sdbd.app.server import App
-from sdbd.config import Cell
-from sdbd.deposition import Config
+from sdbd.config import Cell, Config
 from sdbd.packing_files import load_pile
 from sdbd.shapes import Shape
 

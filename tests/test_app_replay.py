@@ -12,7 +12,8 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from sdbd.app.replay import Replay
-from sdbd.deposition import Config, Deposition
+from sdbd.config import Config
+from sdbd.deposition import Deposition
 from sdbd.descent.state import EVENT_NAMES
 from sdbd.shapes import Shape
 

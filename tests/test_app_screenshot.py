@@ -43,7 +43,8 @@ def test_screenshot_of_a_deposited_pile(tmp_path, capsys):
 
 
 def test_screenshot_of_a_loaded_pile_with_camera_and_colour(tmp_path, capsys):
-    from sdbd.deposition import Config, Deposition
+    from sdbd.config import Config
+    from sdbd.deposition import Deposition
     from sdbd.packing_files import save_pile
     from sdbd.shapes import Shape
 

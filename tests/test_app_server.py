@@ -18,7 +18,8 @@ from sdbd.app.cli import build_parser, config_from_args, pile_from_args
 from sdbd.app.scene import UNIT
 from sdbd.app.server import App
 from sdbd.app.worker import DONE, ERROR, PAUSED, RUNNING, STOPPED
-from sdbd.deposition import Config, Deposition
+from sdbd.config import Config
+from sdbd.deposition import Deposition
 from sdbd.errors import ConfigError
 from sdbd.packing import Packing
 from sdbd.packing_files import save_pile, write_positions

@@ -82,7 +82,7 @@ def _capsule_stl() -> bytes:
 @pytest.mark.skipif(not mesh_available(), reason="needs sdbd[mesh]")
 def test_app_shows_an_uploaded_mesh_and_its_cluster_until_a_pile_starts(warm_numba):
     from sdbd.app.server import App
-    from sdbd.deposition import Config
+    from sdbd.config import Config
 
     from .test_app_server import click, upload
 
@@ -109,7 +109,7 @@ def test_app_shows_an_uploaded_mesh_and_its_cluster_until_a_pile_starts(warm_num
 
 def test_a_cluster_upload_is_previewed_without_a_mesh():
     from sdbd.app.server import App
-    from sdbd.deposition import Config
+    from sdbd.config import Config
 
     from .test_app_server import upload
 
@@ -138,7 +138,7 @@ def test_the_live_app_colours_a_mixture_by_species_with_a_legend(warm_numba):
     from sdbd.app.scene import COLOUR_LABELS, UNKNOWN
     from sdbd.app.server import App
     from sdbd.app.worker import DONE
-    from sdbd.deposition import Config
+    from sdbd.config import Config
     from sdbd.mixture import Species
 
     from .waiting import wait_for
@@ -167,7 +167,7 @@ def test_an_opened_mixture_pile_file_is_coloured_by_its_species(tmp_path, monkey
     from sdbd.app.scene import COLOUR_LABELS
     from sdbd.app.server import App
     from sdbd.cli import main
-    from sdbd.deposition import Config
+    from sdbd.config import Config
     from sdbd.packing_files import pile_species
 
     from .test_app_server import upload

@@ -10,7 +10,7 @@ from numba.core.errors import TypingError
 
 import sdbd.app.server as server
 from sdbd.app.worker import ERROR, Worker, cannot_start
-from sdbd.deposition import Config
+from sdbd.config import Config
 from sdbd.shapes import Shape
 
 from .waiting import wait_for

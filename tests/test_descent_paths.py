@@ -15,8 +15,8 @@ import threading
 import numpy as np
 import pytest
 
-from sdbd.config import TOLERANCES, Cell
-from sdbd.deposition import Config, Deposition, RunStopped
+from sdbd.config import TOLERANCES, Cell, Config
+from sdbd.deposition import Deposition, RunStopped
 from sdbd.descent.settle import settle
 from sdbd.descent.state import (
     COLLAPSED,

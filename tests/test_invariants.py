@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sdbd.config import TOLERANCES, Cell
-from sdbd.deposition import Config, Deposition
+from sdbd.config import TOLERANCES, Cell, Config
+from sdbd.deposition import Deposition
 from sdbd.descent.state import COLLAPSED, GROUND, HANGING_ONE, HANGING_TWO, STALLED
 from sdbd.shapes import Shape
 from sdbd.source import random_rotation

@@ -10,8 +10,8 @@ import sdbd.packing_files
 import sdbd.source
 from sdbd.analysis import overlap_audit
 from sdbd.checkpoint import load_checkpoint, save_checkpoint
-from sdbd.config import Cell
-from sdbd.deposition import Config, Deposition
+from sdbd.config import Cell, Config
+from sdbd.deposition import Deposition
 from sdbd.errors import ConfigError
 from sdbd.packing_files import format_positions, write_positions
 from sdbd.pile import Pile

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from sdbd.cli import main
-from sdbd.config import Cell
-from sdbd.deposition import Config, Deposition
+from sdbd.config import Cell, Config
+from sdbd.deposition import Deposition
 from sdbd.errors import ConfigError
 from sdbd.mixture import SizeDistribution, Species, parse_size, parse_species
 from sdbd.random_stream import RandomStream

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sdbd.deposition import Config, Deposition
+from sdbd.config import Config
+from sdbd.deposition import Deposition
 from sdbd.descent.state import FALL_ON_SPHERE, LOCKED, ON_GROUND
 from sdbd.shapes import Shape
 

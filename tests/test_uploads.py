@@ -11,7 +11,7 @@ from viser._messages import FileTransferPart, FileTransferPartAck, FileTransferS
 
 from sdbd.app.server import App
 from sdbd.app.uploads import PART_BYTES, UploadGuard
-from sdbd.deposition import Config
+from sdbd.config import Config
 from sdbd.shapes import Shape
 
 

@@ -60,8 +60,8 @@ def test_packing_fractions_count_a_clusters_overlap_once():
     """A pile of overlapping dimers: phi(z) integrates to the particles' union volumes, not to
     their spheres' summed volume (checked with the exact lens formula)."""
     from sdbd.analysis import analyse, phi_profile, sphere_volume_weights
-    from sdbd.config import Cell
-    from sdbd.deposition import Config, Deposition
+    from sdbd.config import Cell, Config
+    from sdbd.deposition import Deposition
     from sdbd.shapes import Shape
 
     run = Deposition(Config(shape=Shape.dimer(0.5), count=60, cell=Cell.square(600.0), seed=3))

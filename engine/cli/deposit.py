@@ -23,8 +23,8 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from ..atomic import append_line
 from ..checkpoint import load_checkpoint, save_checkpoint
-from ..config import default_input, parse_number
-from ..deposition import Config, Deposition
+from ..config import Config, default_input, parse_number
+from ..deposition import Deposition
 from ..errors import ConfigError
 from ..mesh import conversion_options as mesh_options
 from ..mesh import convert

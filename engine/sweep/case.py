@@ -15,7 +15,8 @@ from dataclasses import dataclass, field
 from importlib import metadata
 
 from ..analysis import summarize
-from ..deposition import Config, Deposition
+from ..config import Config
+from ..deposition import Deposition
 from ..packing import Packing
 from ..shapes import Shape
 

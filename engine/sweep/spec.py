@@ -47,8 +47,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
-from ..config import Cell
-from ..deposition import Config
+from ..config import Cell, Config
 from ..errors import ConfigError
 from ..mixture import SizeDistribution, parse_size, parse_species
 from ..packing_files import read_positions
