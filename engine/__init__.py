@@ -18,7 +18,7 @@ if not os.environ.get("NUMBA_CACHE_DIR"):  # numba's cache is then the package's
 
 # imported when first used: numpy and numba take a second, and ``sdbd`` (which imports this
 # package first) must already handle Ctrl-C by then
-_LAZY = {"Deposition": "deposition", "Settled": "deposition", "Trace": "trace",
+_LAZY = {"Deposition": "deposition", "Settled": "results", "Trace": "trace",
          "Packing": "packing", "Shape": "shapes", "SizeDistribution": "mixture", "Species": "mixture"}
 
 

@@ -12,25 +12,26 @@ and redrops then draw from the same stream); they are kept as one stream state p
 redrawn when needed (`sdbd.source.DrawnParticles`). What a run keeps per particle is its spheres
 in the pile and its outcome in arrays (`Deposition.outcomes`). A run can be stopped after any particle and
 continued; `trace_next` re-simulates the next particle with every event recorded, without
-changing the run.
+changing the run. What a run gives back (`Settled`, `SettledParticles`, `ParticleOutcomes`) and
+`RunStopped` are in `sdbd.results`.
 """
 
 from __future__ import annotations
 
 import bisect
-from collections.abc import Iterator, Sequence
-from dataclasses import dataclass
+from collections.abc import Iterator
 
 import numpy as np
 
 from .config import Config
 from .descent.batch import GROW, REDROP, STOP, Dropping, Outcomes, Particles, settle_many
 from .descent.settle import settle, start_height, wrapped_positions
-from .descent.state import COLLAPSED, STALLED, STATE, STATUS_NAMES, STOPPED, TRACE_EVENT, make_rules
+from .descent.state import COLLAPSED, STALLED, STATE, STOPPED, TRACE_EVENT, make_rules
 from .errors import ConfigError
 from .packing import Packing
 from .pile import Pile
 from .random_stream import RandomStream
+from .results import ParticleOutcomes, RunStopped, Settled, SettledParticles
 from .source import DrawnParticles, Particle, ParticleSource
 from .trace import Trace
 
@@ -39,87 +40,6 @@ DROP_CLEARANCE = 10.0
 #: Redrops of one particle after which it is left where its last descent stopped (a particle that
 #: collapses or stalls wherever it lands must not loop forever).
 REDROP_LIMIT = 1000
-
-
-@dataclass(frozen=True)
-class Settled:
-    """One settled particle: where it ended and how it got there."""
-
-    index: int
-    centres: np.ndarray  # (K, 3), x and y wrapped into the cell sphere by sphere
-    radii: np.ndarray  # (K,)
-    centre_of_mass: np.ndarray  # (3,), in the cell
-    rotation: np.ndarray  # (3, 3) final orientation (columns: body axes in the world)
-    events: int  # settle-loop iterations, all drops of this particle included
-    status: int  # see sdbd.descent.state
-    contacts: int
-    redrops: int
-    species: int = 0  # index into the configuration's species (0 without a mixture)
-
-    @property
-    def status_name(self) -> str:
-        return STATUS_NAMES[self.status]
-
-
-@dataclass(frozen=True)
-class ParticleOutcomes:
-    """How each settled particle ended, one entry per particle (read-only views of the run's own
-    arrays). Particles this engine did not settle itself (restored from a checkpoint, or put
-    with `Deposition.place_next`) have -1 everywhere.
-
-    Attributes
-    ----------
-    events : (P,) int64, settle-loop iterations, all drops included.
-    status : (P,) int8, the final status (`sdbd.descent.state.STATUS_NAMES`).
-    contacts : (P,) int8, contacts at the end.
-    redrops : (P,) int32, redrops after collapses.
-    """
-
-    events: np.ndarray
-    status: np.ndarray
-    contacts: np.ndarray
-    redrops: np.ndarray
-
-
-class SettledParticles(Sequence):
-    """The particles one `Deposition.run` call settled, as `Settled` objects made when asked
-    for: their spheres come from the pile, their outcomes from the run's arrays, and only their
-    final poses are kept here (a run of millions of particles makes no millions of objects)."""
-
-    def __init__(self, run: "Deposition", start: int, centres_of_mass: np.ndarray, rotations: np.ndarray) -> None:
-        self._run = run
-        self._start = start
-        self._centres_of_mass = centres_of_mass
-        self._rotations = rotations
-
-    def __len__(self) -> int:
-        return len(self._rotations)
-
-    def __getitem__(self, i):
-        if isinstance(i, slice):
-            return [self[k] for k in range(*i.indices(len(self)))]
-        k = int(i) + len(self) if int(i) < 0 else int(i)
-        if not 0 <= k < len(self):
-            raise IndexError(f"settled particle {i} of {len(self)}")
-        run, index = self._run, self._start + k
-        spheres = run._spheres_of(index)
-        return Settled(
-            index=index,
-            centres=run.pile.centres[spheres].copy(),
-            radii=run.pile.radii[spheres].copy(),
-            centre_of_mass=self._centres_of_mass[k].copy(),
-            rotation=self._rotations[k].copy(),
-            events=int(run._events[index]),
-            status=int(run._status[index]),
-            contacts=int(run._contacts[index]),
-            redrops=int(run._redrops[index]),
-            species=int(run.species[index]),
-        )
-
-
-class RunStopped(Exception):
-    """`Deposition.request_stop` was called while a particle descended: it was not placed (the
-    stream is as before it), so the run holds whole particles and can go on."""
 
 
 class Deposition:
@@ -265,7 +185,7 @@ class Deposition:
         if not np.array_equal(self._stream_marks[-1][1], self.stream.state):
             self._stream_marks.append((self.settled, self.stream.get_state()))
 
-    def _spheres_of(self, index: int) -> slice:
+    def spheres_of(self, index: int) -> slice:
         """Where the spheres of particle ``index`` are in the pile (boundary first, then each
         particle's in order: K each for one shape, counted for a mixture)."""
         if self._sphere_starts is None:

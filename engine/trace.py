@@ -26,7 +26,7 @@ from .geometry import turn_pose
 __all__ = ["EVENT_NAMES", "FALL_ON_GROUND", "GROUND", "MOVING", "NONE", "STATUS_NAMES", "TRACE_EVENT", "Trace"]
 
 if TYPE_CHECKING:
-    from .deposition import Settled
+    from .results import Settled
     from .source import Particle
 
 

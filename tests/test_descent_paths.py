@@ -16,7 +16,8 @@ import numpy as np
 import pytest
 
 from sdbd.config import TOLERANCES, Cell, Config
-from sdbd.deposition import Deposition, RunStopped
+from sdbd.deposition import Deposition
+from sdbd.results import RunStopped
 from sdbd.descent.settle import settle
 from sdbd.descent.state import (
     COLLAPSED,
