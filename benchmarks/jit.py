@@ -8,7 +8,8 @@ traced on the one-particle path, with an empty ``NUMBA_CACHE_DIR`` (compiles eve
 with the filled cache (loads it). For scale, numba's own floor: importing numba and loading one
 trivial cached function. Run it with the Python of a user's install (a venv with only the declared
 dependencies: numba imports scipy and cffi when it finds them; its BLAS probe, which would import
-all of scipy.linalg, the engine skips, but numba's floor below still pays it). Python writes
+all of scipy.linalg, the probe skips as the ``sdbd`` command does, `sdbd.startup.prepare_process`,
+but numba's floor below still pays it). Python writes
 its bytecode cache as on a user's machine, even where ``PYTHONDONTWRITEBYTECODE`` is set (without it
 every start compiles the engine's sources again, ~0.05 s).
 
@@ -34,6 +35,12 @@ from _common import spread
 PROBE = """
 import time
 start, cpu = time.perf_counter(), time.process_time()
+try:  # the start as the sdbd command makes it (numba's BLAS probe skipped)
+    from engine.startup import prepare_process
+except ImportError:  # a version before sdbd.startup: importing its engine skipped the probe
+    pass
+else:
+    prepare_process()
 from engine.deposition import Config, Deposition
 from engine.shapes import Shape
 run = Deposition(Config(shape=Shape.spiky(3), count=3))

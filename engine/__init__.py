@@ -4,17 +4,15 @@ The public face: configure a run (`Config`, `Shape`, `Cell`; `Species` and `Size
 mixtures and polydispersity), run it (`Deposition`), read what
 it made (`Packing`); bad input raises `ConfigError`. Analysis, exports and files live in
 `sdbd.analysis`, `sdbd.export` and `sdbd.packing_files`.
+
+Importing sdbd changes nothing outside it; what a process that runs sdbd may do for itself at its
+start (skip numba's BLAS probe, drop stale cached kernels) is `sdbd.startup.prepare_process`.
 """
 
 import importlib
-import os
 
 from .config import Cell, Tolerances
 from .errors import ConfigError
-from .kernel_cache import drop_stale_kernels
-
-if not os.environ.get("NUMBA_CACHE_DIR"):  # numba's cache is then the package's own __pycache__
-    drop_stale_kernels()
 
 # imported when first used: numpy and numba take a second, and ``sdbd`` (which imports this
 # package first) must already handle Ctrl-C by then

@@ -16,20 +16,24 @@ the engine moves), in whose frame the cluster is returned. Each deposited partic
 like the original's (spec §9.1) with a jitter of 1e-4 of the smallest sphere diameter.
 
 ``multisphere`` is optional (``pip install 'sdbd[mesh]'``). Its ``__init__`` imports pyvista (VTK,
-about 565 MB) for plotting, which sdbd does not use; when pyvista is missing, its computational
-modules are loaded without that ``__init__`` (`_multisphere`).
+about 565 MB) for plotting, which sdbd does not use (and its metadata lists only as an extra); so
+its computational modules are loaded without that ``__init__``, leaving no module entry behind
+(`_multisphere`).
 """
 
 from __future__ import annotations
 
 import contextlib
+import functools
 import importlib
 import importlib.machinery
+import importlib.metadata
 import importlib.util
 import io
 import math
 import os
 import sys
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -67,28 +71,57 @@ MIN_CENTRE_DISTANCE = 4
 """Smallest distance of sphere centres, in voxels (multisphere fails below 4, measured: 3)."""
 RELATIVE_JITTER = 1e-4
 """Jitter size per unit of the smallest sphere diameter (the original's 0.006 / 60)."""
-_PRIVATE_NAME = "_sdbd_multisphere"
+MULTISPHERE_MODULE = "multisphere_reconstruction"
+"""multisphere's module that holds ``multisphere_from_mesh`` (multisphere 1.1's layout)."""
+_PRIVATE_PACKAGE = "sdbd._multisphere"
+_multisphere_lock = threading.Lock()
 
 
+@functools.cache
 def _multisphere():
-    """multisphere's reconstruction module; without pyvista, loaded past the package's __init__.
+    """multisphere's `MULTISPHERE_MODULE`, loaded past the package's ``__init__`` (which imports
+    pyvista, see the module docstring); the one place that knows multisphere's layout.
 
-    Raises ConfigError("mesh", ...) with the install hint when multisphere is not installed.
+    Its modules import each other relatively, so they are loaded as submodules of a package made
+    here with multisphere's folder as its path. That package is named under sdbd
+    (``sdbd._multisphere``), so that nobody else's import can find it or be given it, and it is in
+    ``sys.modules`` only while the modules load: they keep their references to each other, and
+    afterwards ``sys.modules`` holds no entry of them, while ``import multisphere`` works (or fails)
+    as without sdbd. Raises `ConfigError` ("mesh") with the install hint when multisphere is not
+    installed, and naming the layout sdbd needs when this one differs.
     """
-    try:
-        return importlib.import_module("multisphere.multisphere_reconstruction")
-    except ModuleNotFoundError as error:
-        if error.name != "pyvista":
+    found = importlib.util.find_spec("multisphere")
+    if found is None or not found.submodule_search_locations:
+        raise ConfigError("mesh", "multisphere not installed", f"the optional mesh support: {INSTALL_HINT}")
+    spec = importlib.machinery.ModuleSpec(_PRIVATE_PACKAGE, None, is_package=True)
+    spec.submodule_search_locations = list(found.submodule_search_locations)
+    with _multisphere_lock:
+        sys.modules[_PRIVATE_PACKAGE] = importlib.util.module_from_spec(spec)
+        try:
+            module = importlib.import_module(f"{_PRIVATE_PACKAGE}.{MULTISPHERE_MODULE}")
+        except ModuleNotFoundError as error:
+            own = (error.name or "").startswith(_PRIVATE_PACKAGE)
+            what = f"multisphere {_version('multisphere')}" if own else f"{error.name} not installed"
             raise ConfigError(
-                "mesh", "multisphere not installed", f"the optional mesh support: {INSTALL_HINT}"
+                "mesh", what,
+                f"multisphere 1.1 with its module {MULTISPHERE_MODULE} ({INSTALL_HINT})" if own
+                else f"multisphere's dependencies: {INSTALL_HINT}",
             ) from None
-    sys.modules.pop("multisphere", None)  # the failed, half-initialised package
-    if _PRIVATE_NAME not in sys.modules:
-        found = importlib.util.find_spec("multisphere")
-        spec = importlib.machinery.ModuleSpec(_PRIVATE_NAME, None, is_package=True)
-        spec.submodule_search_locations = list(found.submodule_search_locations)
-        sys.modules[_PRIVATE_NAME] = importlib.util.module_from_spec(spec)
-    return importlib.import_module(_PRIVATE_NAME + ".multisphere_reconstruction")
+        finally:
+            for name in [name for name in sys.modules
+                         if name == _PRIVATE_PACKAGE or name.startswith(_PRIVATE_PACKAGE + ".")]:
+                del sys.modules[name]
+    if not callable(getattr(module, "multisphere_from_mesh", None)):
+        raise ConfigError("mesh", f"multisphere {_version('multisphere')}",
+                          f"multisphere 1.1 with {MULTISPHERE_MODULE}.multisphere_from_mesh ({INSTALL_HINT})")
+    return module
+
+
+def _version(distribution: str) -> str:
+    try:
+        return importlib.metadata.version(distribution)
+    except importlib.metadata.PackageNotFoundError:
+        return "(version unknown)"
 
 
 def mesh_available() -> bool:

@@ -1,5 +1,6 @@
-"""numba's cache is dropped when any engine source changes (`sdbd.kernel_cache`): numba itself
-would load a kernel compiled against an older helper of another file."""
+"""numba's cache is dropped when any engine source changes (`sdbd.kernel_cache`, by the process's
+owner: `sdbd.startup.prepare_process`): numba itself would load a kernel compiled against an older
+helper of another file. Importing the kernels only warns."""
 
 from __future__ import annotations
 
@@ -7,8 +8,11 @@ import os
 import subprocess
 import sys
 import textwrap
+import warnings
 
-from sdbd.kernel_cache import drop_stale_kernels
+import pytest
+
+from sdbd.kernel_cache import StaleKernelsWarning, drop_stale_kernels, stale_kernels, warn_if_stale
 
 HELPER = "from numba import njit\n\n@njit(cache=True)\ndef helper():\n    return {value}\n"
 KERNEL = "from numba import njit\n\nfrom .helpers import helper\n\n@njit(cache=True)\ndef kernel():\n    return helper()\n"
@@ -77,3 +81,30 @@ def test_only_cached_kernels_are_removed_and_only_when_the_sources_change(tmp_pa
     (package / "sub" / "b.py").write_text("y = 2\n")
     assert drop_stale_kernels(package, stamp) == 2
     assert drop_stale_kernels(package / "missing", stamp) == 0  # never raises
+
+
+def test_a_stale_cache_is_found_and_warned_of_without_removing_anything(tmp_path, monkeypatch):
+    package = tmp_path / "package"
+    (package / "__pycache__").mkdir(parents=True)
+    (package / "a.py").write_text("x = 1\n")
+    cached = package / "__pycache__" / "a.f-1.py311.nbi"
+    cached.write_bytes(b"x")
+    stamp = package / "__pycache__" / "kernel-sources.sha256"
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    assert stale_kernels(package, stamp) == [cached]  # no stamp: the cache's origin is unknown
+    with pytest.warns(StaleKernelsWarning, match="1 files under"):
+        warn_if_stale(package, stamp)
+    assert cached.exists() and not stamp.exists()
+    drop_stale_kernels(package, stamp)
+    cached.write_bytes(b"x")  # compiled from the recorded sources
+    assert stale_kernels(package, stamp) == []
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        warn_if_stale(package, stamp)
+    (package / "a.py").write_text("x = 2\n")
+    assert stale_kernels(package, stamp) == [cached]
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "elsewhere"))  # the user's cache: not checked
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        warn_if_stale(package, stamp)
+    assert stale_kernels(package / "missing", stamp) == []  # never raises

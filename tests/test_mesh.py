@@ -130,3 +130,50 @@ def test_shape_command_writes_the_cluster_and_the_report(tmp_path, monkeypatch, 
     assert main(["shape", "ell.stl", "--size", "-1", "--out", "x.txt"]) == 2
     _, err = capsys.readouterr()
     assert err.count("\n") == 2 and "Traceback" not in err
+
+
+# ---- multisphere loaded past its __init__ (which imports pyvista) -------------------------------
+
+#: the keywords `convert` passes to multisphere_from_mesh
+KEYWORDS = {"mesh", "div", "padding", "min_radius_vox", "precision", "min_center_distance_vox", "max_spheres",
+            "confine_mesh"}
+
+
+def test_multisphere_s_layout_is_the_one_sdbd_loads():
+    """Fails when multisphere's modules or its function's keywords change (then `_multisphere`
+    and `convert` need a look); the load leaves nothing of multisphere in sys.modules."""
+    import inspect
+
+    from sdbd.mesh import MULTISPHERE_MODULE, _multisphere
+
+    code = (
+        "import json, sys\nfrom sdbd.mesh import _multisphere\nbefore = set(sys.modules)\n"
+        "module = _multisphere()\n"
+        "print(json.dumps(sorted(n for n in set(sys.modules) - before if 'multisphere' in n)))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["[]"]
+    module = _multisphere()
+    assert module.__name__ == f"sdbd._multisphere.{MULTISPHERE_MODULE}"
+    assert KEYWORDS <= set(inspect.signature(module.multisphere_from_mesh).parameters)
+    assert "sdbd._multisphere" not in sys.modules
+
+
+def test_a_multisphere_of_another_layout_is_a_clear_error(tmp_path):
+    """A multisphere whose reconstruction module moved (its __init__ still importing pyvista)."""
+    package = tmp_path / "multisphere"
+    package.mkdir()
+    (package / "__init__.py").write_text("import pyvista\n")
+    (package / "reconstruction.py").write_text("def multisphere_from_mesh(mesh):\n    pass\n")
+    code = (
+        f"import sys; sys.path.insert(0, {str(tmp_path)!r})\n"
+        "from sdbd.mesh import _multisphere\nfrom sdbd.errors import ConfigError\n"
+        "try:\n    _multisphere()\nexcept ConfigError as e:\n    print(e)\n"
+        "print(sorted(n for n in sys.modules if 'multisphere' in n))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    first, second = out.stdout.strip().splitlines()
+    assert "mesh" in first and "multisphere_reconstruction" in first and "pip install 'sdbd[mesh]'" in first
+    assert second == "[]"

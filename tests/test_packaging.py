@@ -2,18 +2,17 @@
 the same from a wheel): every third-party module that engine/ and app/ import is a declared runtime
 dependency, no numba kernel calls BLAS/LAPACK (numba takes it from scipy, which users lack), and
 every static file the app reads is package data. The engine never imports the app, no Python
-code calls an inner kernel (`sdbd.jit.helper`, compiled without a Python entry point), and the
-engine's kernels load without numba's BLAS probe importing ``scipy.linalg``."""
+code calls an inner kernel (`sdbd.jit.helper`, compiled without a Python entry point), and every
+kernel is compiled through `sdbd.jit` (what importing sdbd changes, nothing outside it:
+``tests/test_side_effects.py``)."""
 
 from __future__ import annotations
 
 import ast
 import fnmatch
-import importlib
 import importlib.metadata
 import re
 import sys
-import threading
 from pathlib import Path
 
 import pytest
@@ -254,7 +253,8 @@ def _numba_imports(tree: ast.Module) -> list[str]:
 
 
 def test_every_engine_kernel_is_compiled_through_engine_jit():
-    """Every module takes njit from sdbd.jit, so numba is loaded without its BLAS probe first."""
+    """Every module takes njit from sdbd.jit, so that numba's cache is checked for staleness
+    (`sdbd.kernel_cache.warn_if_stale`) before any kernel loads."""
     offenders = [f"{path.relative_to(ROOT)} {use}" for path in _sources("engine") if path.name != "jit.py"
                  for use in _numba_imports(ast.parse(path.read_text(encoding="utf-8")))]
     assert not offenders, "take njit from sdbd.jit:\n" + "\n".join(offenders)
@@ -263,69 +263,6 @@ def test_every_engine_kernel_is_compiled_through_engine_jit():
 def test_the_numba_import_check_sees_a_direct_import():
     tree = ast.parse("from numba import njit, prange\nimport numba\nf = numba.njit(cache=True)(g)\n")
     assert _numba_imports(tree) == ["line 1: from numba import njit", "line 3: numba.njit"]
-
-
-LOAD_AND_REPORT = """
-import sys
-{setup}
-run = Deposition(Config(shape=Shape.spiky(3), count=3))
-run.run(2)
-run.trace_next()
-loaded = "scipy.linalg" in sys.modules
-import numba
-import numpy as np
-import scipy.linalg
-
-@numba.njit
-def product(a, b):
-    return np.dot(a, b)
-
-print(loaded, scipy.linalg.det([[1.0, 2.0], [3.0, 4.0]]), product(np.ones(3), np.ones(3)))
-"""
-
-
-def _load_and_report(setup: str) -> list[str]:
-    import subprocess
-
-    script = LOAD_AND_REPORT.format(setup=setup)
-    result = subprocess.run([sys.executable, "-c", script], cwd=ROOT, capture_output=True, text=True, timeout=600)
-    assert result.returncode == 0, result.stderr
-    return result.stdout.split()
-
-
-def test_kernels_load_without_importing_scipy_linalg(warm_numba):
-    """numba's BLAS probe would import all of scipy.linalg (0.3-0.5 s of every start); SciPy and
-    numba's own BLAS (np.dot) still work afterwards in the same process."""
-    pytest.importorskip("scipy")
-    engine_first = "from sdbd.deposition import Config, Deposition\nfrom sdbd.shapes import Shape"
-    assert _load_and_report(engine_first) == ["False", "-2.0", "3.0"]
-    # the control: with numba's array functions loaded before the engine, the probe runs as usual
-    numba_first = "import numba.np.arraymath\n" + engine_first
-    assert _load_and_report(numba_first) == ["True", "-2.0", "3.0"]
-
-
-def test_the_blas_probe_refusal_holds_only_in_its_own_thread(tmp_path, monkeypatch):
-    """While numba's BLAS probe runs, another thread importing scipy.linalg gets it as usual."""
-    from sdbd.jit import _RefusedInThisThread
-
-    (tmp_path / "refused_probe_module.py").write_text("VALUE = 1\n")
-    monkeypatch.syspath_prepend(str(tmp_path))
-    refuse = _RefusedInThisThread(("refused_probe_module",))
-    monkeypatch.setattr(sys, "meta_path", [refuse, *sys.meta_path])
-    seen = {}
-
-    def other_thread() -> None:
-        seen["value"] = importlib.import_module("refused_probe_module").VALUE
-
-    try:
-        with pytest.raises(ModuleNotFoundError, match="uses no BLAS"):
-            importlib.import_module("refused_probe_module")
-        worker = threading.Thread(target=other_thread)
-        worker.start()
-        worker.join()
-        assert seen == {"value": 1}
-    finally:
-        sys.modules.pop("refused_probe_module", None)
 
 
 def test_one_import_package_sdbd_mapped_onto_the_folders():

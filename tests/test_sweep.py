@@ -449,6 +449,7 @@ def test_a_case_that_kills_its_worker_is_recorded_and_the_others_are_done(tmp_pa
         table = run_sweep(spec, tmp_path / "out", client=client, progress=True, echo=messages.append)
         stats = client.run(numba_cache_stats)
         warmed = client.run(_warm_seconds)
+        blas = client.run(numba_blas_state)
     assert table["status"].tolist() == ["done", "failed", "done"]
     assert table.loc[1, "error"].startswith("KilledWorker")
     assert "3 cases: 3 run, 0 already complete, 1 failed" in messages[-1]
@@ -457,6 +458,15 @@ def test_a_case_that_kills_its_worker_is_recorded_and_the_others_are_done(tmp_pa
     assert len(stats) == 1 and all(seconds is not None for seconds in warmed.values())
     for hits, misses, settle_many_hits in stats.values():
         assert misses == 0 and settle_many_hits == 1 and hits >= 3
+    # the plugin prepared the worker's process as the sdbd command does: numba's BLAS probe skipped
+    assert list(blas.values()) == [(False, False)]
+
+
+def numba_blas_state(dask_worker=None) -> tuple[bool, bool]:
+    """numba's BLAS flag in this process, and whether its probe imported scipy.linalg."""
+    import numba.np.arraymath
+
+    return numba.np.arraymath._HAVE_BLAS, "scipy.linalg" in sys.modules
 
 
 def numba_cache_stats(dask_worker=None) -> tuple[int, int, int]:

@@ -14,6 +14,7 @@ import re
 import sys
 
 from ..errors import ConfigError
+from ..startup import prepare_process
 
 COMMANDS = ("deposit", "verify", "analyze", "export", "sweep", "shape")
 
@@ -62,7 +63,9 @@ def build_parser(extra=()) -> argparse.ArgumentParser:
 
 def dispatch(build, argv: list[str] | None = None) -> int:
     """Parse ``argv`` with the parser ``build()`` makes and run its sub-command; return its exit
-    code (2 for bad input, 130 when interrupted, also while the modules load)."""
+    code (2 for bad input, 130 when interrupted, also while the modules load). The command owns
+    its process: before anything loads numba's kernels it drops stale cached kernels and skips
+    numba's BLAS probe (`sdbd.startup.prepare_process`)."""
     argv = sys.argv[1:] if argv is None else argv
     try:
         return _run(build, argv)
@@ -72,6 +75,7 @@ def dispatch(build, argv: list[str] | None = None) -> int:
 
 
 def _run(build, argv: list[str]) -> int:
+    prepare_process()
     args = build().parse_args(argv)
     try:
         return args.func(args)

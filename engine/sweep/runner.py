@@ -24,6 +24,7 @@ import pandas as pd
 from distributed import Client, LocalCluster, WorkerPlugin, as_completed
 
 from ..errors import ConfigError
+from ..startup import prepare_process
 from .case import Outcome, run_case, warm_up
 from .plots import plot_sweep
 from .progress import Reporter
@@ -37,7 +38,9 @@ TASK_PREFIX = "sdbd-case"
 
 class WarmNumba(WorkerPlugin):
     """Load (or compile) the engine's numba kernels on a worker when it joins, in a thread so the
-    worker keeps answering the scheduler meanwhile; ``seconds`` is what it took there."""
+    worker keeps answering the scheduler meanwhile; ``seconds`` is what it took there. A worker of
+    a sweep runs sdbd's cases only, so it first prepares its process as the ``sdbd`` command does
+    (`sdbd.startup.prepare_process`, in the thread that then loads the kernels)."""
 
     name = "sdbd-warm-numba"
 
@@ -45,7 +48,12 @@ class WarmNumba(WorkerPlugin):
         self.seconds: float | None = None
 
     async def setup(self, worker) -> None:
-        self.seconds = await asyncio.get_running_loop().run_in_executor(None, warm_up)
+        self.seconds = await asyncio.get_running_loop().run_in_executor(None, _prepare_and_warm_up)
+
+
+def _prepare_and_warm_up() -> float:
+    prepare_process()
+    return warm_up()
 
 
 class IgnoreInterrupt(WorkerPlugin):
