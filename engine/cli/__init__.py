@@ -20,6 +20,7 @@ import tempfile
 import traceback
 
 from ..errors import ConfigError
+from ..startup import prepare_process
 
 COMMANDS = ("deposit", "verify", "analyze", "export", "sweep", "shape")
 
@@ -79,7 +80,8 @@ def dispatch(build, argv: list[str] | None = None) -> int:
     code: 2 for bad input, 130 when interrupted (also while the modules load), `INTERNAL_ERROR`
     for any other exception (one line with a bug-report hint, never a traceback). What is written
     to stderr never changes the outcome: a closed or full stderr is written to as far as it goes
-    (`TolerantStream`)."""
+    (`TolerantStream`). The command owns its process: before anything loads numba's kernels it
+    drops stale cached kernels and skips numba's BLAS probe (`sdbd.startup.prepare_process`)."""
     argv = sys.argv[1:] if argv is None else argv
     with tolerant_stderr():
         try:
@@ -92,6 +94,7 @@ def dispatch(build, argv: list[str] | None = None) -> int:
 
 
 def _run(build, argv: list[str]) -> int:
+    prepare_process()
     args = build().parse_args(argv)
     command = f"sdbd {args.command}"
     try:

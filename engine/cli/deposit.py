@@ -22,8 +22,8 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from ..atomic import append_line
 from ..checkpoint import load_checkpoint, save_checkpoint
-from ..config import CLUSTER_FILE_BYTES, MESH_FILE_BYTES, default_input, parse_number, positions_text_limit
-from ..deposition import Config, Deposition
+from ..config import CLUSTER_FILE_BYTES, MESH_FILE_BYTES, Config, default_input, parse_number, positions_text_limit
+from ..deposition import Deposition
 from ..errors import ConfigError
 from ..mesh import conversion_options as mesh_options
 from ..mesh import convert

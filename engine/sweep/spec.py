@@ -47,8 +47,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
-from ..config import CLUSTER_FILE_BYTES, MESH_FILE_BYTES, SPEC_FILE_BYTES, Cell, positions_text_limit
-from ..deposition import Config
+from ..config import CLUSTER_FILE_BYTES, MESH_FILE_BYTES, SPEC_FILE_BYTES, Cell, Config, positions_text_limit
 from ..errors import ConfigError
 from ..mixture import SizeDistribution, parse_size, parse_species
 from ..packing_files import read_positions
