@@ -1,13 +1,16 @@
-"""Checkpoints: the pile, the random stream and the configuration of a run, saved atomically.
+"""Checkpoints: the pile, the random stream and the identity of a run, saved atomically.
 
 A run resumed from a checkpoint continues exactly as the uninterrupted run would (same pile in
-the same order, same stream state), so its output files are byte-identical. The configuration is
-stored as a fingerprint (a JSON-able dict of everything that determines the run); resuming with
-another configuration, or from a damaged file, is refused with a clear error.
+the same order, same stream state), so its output files are byte-identical. The checkpoint records
+the run's identity (`run_identity`): every parameter of its `Config`, exactly (floats as JSON keeps
+them, arrays by their SHA-256), and what the caller adds, such as the SHA-256 of every input file
+the command read. Resuming with anything different is refused and the error names what differs;
+so is a damaged checkpoint, and one of an older format (whose identity was incomplete).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import os
@@ -15,13 +18,80 @@ import os
 import numpy as np
 
 from .atomic import atomic_write
+from .config import Config
 from .deposition import Deposition
 from .errors import ConfigError
+from .mixture import SizeDistribution
 from .packing import Packing
 from .packing_files import load_npz, sphere_problem
+from .shapes import Shape
 
-FORMAT = "sdbd-checkpoint-1"
+FORMAT = "sdbd-checkpoint-2"
+"""Version 2 records every parameter and input file; version 1 (a lossy text of some) is refused."""
 ARRAYS = ("centres", "radii", "particle", "stream")
+
+
+def _array_digest(array) -> str:
+    array = np.ascontiguousarray(array, dtype=np.float64)
+    return hashlib.sha256(f"{array.shape};".encode() + array.tobytes()).hexdigest()
+
+
+def _shape_identity(shape: Shape) -> dict:
+    """Everything a shape holds: its arrays by their bytes, the rest as it is."""
+    return {
+        "name": shape.name, "spheres": len(shape.radii), "centres": _array_digest(shape.centres),
+        "radii": _array_digest(shape.radii), "jitter": shape.jitter, "jitter_size": shape.jitter_size,
+        "centre_of_mass": None if shape.centre_of_mass is None else shape.centre_of_mass.tolist(),
+    }
+
+
+def _size_identity(size: SizeDistribution | None) -> dict | None:
+    if size is None:
+        return None
+    return {"kind": size.kind, "mean": float(size.mean), "spread": float(size.spread),
+            "sizes": [float(v) for v in size.sizes], "fractions": [float(v) for v in size.fractions]}
+
+
+def run_identity(config: Config, inputs: dict | None = None) -> dict:
+    """What a run's pile depends on, as JSON values that compare exactly: Δφ, seed, count, redrop,
+    stream, the whole cell, the tolerances, the shape (or every species: shape, fraction, size
+    distribution), the boundary spheres, the drop position's function by name, and ``inputs``
+    (what the caller adds: the SHA-256 of the files it read, options)."""
+    if config.species:
+        particle = {"species": [
+            {"label": s.label, "shape": _shape_identity(s.shape), "fraction": float(s.fraction),
+             "size": _size_identity(s.size)} for s in config.species]}
+    else:
+        particle = {"shape": _shape_identity(config.shape), "size": _size_identity(config.size)}
+    boundary = None
+    if config.boundary is not None:
+        boundary = {"centres": _array_digest(np.reshape(config.boundary[0], (-1, 3))),
+                    "radii": _array_digest(np.reshape(config.boundary[1], -1))}
+    drop = config.drop_position
+    identity = {
+        "dphi": float(config.dphi), "seed": int(config.seed), "count": int(config.count),
+        "redrop": bool(config.redrop), "rng": config.rng,
+        "cell": dataclasses.asdict(config.cell), "tolerances": dataclasses.asdict(config.tolerances),
+        **particle, "boundary": boundary,
+        "drop_position": None if drop is None else f"{getattr(drop, '__module__', '')}.{getattr(drop, '__qualname__', repr(drop))}",
+        "inputs": inputs or {},
+    }
+    return json.loads(json.dumps(identity))  # as the checkpoint holds it: lists, not tuples
+
+
+def differences(saved, current, where: str = "") -> list[str]:
+    """The keys (dotted, ``size.spread``) at which two identities differ."""
+    if isinstance(saved, dict) and isinstance(current, dict):
+        found = []
+        for key in sorted(set(saved) | set(current), key=str):
+            found += differences(saved.get(key), current.get(key), f"{where}.{key}" if where else str(key))
+        return found
+    if isinstance(saved, list) and isinstance(current, list) and len(saved) == len(current):
+        found = []
+        for index, (a, b) in enumerate(zip(saved, current)):
+            found += differences(a, b, f"{where}[{index}]")
+        return found
+    return [] if saved == current else [where or "everything"]
 
 
 def _digest(arrays: dict) -> str:
@@ -35,8 +105,9 @@ def _digest(arrays: dict) -> str:
     return digest.hexdigest()
 
 
-def save_checkpoint(path: str | os.PathLike, run: Deposition, fingerprint: dict) -> None:
-    """Write ``run``'s pile, stream and counters with ``fingerprint`` to ``path`` atomically."""
+def save_checkpoint(path: str | os.PathLike, run: Deposition, inputs: dict | None = None) -> None:
+    """Write ``run``'s pile, stream and counters with its identity (`run_identity` of its
+    configuration and ``inputs``) to ``path`` atomically."""
     arrays = {
         "centres": run.pile.centres,
         "radii": run.pile.radii,
@@ -45,7 +116,7 @@ def save_checkpoint(path: str | os.PathLike, run: Deposition, fingerprint: dict)
     }
     meta = {
         "format": FORMAT,
-        "fingerprint": fingerprint,
+        "identity": run_identity(run.config, inputs),
         "settled": run.settled,
         "events": run.total_events,
         "redrops": run.redrops,
@@ -57,8 +128,10 @@ def save_checkpoint(path: str | os.PathLike, run: Deposition, fingerprint: dict)
         )
 
 
-def load_checkpoint(path: str | os.PathLike, run: Deposition, fingerprint: dict) -> None:
-    """Restore a fresh ``run`` from ``path``; the checkpoint must carry the same ``fingerprint``."""
+def load_checkpoint(path: str | os.PathLike, run: Deposition, inputs: dict | None = None) -> None:
+    """Restore a fresh ``run`` from ``path``; the checkpoint must hold the same identity
+    (`run_identity` of the run's configuration and ``inputs``), else a `ConfigError` naming what
+    differs."""
     if not os.path.exists(path):
         raise ConfigError("checkpoint", str(path), "an existing checkpoint file to resume from")
     arrays = load_npz(path, "checkpoint", ARRAYS + ("meta",))
@@ -66,8 +139,12 @@ def load_checkpoint(path: str | os.PathLike, run: Deposition, fingerprint: dict)
         meta = json.loads(bytes(arrays.pop("meta")).decode())
     except (ValueError, TypeError, UnicodeDecodeError, RecursionError) as error:
         raise ConfigError("checkpoint", str(path), f"a checkpoint written by sdbd (unreadable: {error})") from None
-    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
-        raise ConfigError("checkpoint", str(path), f"a checkpoint of format {FORMAT}")
+    written = meta.get("format") if isinstance(meta, dict) else None
+    if written != FORMAT:
+        older = isinstance(written, str) and written.startswith("sdbd-checkpoint-")
+        why = (f"this one is {written}, from an older sdbd whose checkpoints did not record every input; "
+               "start the run again without --resume") if older else "this is not one"
+        raise ConfigError("checkpoint", str(path), f"a checkpoint of format {FORMAT} ({why})")
     counters = [meta.get(key) for key in ("settled", "events", "redrops")]
     if not all(isinstance(value, int) and not isinstance(value, bool) and value >= 0 for value in counters):
         raise ConfigError("checkpoint", str(path), "a checkpoint written by sdbd (its counters are damaged)")
@@ -77,12 +154,13 @@ def load_checkpoint(path: str | os.PathLike, run: Deposition, fingerprint: dict)
         intact = False
     if not intact:
         raise ConfigError("checkpoint", str(path), "a checkpoint as sdbd wrote it (its arrays were changed)")
-    saved = meta.get("fingerprint", {})
-    if saved != fingerprint:
-        differ = sorted(k for k in set(saved) | set(fingerprint) if saved.get(k) != fingerprint.get(k))
-        raise ConfigError(
-            "checkpoint", str(path), f"a checkpoint of this same configuration (it differs in: {', '.join(differ)})"
-        )
+    saved = meta.get("identity")
+    if not isinstance(saved, dict):
+        raise ConfigError("checkpoint", str(path), "a checkpoint written by sdbd (its identity is damaged)")
+    differ = differences(saved, run_identity(run.config, inputs))
+    if differ:
+        shown = ", ".join(differ[:8]) + (f" and {len(differ) - 8} more" if len(differ) > 8 else "")
+        raise ConfigError("checkpoint", str(path), f"a checkpoint of this same run (it differs in: {shown})")
     try:
         packing = Packing(arrays["centres"], arrays["radii"], arrays["particle"], run.config.cell.box)
     except (ValueError, TypeError) as error:

@@ -310,3 +310,103 @@ def test_console_script_corrupt_checkpoint(tmp_path, small_checkpoint, tools):
     result = tools.run(["deposit", *SMALL, "--checkpoint", "ck.npz", "--resume"], tmp_path)
     assert result.returncode == 2
     tools.assert_clean_error(result.stderr, "checkpoint")
+
+
+# ---- the identity: every parameter and every input file, exactly ----------------------------------
+
+CLUSTER = "0 0 0 30\n60 0 0 30\n"
+FLOOR = "200 200 30 30\n800 800 30 30\n"
+BASE = ["0.01", "1", "3", "1", "4", "1", "i"]
+
+#: name -> (files, extra args) before the kill, (files, extra args, positional changes) at the
+#: resume, and what the refusal must name; every change is the smallest that makes another run
+IDENTITY_CASES = {
+    "size table edited": ({"s.txt": "0.8 0.5\n1.2 0.5\n"}, ["--size-distribution", "table(s.txt)"],
+                          {"s.txt": "0.8 0.5\n1.3 0.5\n"}, None, {}, ["size table s.txt", "size.sizes[1]"]),
+    "size table comment": ({"s.txt": "0.8 0.5\n1.2 0.5\n"}, ["--size-distribution", "table(s.txt)"],
+                           {"s.txt": "# mine\n0.8 0.5\n1.2 0.5\n"}, None, {}, ["inputs.files.size table s.txt"]),
+    "spread in the 7th digit": ({}, ["--size-distribution", "normal(1,0.1)"],
+                                {}, ["--size-distribution", "normal(1,0.1000001)"], {}, ["size.spread"]),
+    "dphi in the last digit": ({}, [], {}, None, {0: "0.010000000000000002"}, ["dphi"]),
+    "library shape parameter": ({}, [], {}, None, {3: "rod:aspect=4.000001"}, ["shape.centres"]),
+    "custom sphere moved": ({"c.txt": CLUSTER}, ["--custom", "c.txt"],
+                            {"c.txt": CLUSTER.replace("60 0 0", "60.000000001 0 0")}, None, {},
+                            ["inputs.files.custom", "shape.centres"]),
+    "boundary edited": ({"b.txt": FLOOR}, ["--boundary", "b.txt"], {"b.txt": FLOOR.replace("800 800", "800 801")},
+                        None, {}, ["inputs.files.boundary", "boundary.centres"]),
+    "input file's prefixes": ({"input": "N: 1000\n"}, [], {"input": "N: 1000\npositionsfile: p/p\n"}, None, {},
+                              ["inputs.files.input"]),
+    "input file's cell": ({}, [], {"input": "nx: 24\n"}, None, {}, ["cell.nx", "inputs.files.input"]),
+    "species fraction": ({}, ["--species", "spiky:n=3", "0.5", "--species", "cube:n=2", "0.5"],
+                         {}, ["--species", "spiky:n=3", "0.5000001", "--species", "cube:n=2", "0.4999999"], {},
+                         ["species[0].fraction", "species[1].fraction"]),
+    "species size": ({}, ["--species", "spiky:n=3,size=normal(1,0.05)", "1"],
+                     {}, ["--species", "spiky:n=3,size=normal(1,0.0500001)", "1"], {}, ["species[0].size.spread"]),
+    "stream": ({}, [], {}, ["--rng", "numpy"], {}, ["rng"]),
+}
+
+
+def _identity_case(folder, monkeypatch, capsys, name):
+    files, extra, files_after, extra_after, positional, _ = IDENTITY_CASES[name]
+    for file, text in files.items():
+        (folder / file).write_text(text)
+    code, err = deposit(folder, monkeypatch, capsys, *BASE, *extra, "--checkpoint", "ck.npz", "--every", "2", "--quiet")
+    assert code == 0, err
+    for file, text in files_after.items():
+        (folder / file).write_text(text)
+    args = [positional.get(i, value) for i, value in enumerate(BASE)]
+    return deposit(folder, monkeypatch, capsys, *args, *(extra if extra_after is None else extra_after),
+                   "--checkpoint", "ck.npz", "--every", "2", "--resume", "--quiet")
+
+
+@pytest.mark.parametrize("name", sorted(IDENTITY_CASES))
+def test_resuming_another_run_is_refused_naming_what_differs(tmp_path, monkeypatch, capsys, tools, name):
+    """Editing the size table between the kill and --resume resumed and mixed both tables;
+    normal(1,0.1) resumed as normal(1,0.1000001) (the parameters were compared as a lossy text)."""
+    code, err = _identity_case(tmp_path, monkeypatch, capsys, name)
+    assert code == 2, err
+    tools.assert_clean_error(err, "checkpoint", "differs in", *IDENTITY_CASES[name][-1])
+
+
+@pytest.mark.parametrize("name", ["size table edited", "custom sphere moved", "species size", "input file's cell"])
+def test_resuming_the_same_run_works(tmp_path, monkeypatch, capsys, name):
+    """The control of the cases above: the same files and arguments resume."""
+    files, extra = IDENTITY_CASES[name][:2]
+    IDENTITY_CASES["control"] = (files, extra, files, None, {}, [])
+    try:
+        code, err = _identity_case(tmp_path, monkeypatch, capsys, "control")
+    finally:
+        del IDENTITY_CASES["control"]
+    assert code == 0, err
+
+
+def test_a_checkpoint_of_the_older_format_is_refused_saying_why(tmp_path, monkeypatch, capsys, small_checkpoint, tools):
+    meta = _meta(small_checkpoint)
+    old = {key: meta[key] for key in ("settled", "events", "redrops", "digest")}
+    old.update(format="sdbd-checkpoint-1", fingerprint={"dphi": 0.01, "seed": 1, "shape": "spiky:13", "count": 30})
+    code, err = _resume(tmp_path, monkeypatch, capsys, _rewritten(small_checkpoint, meta=_encoded(old)))
+    assert code == 2
+    tools.assert_clean_error(err, "checkpoint", "sdbd-checkpoint-2", "sdbd-checkpoint-1", "without --resume")
+
+
+@pytest.mark.parametrize("identity", [[1, 2], "spiky", None, 7])
+def test_a_damaged_identity_is_refused(tmp_path, monkeypatch, capsys, small_checkpoint, tools, identity):
+    """A fingerprint that was a list raised AttributeError ('list' object has no attribute 'get')."""
+    meta = {**_meta(small_checkpoint), "identity": identity}
+    code, err = _resume(tmp_path, monkeypatch, capsys, _rewritten(small_checkpoint, meta=_encoded(meta)))
+    assert code == 2
+    tools.assert_clean_error(err, "checkpoint", "identity")
+
+
+def test_the_identity_holds_every_parameter_exactly():
+    from sdbd import Config, Shape
+    from sdbd.mixture import SizeDistribution
+
+    config = Config(shape=Shape.rod(4), count=7, dphi=0.1 + 0.2, seed=5, size=SizeDistribution("normal", 1.0, 0.1))
+    identity = checkpoint.run_identity(config, {"files": {"x": "abc"}})
+    assert identity["dphi"] == 0.1 + 0.2 and identity["size"]["spread"] == 0.1
+    assert identity["cell"]["nx"] == 25 and identity["tolerances"]["eps"] == config.tolerances.eps
+    assert identity == json.loads(json.dumps(identity))  # what the checkpoint's JSON holds, exactly
+    other = checkpoint.run_identity(Config(shape=Shape.rod(4), count=7, dphi=0.30000000000000004 + 1e-16, seed=5,
+                                           size=SizeDistribution("normal", 1.0, 0.1)), {"files": {"x": "abd"}})
+    assert checkpoint.differences(identity, other) == ["dphi", "inputs.files.x"]

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import re
 import signal
 import sys
 import threading
@@ -22,7 +23,10 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from ..atomic import append_line
 from ..checkpoint import load_checkpoint, save_checkpoint
-from ..config import CLUSTER_FILE_BYTES, MESH_FILE_BYTES, Config, default_input, parse_number, positions_text_limit
+from ..config import (
+    CLUSTER_FILE_BYTES, INPUT_FILE_BYTES, MESH_FILE_BYTES, SIZE_TABLE_BYTES, Config, default_input, parse_number,
+    positions_text_limit,
+)
 from ..deposition import Deposition
 from ..errors import ConfigError
 from ..mesh import conversion_options as mesh_options
@@ -86,8 +90,8 @@ def add_mesh_arguments(parser, flag: str, text: str) -> None:
     group.add_argument("--no-volume-match", action="store_true", help="keep multisphere's radii (by default they are offset so the union has the mesh's volume)")
 
 
-def particle_configuration(args) -> tuple[dict, str]:
-    """The shape keywords of `Config` (shape, size, species) and an id for checkpoints."""
+def particle_configuration(args) -> tuple[dict, dict]:
+    """The shape keywords of `Config` (shape, size, species) and the mesh conversion options."""
     options = mesh_options(args)
     chosen = [flag for flag, value in (("--custom", args.custom), ("--mesh", args.mesh), ("--species", args.species)) if value]
     if len(chosen) > 1:
@@ -98,16 +102,13 @@ def particle_configuration(args) -> tuple[dict, str]:
     if args.species:
         n = parse_number("n", args.n, int)
         keywords["species"] = tuple(parse_species(spec, fraction, n) for spec, fraction in args.species)
-        shape_id = "species:" + ";".join(f"{spec}@{fraction}" for spec, fraction in args.species)
     elif args.mesh:
         fit = convert(args.mesh, **options)
         keywords["shape"] = fit.shape
-        shape_id = "mesh:" + file_digest(args.mesh, "mesh", MESH_FILE_BYTES) + ":" + json_options(options)
         if not args.quiet:
             print("\n".join(f"mesh {args.mesh}: {line}" for line in fit.report.lines()), file=sys.stderr)
     elif args.custom:
         keywords["shape"] = Shape.from_file(args.custom)
-        shape_id = "custom:" + file_digest(args.custom, "custom", CLUSTER_FILE_BYTES)
     else:
         n = parse_number("n", args.n, int)
         text = str(args.particle).strip()
@@ -118,20 +119,37 @@ def particle_configuration(args) -> tuple[dict, str]:
             if error.parameter != "shape":
                 raise
             raise ConfigError("particle", text, "0 (sphere), 1 (spiky), 2 (cube) or " + error.allowed) from None
-        shape_id = f"{keywords['shape'].name}:{len(keywords['shape'].radii)}"
-        if not isinstance(particle, int):
-            shape_id = f"{text}:{n}"
     if args.size_distribution:
         size = parse_size(args.size_distribution)
         if args.species:
             raise ConfigError("size-distribution", args.size_distribution, "a size per species in a mixture (SHAPE:...,size=DIST)")
         keywords["size"] = size
-        shape_id += "|size:" + size.describe()
-    return keywords, shape_id
+    return keywords, options
 
 
-def json_options(options: dict) -> str:
-    return ",".join(f"{key}={options[key]}" for key in sorted(options))
+_MESH_IN_SPEC = re.compile(r"(?:^|[:,])\s*path\s*=\s*([^,]*)")
+"""The mesh file of a species spec ``mesh:path=FILE,...``."""
+
+
+def input_files(args, config: Config) -> dict[str, str]:
+    """The SHA-256 of every file the run read, by what it is: the input file, --custom, --mesh,
+    --boundary, each size table and each species' mesh (for a checkpoint's identity)."""
+    files = {}
+    if Path("input").exists() and not Path("input").is_dir():
+        files["input"] = file_digest("input", "input", INPUT_FILE_BYTES)
+    for name, path, limit in (("custom", args.custom, CLUSTER_FILE_BYTES), ("mesh", args.mesh, MESH_FILE_BYTES),
+                              ("boundary", args.boundary, positions_text_limit())):
+        if path:
+            files[name] = file_digest(path, name, limit)
+    sizes = [config.size] + [s.size for s in config.species]
+    for size in sizes:
+        if size is not None and size.kind == "table":
+            files[f"size table {size.source}"] = file_digest(size.source, "size table", SIZE_TABLE_BYTES)
+    for spec, _ in args.species or ():
+        if spec.strip().lower().startswith("mesh:"):
+            for path in _MESH_IN_SPEC.findall(spec.partition(":")[2]):
+                files[f"mesh {path.strip()}"] = file_digest(path.strip(), "species mesh", MESH_FILE_BYTES)
+    return files
 
 
 @contextlib.contextmanager
@@ -219,7 +237,8 @@ def run_in_worker(work, *args) -> None:
 
 
 def configuration(args: argparse.Namespace) -> tuple[Config, dict, object]:
-    """The validated configuration, its fingerprint (for checkpoints) and the input file."""
+    """The validated configuration, what a checkpoint's identity adds to it (`sdbd.checkpoint`:
+    the digests of the files read, the mesh options) and the input file."""
     dphi = parse_number("dphi", args.dphi, float)
     seed = parse_number("seed", args.seed, int)
     count = parse_number("count", args.count, int)
@@ -227,12 +246,11 @@ def configuration(args: argparse.Namespace) -> tuple[Config, dict, object]:
     if redrop not in (0, 1):
         raise ConfigError("redrop", args.redrop, "0 (freeze) or 1 (redrop) is allowed")
     inputs = default_input(".")
-    keywords, shape_id = particle_configuration(args)
-    boundary, boundary_id = None, None
+    keywords, options = particle_configuration(args)
+    boundary = None
     if args.boundary:
         fixed = read_positions(args.boundary, 1, inputs.cell.box)
         boundary = (fixed.centres, fixed.radii)
-        boundary_id = file_digest(args.boundary, "boundary", positions_text_limit())
     try:
         config = Config(
             count=count, dphi=dphi, seed=seed, redrop=bool(redrop), cell=inputs.cell,
@@ -248,17 +266,7 @@ def configuration(args: argparse.Namespace) -> tuple[Config, dict, object]:
         else:
             where = "cell (the default; no input file sets nx, dx, ny, dy)"
         raise ConfigError(where, error.value, error.allowed) from None
-    fingerprint = {
-        "dphi": dphi,
-        "seed": seed,
-        "shape": shape_id,
-        "count": count,
-        "redrop": redrop,
-        "rng": args.rng,
-        "boundary": boundary_id,
-        "cell": [inputs.cell.nx, inputs.cell.ny, inputs.cell.dx, inputs.cell.dy],
-    }
-    return config, fingerprint, inputs
+    return config, {"files": input_files(args, config), "mesh options": options}, inputs
 
 
 def species_metadata(run: Deposition) -> dict:
@@ -319,10 +327,10 @@ def write_outputs(run: Deposition, inputs, tag: str, pile_file: str | None) -> l
     return failures
 
 
-def deposit_loop(deposition: Deposition, args, every: int, fingerprint: dict, advance, failures: list) -> None:
+def deposit_loop(deposition: Deposition, args, every: int, recorded: dict, advance, failures: list) -> None:
     """Settle particles in adaptive chunks (~0.1-0.5 s per kernel call) until done or stopped,
-    saving a checkpoint every ``every`` particles; a checkpoint that cannot be written stops the
-    run (its reason goes to ``failures``)."""
+    saving a checkpoint (with ``recorded``: the files read, see `configuration`) every ``every``
+    particles; a checkpoint that cannot be written stops the run (its reason goes to ``failures``)."""
     config = deposition.config
     chunk = 1
     while not deposition.done and not deposition.stop_requested:
@@ -335,7 +343,7 @@ def deposit_loop(deposition: Deposition, args, every: int, fingerprint: dict, ad
         advance(deposition.settled, config.count)
         if args.checkpoint and deposition.settled % every == 0 and not deposition.stop_requested:
             try:
-                save_checkpoint(args.checkpoint, deposition, fingerprint)
+                save_checkpoint(args.checkpoint, deposition, recorded)
             except OSError as error:
                 failures.append(outputs.failure(args.checkpoint, error))
                 deposition.request_stop()
@@ -343,7 +351,7 @@ def deposit_loop(deposition: Deposition, args, every: int, fingerprint: dict, ad
 
 def run(args: argparse.Namespace) -> int:
     outputs.check_tag(args.tag)
-    config, fingerprint, inputs = configuration(args)
+    config, recorded, inputs = configuration(args)
     every = parse_number("every", args.every, int)
     if every < 1:
         raise ConfigError("every", args.every, "a whole number >= 1 is allowed")
@@ -356,14 +364,14 @@ def run(args: argparse.Namespace) -> int:
         try:
             deposition = Deposition(config)  # draws every particle: seconds for a million
             if args.resume:
-                load_checkpoint(args.checkpoint, deposition, fingerprint)
+                load_checkpoint(args.checkpoint, deposition, recorded)
         except KeyboardInterrupt:
             print("sdbd deposit: interrupted before the first particle settled; nothing written", file=sys.stderr)
             return stopper.exit_code
         stopper.attach(deposition)
         start = time.perf_counter()
         with progress_bar("depositing", enabled=not args.quiet and sys.stderr.isatty()) as advance:
-            run_in_worker(deposit_loop, deposition, args, every, fingerprint, advance, failures)
+            run_in_worker(deposit_loop, deposition, args, every, recorded, advance, failures)
             failures += write_outputs(deposition, inputs, args.tag, args.pile)
     elapsed = time.perf_counter() - start
     if failures:
