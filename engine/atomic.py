@@ -59,29 +59,61 @@ def glob_escape(name: str) -> str:
     return "".join(f"[{c}]" if c in "*?[" else c for c in name)
 
 
+class AtomicFile:
+    """A temporary file beside ``path``, open for writing as ``handle``: `commit` replaces ``path``
+    with it atomically (after flush and fsync), `discard` removes it. A device, pipe or folder at
+    ``path`` is never replaced (an OSError). For a file written over a long time (the positions
+    file of a running deposition); `atomic_write` is the usual form."""
+
+    def __init__(self, path: str | os.PathLike, mode: str = "w", **open_kwargs) -> None:
+        path = Path(path)
+        if path.exists() and not path.is_file():
+            raise OSError(errno.EINVAL, "not a regular file (a device, pipe or folder is never replaced)", str(path))
+        path.parent.mkdir(parents=True, exist_ok=True)
+        remove_stale_temporaries(path)
+        fd, self.temporary = tempfile.mkstemp(prefix=f".{path.name}.{os.getpid()}-", suffix=".tmp", dir=path.parent)
+        self.path = path
+        try:
+            self.handle = os.fdopen(fd, mode, **open_kwargs)
+        except BaseException:
+            os.close(fd)
+            os.unlink(self.temporary)
+            raise
+
+    def commit(self) -> None:
+        """Flush, fsync and close the temporary file, then rename it over ``path`` (on a failure it
+        is removed and the OSError raised; ``path`` is then as before)."""
+        try:
+            with self.handle:
+                self.handle.flush()
+                os.fsync(self.handle.fileno())
+            umask = os.umask(0)
+            os.umask(umask)
+            os.chmod(self.temporary, 0o666 & ~umask)  # mkstemp makes 0600; give the file the usual permissions
+            os.replace(self.temporary, self.path)
+        except BaseException:
+            self.discard()
+            raise
+
+    def discard(self) -> None:
+        """Close and remove the temporary file (``path`` stays as it was)."""
+        with contextlib.suppress(OSError, ValueError):
+            self.handle.close()
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(self.temporary)
+
+
 @contextlib.contextmanager
 def atomic_write(path: str | os.PathLike, mode: str = "w", **open_kwargs):
     """Open a temporary file for writing; on success it replaces ``path`` atomically. A device,
     pipe or folder at ``path`` is never replaced (an OSError)."""
-    path = Path(path)
-    if path.exists() and not path.is_file():
-        raise OSError(errno.EINVAL, "not a regular file (a device, pipe or folder is never replaced)", str(path))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    remove_stale_temporaries(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.{os.getpid()}-", suffix=".tmp", dir=path.parent)
+    file = AtomicFile(path, mode, **open_kwargs)
     try:
-        with os.fdopen(fd, mode, **open_kwargs) as handle:
-            yield handle
-            handle.flush()
-            os.fsync(handle.fileno())
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the file the usual permissions
-        os.replace(tmp, path)
+        yield file.handle
     except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
+        file.discard()
         raise
+    file.commit()
 
 
 def append_line(path: str | os.PathLike, line: str) -> None:

@@ -94,20 +94,46 @@ def differences(saved, current, where: str = "") -> list[str]:
     return [] if saved == current else [where or "everything"]
 
 
-def _digest(arrays: dict) -> str:
+DIGEST_CHUNK = 16 * 2**20
+"""Bytes hashed at a time (between two looks at ``abort``)."""
+
+
+def _digest(arrays: dict, abort=None) -> str:
     """SHA-256 of the arrays (dtype, shape and bytes, in a fixed order): an edited or rebuilt
     checkpoint (a sphere moved) no longer matches the one its run wrote."""
     digest = hashlib.sha256()
     for name in ARRAYS:
         array = np.ascontiguousarray(arrays[name])
         digest.update(f"{name}:{array.dtype.str}:{array.shape};".encode())
-        digest.update(array.tobytes())
+        data = memoryview(array).cast("B") if array.size else b""
+        for start in range(0, len(data), DIGEST_CHUNK):
+            if abort is not None:
+                abort()
+            digest.update(data[start : start + DIGEST_CHUNK])
     return digest.hexdigest()
 
 
-def save_checkpoint(path: str | os.PathLike, run: Deposition, inputs: dict | None = None) -> None:
+class _Interruptible:
+    """A file whose every write first calls ``abort`` (which raises to drop the write): numpy
+    writes an array of a zip member in 16 MiB pieces, so a stop drops a checkpoint of any size
+    within one piece."""
+
+    def __init__(self, handle, abort) -> None:
+        self._handle = handle
+        self._abort = abort
+
+    def write(self, data):
+        self._abort()
+        return self._handle.write(data)
+
+    def __getattr__(self, name):
+        return getattr(self._handle, name)
+
+
+def save_checkpoint(path: str | os.PathLike, run: Deposition, inputs: dict | None = None, abort=None) -> None:
     """Write ``run``'s pile, stream and counters with its identity (`run_identity` of its
-    configuration and ``inputs``) to ``path`` atomically."""
+    configuration and ``inputs``) to ``path`` atomically. ``abort()``, called between pieces of
+    the work, may raise to drop the write (the checkpoint at ``path`` then stays as it was)."""
     arrays = {
         "centres": run.pile.centres,
         "radii": run.pile.radii,
@@ -120,11 +146,12 @@ def save_checkpoint(path: str | os.PathLike, run: Deposition, inputs: dict | Non
         "settled": run.settled,
         "events": run.total_events,
         "redrops": run.redrops,
-        "digest": _digest(arrays),
+        "digest": _digest(arrays, abort),
     }
     with atomic_write(path, "wb") as handle:
         np.savez(
-            handle, **arrays, meta=np.frombuffer(json.dumps(meta, sort_keys=True).encode(), dtype=np.uint8)
+            handle if abort is None else _Interruptible(handle, abort), **arrays,
+            meta=np.frombuffer(json.dumps(meta, sort_keys=True).encode(), dtype=np.uint8),
         )
 
 

@@ -192,7 +192,7 @@ def _checked_box(box) -> tuple[float, float]:
 WRITE_CHUNK = 16384
 
 
-def _position_lines(centres: np.ndarray, radii: np.ndarray) -> str:
+def position_lines(centres: np.ndarray, radii: np.ndarray) -> str:
     """``x y z R`` lines of these spheres, each number as ``format(v, '.15g')``."""
     rows = np.column_stack([centres, radii]).tolist()
     line = "%.15g %.15g %.15g %.15g\n"  # printf's %g, as ostream uses; the fastest way here
@@ -205,7 +205,7 @@ def format_positions(packing: Packing) -> str:
     That is what C++ ``ostream`` prints at precision 15 (``30`` stays ``30``), so a file read
     and written again is byte-identical.
     """
-    return _position_lines(packing.centres, packing.radii)
+    return position_lines(packing.centres, packing.radii)
 
 
 def write_positions(path: str | os.PathLike, packing: Packing) -> None:
@@ -214,7 +214,7 @@ def write_positions(path: str | os.PathLike, packing: Packing) -> None:
     with atomic_write(path, "w", encoding="ascii", newline="\n") as handle:
         for start in range(0, packing.n_spheres, WRITE_CHUNK):
             stop = start + WRITE_CHUNK
-            handle.write(_position_lines(packing.centres[start:stop], packing.radii[start:stop]))
+            handle.write(position_lines(packing.centres[start:stop], packing.radii[start:stop]))
 
 
 def save_pile(path: str | os.PathLike, packing: Packing, metadata: dict) -> None:

@@ -84,12 +84,13 @@ def insert_spheres(pile, start, stop):
 
 
 @njit(cache=True)
-def count_overlaps(pile, count, tolerance):
-    """Pairs ``i < j`` of the first ``count`` spheres of `PileArrays` ``pile`` with
-    ``|si - sj| < Ri + Rj - tolerance`` (minimum image in x, y), and their deepest overlap. A pair
-    that overlaps lies in neighbouring cells (cells are at least ``2 rmax`` wide), so each sphere
-    visits the 3 x 3 x 3 cells around its own (fewer distinct ones when a period holds fewer
-    than 3 cells)."""
+def count_overlaps(pile, first, count, tolerance):
+    """Pairs ``i < j`` with ``first <= j < count`` of the spheres of `PileArrays` ``pile`` with
+    ``|si - sj| < Ri + Rj - tolerance`` (minimum image in x, y), and their deepest overlap: each of
+    the spheres ``first .. count-1`` against those before it, so counts of consecutive ranges add
+    up to the count of the whole pile. A pair that overlaps lies in neighbouring cells (cells are
+    at least ``2 rmax`` wide), so each sphere visits the 3 x 3 x 3 cells around its own (fewer
+    distinct ones when a period holds fewer than 3 cells)."""
     grid = pile.grid
     centres, radii, head, next_in_cell = pile.centres, pile.radii, pile.head, pile.next_in_cell
     cells_x, cells_y, cells_z = grid.cells_x, grid.cells_y, head.shape[2]
@@ -97,18 +98,18 @@ def count_overlaps(pile, count, tolerance):
     span_y = min(3, cells_y)
     pairs = 0
     worst = 0.0
-    for i in range(count):
-        ix = min(int(centres[i, 0] / grid.cell_x), cells_x - 1)
-        iy = min(int(centres[i, 1] / grid.cell_y), cells_y - 1)
-        iz = int((centres[i, 2] - grid.z_low) / grid.cell_z)
+    for j in range(first, count):
+        jx = min(int(centres[j, 0] / grid.cell_x), cells_x - 1)
+        jy = min(int(centres[j, 1] / grid.cell_y), cells_y - 1)
+        jz = int((centres[j, 2] - grid.z_low) / grid.cell_z)
         for ox in range(span_x):
-            cx = (ix + ox - 1 + cells_x) % cells_x if span_x == 3 else ox
+            cx = (jx + ox - 1 + cells_x) % cells_x if span_x == 3 else ox
             for oy in range(span_y):
-                cy = (iy + oy - 1 + cells_y) % cells_y if span_y == 3 else oy
-                for cz in range(max(iz - 1, 0), min(iz + 2, cells_z)):
-                    j = head[cx, cy, cz]
-                    while j >= 0:
-                        if j > i and j < count:
+                cy = (jy + oy - 1 + cells_y) % cells_y if span_y == 3 else oy
+                for cz in range(max(jz - 1, 0), min(jz + 2, cells_z)):
+                    i = head[cx, cy, cz]
+                    while i >= 0:
+                        if i < j:
                             dx = centres[j, 0] - centres[i, 0]
                             dy = centres[j, 1] - centres[i, 1]
                             dz = centres[j, 2] - centres[i, 2]
@@ -118,7 +119,7 @@ def count_overlaps(pile, count, tolerance):
                             if gap < -tolerance:
                                 pairs += 1
                                 worst = max(worst, -gap)
-                        j = next_in_cell[j]
+                        i = next_in_cell[i]
     return pairs, worst
 
 
@@ -195,11 +196,13 @@ class Pile:
         spheres it holds now never change."""
         return Packing(self.centres, self.radii, self.particle, self.box)
 
-    def overlaps(self, tolerance: float) -> tuple[int, float]:
+    def overlaps(self, tolerance: float, first: int = 0) -> tuple[int, float]:
         """``(pairs, worst)``: sphere pairs (minimum image) overlapping by more than
-        ``tolerance``, and the deepest overlap (0 for none). Found on the grid, without extra
-        memory; the same pairs as `sdbd.analysis.overlap_audit` counts."""
-        return count_overlaps(self.kernel_arrays(), self.count, float(tolerance))
+        ``tolerance``, and the deepest overlap (0 for none), of the pile or, from ``first`` on, of
+        the pairs whose later sphere is ``first`` or later (what spheres added since ``first``
+        add to the count). Found on the grid, without extra memory; the same pairs as
+        `sdbd.analysis.overlap_audit` counts."""
+        return count_overlaps(self.kernel_arrays(), int(first), self.count, float(tolerance))
 
     def reserve_height(self, z: float) -> None:
         """Grid cells up to height ``z``."""

@@ -10,7 +10,9 @@ in ``app/cli.py``, where both packages are visible: the engine never imports the
 from __future__ import annotations
 
 import argparse
+import atexit
 import contextlib
+import gc
 import io
 import os
 import re
@@ -83,6 +85,10 @@ def dispatch(build, argv: list[str] | None = None) -> int:
     (`TolerantStream`). The command owns its process: before anything loads numba's kernels it
     drops stale cached kernels and skips numba's BLAS probe (`sdbd.startup.prepare_process`)."""
     argv = sys.argv[1:] if argv is None else argv
+    atexit.unregister(gc.freeze)  # once, however often a test calls this
+    atexit.register(gc.freeze)  # the interpreter's teardown then skips its last collection of
+    # every object (numba's and llvmlite's are many): 1.5 s of a stop's latency on a busy machine,
+    # 0.2 s with it; files are closed by the commands, so nothing is left to a finalizer
     with tolerant_stderr():
         try:
             return _run(build, argv)

@@ -36,6 +36,7 @@ from ..packing_files import read_positions, save_pile, write_positions
 from ..reading import file_digest
 from ..shapes import Shape
 from . import outputs
+from .streaming import OverlapTally, PositionsWriter
 
 _POSITIONAL = (
     ("dphi", "Δφ step in radians, in (0, pi/2), e.g. 0.01"),
@@ -299,9 +300,12 @@ def check_outputs(names: dict[str, str]) -> None:
         outputs.probe(label, name, append=label in ("state file", "cms file"))
 
 
-def write_outputs(run: Deposition, inputs, tag: str, pile_file: str | None) -> list[str]:
-    """The original's three files (positions overwritten atomically, state and cms appended) and
-    the pile file; each is written even when another fails. Returns the failures (path: reason)."""
+def write_outputs(run: Deposition, inputs, tag: str, pile_file: str | None, writer: PositionsWriter,
+                  tally: OverlapTally) -> list[str]:
+    """The original's three files (positions renamed into place by ``writer``, which wrote it
+    during the run; state and cms appended) and the pile file; each is written even when another
+    fails (a positions file the writer could not write is written whole once more). Returns the
+    failures (path: reason)."""
     packing = run.packing()  # the pile's own arrays, not a copy
     failures: list[str] = []
 
@@ -312,11 +316,12 @@ def write_outputs(run: Deposition, inputs, tag: str, pile_file: str | None) -> l
             failures.append(outputs.failure(name, error))
 
     positions = inputs.positions_prefix + tag
-    attempt(positions, lambda: write_positions(positions, packing))
-    overlaps, _ = run.pile.overlaps(run.config.tolerances.overlap)
+    if writer.finish(run.pile.count) is not None:
+        attempt(positions, lambda: write_positions(positions, packing))
+    tally.update()
     state = inputs.details_prefix + tag
     attempt(state, lambda: append_line(
-        state, f"  Number of complex particles:  {run.settled}  Number of intersections  {overlaps}"
+        state, f"  Number of complex particles:  {run.settled}  Number of intersections  {tally.pairs}"
     ))
     cms = inputs.cms_prefix + tag
     attempt(cms, lambda: append_line(cms, format(packing.filling_height(), ".15g")))
@@ -327,26 +332,50 @@ def write_outputs(run: Deposition, inputs, tag: str, pile_file: str | None) -> l
     return failures
 
 
-def deposit_loop(deposition: Deposition, args, every: int, recorded: dict, advance, failures: list) -> None:
+MAX_CHUNK = 4096
+"""Most particles settled in one kernel call of `deposit_loop` (the chunk adapts to ~0.1-0.5 s)."""
+
+
+class CheckpointAborted(Exception):
+    """A stop came while a checkpoint was written: the write is dropped, the last one stays."""
+
+
+def deposit_loop(deposition: Deposition, args, every: int, recorded: dict, advance, failures: list,
+                 writer: PositionsWriter, tally: OverlapTally) -> None:
     """Settle particles in adaptive chunks (~0.1-0.5 s per kernel call) until done or stopped,
-    saving a checkpoint (with ``recorded``: the files read, see `configuration`) every ``every``
-    particles; a checkpoint that cannot be written stops the run (its reason goes to ``failures``)."""
+    handing each chunk's spheres to ``writer`` and ``tally`` and saving a checkpoint (with
+    ``recorded``: the files read, see `configuration`) every ``every`` particles; a checkpoint
+    that cannot be written stops the run (its reason goes to ``failures``); a stop while one is
+    written drops it (the one before stays)."""
     config = deposition.config
     chunk = 1
+    tally.update()  # the boundary's spheres and a resumed run's
+    writer.advance(deposition.pile.count, lambda: deposition.stop_requested)
     while not deposition.done and not deposition.stop_requested:
         if args.checkpoint:
             chunk = min(chunk, every - deposition.settled % every)
         began = time.perf_counter()
         deposition.run(chunk)
         took = time.perf_counter() - began
-        chunk = min(4096, 2 * chunk) if took < 0.1 else max(1, chunk // 2) if took > 0.5 else chunk
+        chunk = min(MAX_CHUNK, 2 * chunk) if took < 0.1 else max(1, chunk // 2) if took > 0.5 else chunk
+        tally.update()
+        writer.advance(deposition.pile.count, lambda: deposition.stop_requested)
         advance(deposition.settled, config.count)
         if args.checkpoint and deposition.settled % every == 0 and not deposition.stop_requested:
             try:
-                save_checkpoint(args.checkpoint, deposition, recorded)
+                save_checkpoint(args.checkpoint, deposition, recorded, abort=_aborting(deposition))
+            except CheckpointAborted:
+                pass
             except OSError as error:
                 failures.append(outputs.failure(args.checkpoint, error))
                 deposition.request_stop()
+
+
+def _aborting(deposition: Deposition):
+    def check() -> None:
+        if deposition.stop_requested:
+            raise CheckpointAborted
+    return check
 
 
 def run(args: argparse.Namespace) -> int:
@@ -370,9 +399,14 @@ def run(args: argparse.Namespace) -> int:
             return stopper.exit_code
         stopper.attach(deposition)
         start = time.perf_counter()
-        with progress_bar("depositing", enabled=not args.quiet and sys.stderr.isatty()) as advance:
-            run_in_worker(deposit_loop, deposition, args, every, recorded, advance, failures)
-            failures += write_outputs(deposition, inputs, args.tag, args.pile)
+        writer = PositionsWriter(names["positions file"], deposition.pile)
+        tally = OverlapTally(deposition.pile, config.tolerances.overlap)
+        try:
+            with progress_bar("depositing", enabled=not args.quiet and sys.stderr.isatty()) as advance:
+                run_in_worker(deposit_loop, deposition, args, every, recorded, advance, failures, writer, tally)
+                failures += write_outputs(deposition, inputs, args.tag, args.pile, writer, tally)
+        finally:
+            writer.discard()  # after finish: nothing left; after an exception: the temporary file
     elapsed = time.perf_counter() - start
     if failures:
         print(
