@@ -36,6 +36,10 @@ TAILS = 4.0
 """Normal and lognormal factors are kept within mean ± TAILS x spread (redrawn outside)."""
 SMALLEST = 0.05
 """... and at least SMALLEST x mean."""
+DEGENERATE_WINDOW = 16
+"""A window [lower, upper] at most this many float spacings of the mean wide is taken as a point:
+with a spread of 0 a lognormal factor is exp(log(mean)), which rounds off the mean (0.1, 3, 7)
+and was tried for ever."""
 FRACTION_TOLERANCE = 1e-6
 """Number fractions must sum to 1 within this."""
 
@@ -115,6 +119,8 @@ class SizeDistribution:
             factor = self.mean + self.spread * z if self.kind == "normal" else math.exp(mu + math.sqrt(sigma2) * z)
             if self.lower <= factor <= self.upper:
                 return factor
+            if self.upper - self.lower <= DEGENERATE_WINDOW * math.ulp(self.mean):
+                return min(max(factor, self.lower), self.upper)  # a try cannot fall in: the mean, rounded
 
     def describe(self) -> str:
         if self.kind == "table":

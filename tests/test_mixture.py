@@ -181,3 +181,16 @@ def test_mixture_checkpoint_resumes_to_the_same_pile(tmp_path):
     load_checkpoint(tmp_path / "ck.npz", resumed, {"case": 1})
     resumed.run()
     assert np.array_equal(resumed.packing().centres, whole.packing().centres)
+
+
+@pytest.mark.parametrize("kind", ["lognormal", "normal", "uniform"])
+@pytest.mark.parametrize("mean", [0.1, 3.0, 7.0, 0.05, 1.0])
+@pytest.mark.parametrize("spread", [0.0, 1e-300])
+def test_a_spread_of_zero_draws_the_mean(kind, mean, spread):
+    """lognormal(0.1,0) drew exp(log(0.1)), which rounds off 0.1, outside the window [0.1, 0.1],
+    for ever (found by the numbers family of tests/test_fuzz.py)."""
+    from sdbd.random_stream import RandomStream
+
+    size = SizeDistribution(kind, mean, spread)
+    stream = RandomStream(1)
+    assert [size.draw(stream) for _ in range(5)] == pytest.approx([mean] * 5, rel=1e-15)
