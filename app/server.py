@@ -34,7 +34,7 @@ import numpy as np
 from sdbd.config import Cell, Config
 from sdbd.errors import ConfigError
 from sdbd.packing import Packing
-from sdbd.shapes import Shape
+from sdbd.shape_library import spiky
 
 from . import export
 from .camera import CameraControl
@@ -56,7 +56,7 @@ DEFAULT_COUNT = 4_000
 
 def default_config(count: int = DEFAULT_COUNT) -> Config:
     """The pile a newcomer sees: spiky n = 3 on the 3000 x 3000 cell, seed 1, Δφ 0.01."""
-    return Config(shape=Shape.spiky(3), count=count, dphi=0.01, seed=1, cell=Cell())
+    return Config(shape=spiky(3), count=count, dphi=0.01, seed=1, cell=Cell())
 
 
 @dataclass(frozen=True)

@@ -7,13 +7,13 @@ import time
 
 from sdbd.config import Cell, Config
 from sdbd.deposition import Deposition
-from sdbd.shapes import Shape
+from sdbd.shape_library import cube, sphere, spiky
 
 CASES = {
     # name: (shape factory, its arguments, particles)
-    "spheres": (Shape.sphere, (), 50_000),
-    "spiky3": (Shape.spiky, (3,), 4000),
-    "cube5": (Shape.cube, (5,), 4000),
+    "spheres": (sphere, (), 50_000),
+    "spiky3": (spiky, (3,), 4000),
+    "cube5": (cube, (5,), 4000),
 }
 
 

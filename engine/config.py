@@ -213,9 +213,9 @@ def _is_number(value) -> bool:
 def _default_shape() -> Shape:
     """The original's default particle, spiky n = 3 (imported when first needed: shapes bring
     numpy and numba)."""
-    from .shapes import Shape
+    from .shape_library import spiky
 
-    return Shape.spiky(3)
+    return spiky(3)
 
 
 @dataclass(frozen=True)
@@ -225,7 +225,8 @@ class Config:
     Parameters
     ----------
     shape : Shape
-        The particle template (``Shape.sphere()``, ``Shape.spiky(n)``, ``Shape.cube(n)``, custom).
+        The particle template: a named shape (`sdbd.shape_library`: ``spiky(3)``, ``rod(aspect=4)``,
+        ``Shape.from_name("cube:n=4")``), a mesh's (`sdbd.mesh.from_mesh`) or your own cluster.
     count : int
         Number of particles to deposit (all are drawn up front).
     dphi : float

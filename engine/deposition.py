@@ -2,7 +2,9 @@
 
 `Deposition` is the engine's public face for scripts and the app::
 
-    run = Deposition(Config(shape=Shape.spiky(3), count=1000, dphi=0.01, seed=1))
+    from sdbd.shape_library import spiky
+
+    run = Deposition(Config(shape=spiky(3), count=1000, dphi=0.01, seed=1))
     for particle in run:              # or run.step(), run.run(k)
         print(particle.index, particle.events, particle.status_name)
     packing = run.packing()           # spheres so far, as a Packing

@@ -331,6 +331,12 @@ def convert(
     return MeshFit(shape, report, mesh)
 
 
+def from_mesh(source, **options) -> Shape:
+    """The particle `Shape` of a closed mesh (path or trimesh.Trimesh): `convert`'s shape, without
+    the fit report; ``options`` as `convert` takes them (``from_mesh("grain.stl", size=60)``)."""
+    return convert(source, **options).shape
+
+
 def write_cluster(path: str | os.PathLike, shape: Shape, header: list[str] = ()) -> None:
     """Write ``shape`` as ``x y z R`` lines (the format of ``--custom``), atomically: '#' header
     lines, then the directives `Shape.from_file` reads (centre of mass, jitter size)."""

@@ -1,5 +1,9 @@
 """The shape library: the original's three shapes and the test particles of the field, by name.
 
+Each named shape has its constructor here (``spiky(3)``, ``rod(aspect=4)``; the original's
+``sphere()``, ``spiky(n)`` and ``cube(n)`` give the reference's own particles) and its spec
+(``Shape.from_name("rod:aspect=4")``, `build`).
+
 Every library shape is built from spheres of the original's size (diameter 60, template radius
 29.994) unless its geometry needs other radii (ellipsoids), centred so that its centre of mass is
 at the origin, and jittered per particle like the original's spiky and cube particles (spec §9.1)
@@ -9,7 +13,9 @@ tetrapods and helices overlap (spacing at most one sphere radius, so the surface
 (`sdbd.voxels`) and given to the `Shape` explicitly.
 
 A shape spec names a shape and its parameters: ``rod``, ``rod:aspect=4``, ``spiky:n=5``,
-``trimer:overlap=0.3,angle=120``. `LIBRARY` lists every name with its parameters and their meaning.
+``trimer:overlap=0.3,angle=120``. `LIBRARY` lists every name with its parameters as data (name,
+default, meaning, the values allowed), from which the constructors check their arguments and the
+command's help and the app's fields can be made.
 """
 
 from __future__ import annotations
@@ -23,9 +29,15 @@ import numpy as np
 
 from .config import MAX_CLUSTER_SPHERES
 from .errors import ConfigError
-from .shapes import R_P, SPACING, Shape, _check_n
+from .shapes import EPS_SHAPE, Shape
 from .voxels import union_properties
 
+SPACING = 60.0
+"""Distance of neighbouring ideal centres (one diameter) in spiky and cube particles."""
+SPHERE_RADIUS = 30.0
+"""Radius of the single-sphere particle (no jitter)."""
+R_P = SPHERE_RADIUS - EPS_SHAPE
+"""Template radius of jittered spheres: a generated radius is ``R_P - EPS_SHAPE * u``."""
 DIAMETER = SPACING
 """Diameter of the library's spheres (the original's 60)."""
 RELATIVE_JITTER = 1e-4
@@ -36,10 +48,42 @@ CM_CELLS = 320
 
 @dataclass(frozen=True)
 class Parameter:
+    """A parameter of a library shape: its name, default and meaning, and the values allowed
+    (whole numbers from ``low`` on, or numbers between ``low`` and ``high``, each end open or
+    closed)."""
+
     name: str
     default: float
     meaning: str
     integer: bool = False
+    low: float = -math.inf
+    high: float = math.inf
+    open_low: bool = False
+    open_high: bool = True
+    zero: str = ""  # what 0 means, for a whole number whose 0 is special
+
+    @property
+    def allowed(self) -> str:
+        """The values allowed, as an error says them: ``a number in [1, inf)``."""
+        if self.integer:
+            return f"a whole number >= {self.low:g}" + (f" (0: {self.zero})" if self.zero else " is allowed")
+        left, right = "(" if self.open_low else "[", ")" if self.open_high else "]"
+        return f"a number in {left}{self.low:g}, {self.high:g}{right}"
+
+    def check(self, value) -> float | int:
+        """``value`` as an int or a float when it is allowed, else a `ConfigError` naming the
+        parameter."""
+        if self.integer:
+            if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < self.low:
+                raise ConfigError(self.name, value, self.allowed)
+            return int(value)
+        if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
+            raise ConfigError(self.name, value, "a finite number")
+        above = value > self.low if self.open_low else value >= self.low
+        below = value < self.high if self.open_high else value <= self.high
+        if not (above and below):
+            raise ConfigError(self.name, value, self.allowed)
+        return float(value)
 
 
 @dataclass(frozen=True)
@@ -55,31 +99,33 @@ LIBRARY: dict[str, Entry] = {
     entry.name: entry
     for entry in (
         Entry("sphere", (), "one sphere of radius 30, not jittered (the original's particle 0)"),
-        Entry("spiky", (Parameter("n", 3, "spheres per half-axis + 1", True),),
+        Entry("spiky", (Parameter("n", 3, "spheres per half-axis + 1", True, low=1),),
               "hexapod of 6n-5 touching spheres (the original's particle 1)"),
-        Entry("cube", (Parameter("n", 3, "spheres per edge, >= 2", True),),
+        Entry("cube", (Parameter("n", 3, "spheres per edge", True, low=2),),
               "hollow cube shell of n^3-(n-2)^3 touching spheres (the original's particle 2)"),
-        Entry("rod", (Parameter("aspect", 3.0, "length / diameter, >= 1"),
-                      Parameter("spheres", 0, "spheres along the axis (0: spacing <= radius)", True)),
+        Entry("rod", (Parameter("aspect", 3.0, "length / diameter", low=1.0),
+                      Parameter("spheres", 0, "spheres along the axis (0: spacing <= radius)", True, low=0,
+                                zero="automatic")),
               "spherocylinder of diameter 60: overlapping spheres on a line"),
-        Entry("disc", (Parameter("aspect", 3.0, "diameter / thickness, >= 1"),),
+        Entry("disc", (Parameter("aspect", 3.0, "diameter / thickness", low=1.0),),
               "coin of thickness 60 with a rounded rim: overlapping spheres on rings in a plane"),
-        Entry("prolate", (Parameter("aspect", 2.0, "long / short semi-axis, > 1"),
-                          Parameter("spacing", 0.35, "neighbour distance / local sphere radius")),
+        Entry("prolate", (Parameter("aspect", 2.0, "long / short semi-axis", low=1.0, open_low=True),
+                          Parameter("spacing", 0.35, "neighbour distance / local sphere radius", low=0.05, high=2.0)),
               "prolate spheroid, semi-axes 30 aspect, 30, 30: inscribed spheres on its axis"),
-        Entry("oblate", (Parameter("aspect", 2.0, "long / short semi-axis, > 1"),
-                         Parameter("spacing", 0.5, "neighbour distance / local sphere radius")),
+        Entry("oblate", (Parameter("aspect", 2.0, "long / short semi-axis", low=1.0, open_low=True),
+                         Parameter("spacing", 0.5, "neighbour distance / local sphere radius", low=0.05, high=2.0)),
               "oblate spheroid, semi-axes 30 aspect, 30 aspect, 30: inscribed spheres in its plane"),
-        Entry("tetrapod", (Parameter("arm", 2.0, "centre-to-tip-sphere length in diameters, > 0"),),
+        Entry("tetrapod", (Parameter("arm", 2.0, "centre-to-tip-sphere length in diameters", low=0.0, open_low=True),),
               "four arms of overlapping spheres along the tetrahedral directions"),
-        Entry("helix", (Parameter("turns", 2.0, "number of turns, > 0"),
-                        Parameter("radius", 60.0, "radius of the coil's centre line, > 0"),
-                        Parameter("pitch", 90.0, "rise per turn, > 0 (> 60: coils apart)")),
+        Entry("helix", (Parameter("turns", 2.0, "number of turns", low=0.0, open_low=True),
+                        Parameter("radius", 60.0, "radius of the coil's centre line", low=0.0, open_low=True),
+                        Parameter("pitch", 90.0, "rise per turn (> 60: coils apart)", low=0.0, open_low=True)),
               "helical spring (spiral) of overlapping spheres along a helix about z"),
-        Entry("dimer", (Parameter("overlap", 0.5, "1 - centre distance / diameter, in [0, 1)"),),
+        Entry("dimer", (Parameter("overlap", 0.5, "1 - centre distance / diameter", low=0.0, high=1.0),),
               "two spheres, centre distance 60 (1 - overlap)"),
-        Entry("trimer", (Parameter("overlap", 0.5, "1 - centre distance / diameter, in [0, 1)"),
-                         Parameter("angle", 180.0, "angle between the two bonds, degrees, in (0, 180]")),
+        Entry("trimer", (Parameter("overlap", 0.5, "1 - centre distance / diameter", low=0.0, high=1.0),
+                         Parameter("angle", 180.0, "angle between the two bonds, degrees", low=0.0, high=180.0,
+                                   open_low=True, open_high=False)),
               "three spheres, the outer two bonded to the middle one (180: a line)"),
     )
 }
@@ -96,21 +142,16 @@ def _jittered_shape(name: str, centres, radii, centre_of_mass=None) -> Shape:
     return Shape(name, centres, radii, True, centre_of_mass, jitter_size)
 
 
-def _real(name: str, value, lower: float, upper: float = math.inf, *, open_lower=False, open_upper=True):
-    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
-        raise ConfigError(name, value, "a finite number")
-    low_ok = value > lower if open_lower else value >= lower
-    high_ok = value < upper if open_upper else value <= upper
-    if not (low_ok and high_ok):
-        left, right = "(" if open_lower else "[", ")" if open_upper else "]"
-        raise ConfigError(name, value, f"a number in {left}{lower:g}, {upper:g}{right}")
-    return float(value)
+def _checked(name: str, *values) -> tuple:
+    """The arguments of the constructor of shape ``name``, each checked by its `Parameter`."""
+    return tuple(parameter.check(value) for parameter, value in zip(LIBRARY[name].parameters, values))
 
 
-def _count(name: str, value) -> int:
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 0:
-        raise ConfigError(name, value, "a whole number >= 0 (0: automatic)")
-    return int(value)
+def _check_n(n: object) -> int:
+    """The size parameter ``n`` that `build` takes for every shape (spiky and cube use it)."""
+    if isinstance(n, bool) or not isinstance(n, numbers.Integral) or n < 1:
+        raise ConfigError("n", n, "a whole number >= 1 is allowed")
+    return int(n)
 
 
 def _even_ring(radius: float, spacing: float) -> int:
@@ -131,11 +172,48 @@ def _rings(rho_max: float, spacing: float) -> np.ndarray:
     return np.concatenate(points)
 
 
+def sphere() -> Shape:
+    """Particle 0: one sphere of radius 30 exactly, never jittered."""
+    return Shape("sphere", np.zeros((1, 3)), np.array([SPHERE_RADIUS]), jitter=False)
+
+
+def spiky(n: int = 3) -> Shape:
+    """Particle 1, the hexapod: a centre sphere and n-1 spheres on each half-axis (6n-5 in all).
+
+    Order: the +x arm starting with the centre sphere (distances 0, 60, ..., 60(n-1)), then the
+    -x, +y, -y, +z, -z arms (distances 60, ..., 60(n-1)), each outward.
+    """
+    (n,) = _checked("spiky", n)
+    steps = SPACING * np.arange(1, n)
+    centres = [np.zeros((1, 3))]
+    for axis, sign in ((0, 1.0), (0, -1.0), (1, 1.0), (1, -1.0), (2, 1.0), (2, -1.0)):
+        arm = np.zeros((n - 1, 3))
+        arm[:, axis] = sign * steps
+        centres.append(arm)
+    centres_array = np.concatenate(centres)
+    return Shape("spiky", centres_array, np.full(len(centres_array), R_P), jitter=True)
+
+
+def cube(n: int = 3) -> Shape:
+    """Particle 2: the hollow cube shell of n spheres per edge (n^3 - (n-2)^3 spheres), n >= 2.
+
+    Lattice points 60*(i, j, k) with a corner at the origin, in the order: face z = 0 (i outer,
+    j inner), face z = 60(n-1), face y = 0 (x index i outer, inner z rows j = 1..n-2), face
+    y = 60(n-1), face x = 0 (inner y outer, inner z inner), face x = 60(n-1).
+    """
+    (n,) = _checked("cube", n)
+    last, full, inner = n - 1, range(n), range(1, n - 1)
+    points = [(i, j, k) for k in (0, last) for i in full for j in full]
+    points += [(i, y, j) for y in (0, last) for i in full for j in inner]
+    points += [(x, i, j) for x in (0, last) for i in inner for j in inner]
+    centres = SPACING * np.array(points, dtype=np.float64)
+    return Shape("cube", centres, np.full(len(centres), R_P), jitter=True)
+
+
 def rod(aspect: float = 3.0, spheres: int = 0) -> Shape:
     """Spherocylinder of diameter 60 and length ``aspect`` x 60 along x: ``spheres`` overlapping
     spheres equally spaced (0: the fewest with spacing <= one radius)."""
-    aspect = _real("aspect", aspect, 1.0)
-    spheres = _count("spheres", spheres)
+    aspect, spheres = _checked("rod", aspect, spheres)
     span = DIAMETER * (aspect - 1.0)  # first to last centre
     if spheres == 0:
         spheres = 1 + math.ceil(span / (DIAMETER / 2) - 1e-12)
@@ -149,7 +227,7 @@ def rod(aspect: float = 3.0, spheres: int = 0) -> Shape:
 def disc(aspect: float = 3.0) -> Shape:
     """Coin of thickness 60 and diameter ``aspect`` x 60 in the xy plane: spheres of diameter 60 on
     rings (spacing <= one radius); the rim is the rounded edge of the outer ring."""
-    aspect = _real("aspect", aspect, 1.0)
+    (aspect,) = _checked("disc", aspect)
     plane = _rings(DIAMETER / 2 * (aspect - 1.0), DIAMETER / 2)
     centres = np.column_stack([plane, np.zeros(len(plane))])
     return _jittered_shape("disc", centres, np.full(len(plane), R_P), np.zeros(3))
@@ -178,8 +256,7 @@ def prolate(aspect: float = 2.0, spacing: float = 0.35) -> Shape:
     the long axis, ``spacing`` x their radius apart. The union approaches the spheroid from
     inside: 1.1 % under its volume for aspect 2 (13 spheres), 1.2 % for aspect 3 (21 spheres)
     (measured by `sdbd.voxels`, 240 voxels per length)."""
-    aspect = _real("aspect", aspect, 1.0, open_lower=True)
-    spacing = _real("spacing", spacing, 0.05, 2.0)
+    aspect, spacing = _checked("prolate", aspect, spacing)
     b = DIAMETER / 2
     half = _inscribed_positions(aspect * b, b, spacing, 0.0)
     x = np.concatenate([-half[:0:-1], half])
@@ -191,8 +268,7 @@ def oblate(aspect: float = 2.0, spacing: float = 0.5) -> Shape:
     """Oblate spheroid with semi-axes 30 aspect, 30 aspect, 30 (z), as inscribed spheres centred in
     its equatorial plane on rings, neighbours ``spacing`` x their radius apart: 3.4 % under its
     volume for aspect 2 (81 spheres), 1.6 % with spacing 0.35 (157 spheres)."""
-    aspect = _real("aspect", aspect, 1.0, open_lower=True)
-    spacing = _real("spacing", spacing, 0.05, 2.0)
+    aspect, spacing = _checked("oblate", aspect, spacing)
     c = DIAMETER / 2
     a = aspect * c
     points = [np.zeros((1, 2))]
@@ -211,7 +287,7 @@ def tetrapod(arm: float = 2.0) -> Shape:
     """A centre sphere and four arms along the tetrahedral directions (1,1,1), (1,-1,-1),
     (-1,1,-1), (-1,-1,1), each of overlapping spheres up to a tip sphere ``arm`` x 60 from the
     centre (spacing <= one radius); centre of mass at the centre by symmetry."""
-    arm = _real("arm", arm, 0.0, open_lower=True)
+    (arm,) = _checked("tetrapod", arm)
     length = arm * DIAMETER
     beads = math.ceil(length / (DIAMETER / 2) - 1e-12)
     steps = length * np.arange(1, beads + 1) / beads
@@ -224,9 +300,7 @@ def helix(turns: float = 2.0, radius: float = 60.0, pitch: float = 90.0) -> Shap
     """Helical spring about z: spheres of diameter 60 along (radius cos t, radius sin t,
     pitch t / 2 pi) for t in [-pi turns, pi turns], spacing <= one sphere radius along the
     curve; the centre of mass (on the x axis by the helix's two-fold symmetry) is sampled."""
-    turns = _real("turns", turns, 0.0, open_lower=True)
-    radius = _real("radius", radius, 0.0, open_lower=True)
-    pitch = _real("pitch", pitch, 0.0, open_lower=True)
+    turns, radius, pitch = _checked("helix", turns, radius, pitch)
     length = turns * math.hypot(2 * math.pi * radius, pitch)
     spheres = 1 + math.ceil(length / (DIAMETER / 2) - 1e-12)
     t = np.linspace(-math.pi * turns, math.pi * turns, spheres)
@@ -236,7 +310,7 @@ def helix(turns: float = 2.0, radius: float = 60.0, pitch: float = 90.0) -> Shap
 
 def dimer(overlap: float = 0.5) -> Shape:
     """Two spheres of diameter 60 on the x axis, centre distance 60 (1 - overlap)."""
-    overlap = _real("overlap", overlap, 0.0, 1.0)
+    (overlap,) = _checked("dimer", overlap)
     half = DIAMETER * (1.0 - overlap) / 2
     centres = np.array([[-half, 0.0, 0.0], [half, 0.0, 0.0]])
     return _jittered_shape("dimer", centres, np.full(2, R_P), np.zeros(3))
@@ -246,8 +320,7 @@ def trimer(overlap: float = 0.5, angle: float = 180.0) -> Shape:
     """Three spheres of diameter 60: a middle one and two bonded to it at centre distance
     60 (1 - overlap), the bonds ``angle`` degrees apart in the xy plane (180: a straight
     chain along x; the centre of mass of a bent one is sampled)."""
-    overlap = _real("overlap", overlap, 0.0, 1.0)
-    angle = _real("angle", angle, 0.0, 180.0, open_lower=True, open_upper=False)
+    overlap, angle = _checked("trimer", overlap, angle)
     d = DIAMETER * (1.0 - overlap)
     half = math.radians(angle) / 2
     s, c = math.sin(half), (0.0 if angle == 180.0 else math.cos(half))
@@ -257,10 +330,7 @@ def trimer(overlap: float = 0.5, angle: float = 180.0) -> Shape:
 
 
 _BUILDERS = {
-    "sphere": lambda: Shape.sphere(),
-    "spiky": lambda n: Shape.spiky(n),
-    "cube": lambda n: Shape.cube(n),
-    "rod": rod, "disc": disc, "prolate": prolate, "oblate": oblate, "tetrapod": tetrapod,
+    "sphere": sphere, "spiky": spiky, "cube": cube, "rod": rod, "disc": disc, "prolate": prolate, "oblate": oblate, "tetrapod": tetrapod,
     "helix": helix, "dimer": dimer, "trimer": trimer,
 }
 

@@ -7,9 +7,11 @@ radii (`generate`), which removes the exact symmetries that would otherwise caus
 of tiny descending events. The sphere order and the draw order are those of the reference, so the
 same stream gives the reference's own particles.
 
-Shapes beyond the original's three (rods, discs, ellipsoids, tetrapods, helices, dimers, trimers)
-are built in `sdbd.shape_library`, shapes from triangle meshes in `sdbd.mesh`; all of them are
-jittered the same way, with a jitter size proportional to their spheres (`Shape.jitter_size`).
+The named shapes, the original's three and the library's rods, discs, ellipsoids, tetrapods,
+helices, dimers and trimers, are built in `sdbd.shape_library` (by their spec: `Shape.from_name`),
+shapes from triangle meshes in `sdbd.mesh`; all of them are jittered the same way, with a jitter
+size proportional to their spheres (`Shape.jitter_size`). A cluster of your own is a `Shape`
+itself, `Shape.custom` or `Shape.from_file`.
 """
 
 from __future__ import annotations
@@ -30,12 +32,6 @@ from .random_stream import symmetric, uniform
 
 EPS_SHAPE = 60 * 1e-4
 """Jitter size: centre shifts in [-eps, eps) per axis, radius shrink in [0, eps)."""
-SPACING = 60.0
-"""Distance of neighbouring ideal centres (one diameter) in spiky and cube particles."""
-SPHERE_RADIUS = 30.0
-"""Radius of the single-sphere particle (no jitter)."""
-R_P = SPHERE_RADIUS - EPS_SHAPE
-"""Template radius of jittered spheres: a generated radius is ``R_P - EPS_SHAPE * u``."""
 OVERLAP_TOLERANCE = 1e-9
 """Two spheres of a shape overlap when their centres are closer than ``R_i + R_j - this``."""
 
@@ -132,12 +128,6 @@ def _bounded_lines(path: Path) -> list[str]:
     if len(text) > CLUSTER_FILE_CHARACTERS:
         raise ConfigError("shape file", str(path), f"a file of at most {CLUSTER_FILE_CHARACTERS} characters")
     return text.splitlines()
-
-
-def _check_n(n: object, minimum: int = 1) -> int:
-    if isinstance(n, bool) or not isinstance(n, numbers.Integral) or n < minimum:
-        raise ConfigError("n", n, f"a whole number >= {minimum} is allowed")
-    return int(n)
 
 
 @dataclass(frozen=True, eq=False)
@@ -238,110 +228,7 @@ class Shape:
         weights = np.asarray(radii, dtype=np.float64) ** 3
         return weights @ np.asarray(centres, dtype=np.float64) / weights.sum()
 
-    # ---- constructors -------------------------------------------------------------------------
-
-    @classmethod
-    def sphere(cls) -> "Shape":
-        """Particle 0: one sphere of radius 30 exactly, never jittered."""
-        return cls("sphere", np.zeros((1, 3)), np.array([SPHERE_RADIUS]), jitter=False)
-
-    @classmethod
-    def spiky(cls, n: int) -> "Shape":
-        """Particle 1, the hexapod: a centre sphere and n-1 spheres on each half-axis (6n-5 in all).
-
-        Order: the +x arm starting with the centre sphere (distances 0, 60, ..., 60(n-1)), then the
-        -x, +y, -y, +z, -z arms (distances 60, ..., 60(n-1)), each outward.
-        """
-        n = _check_n(n)
-        steps = SPACING * np.arange(1, n)
-        centres = [np.zeros((1, 3))]
-        for axis, sign in ((0, 1.0), (0, -1.0), (1, 1.0), (1, -1.0), (2, 1.0), (2, -1.0)):
-            arm = np.zeros((n - 1, 3))
-            arm[:, axis] = sign * steps
-            centres.append(arm)
-        centres_array = np.concatenate(centres)
-        return cls("spiky", centres_array, np.full(len(centres_array), R_P), jitter=True)
-
-    @classmethod
-    def cube(cls, n: int) -> "Shape":
-        """Particle 2: the hollow cube shell of n spheres per edge (n^3 - (n-2)^3 spheres), n >= 2.
-
-        Lattice points 60*(i, j, k) with a corner at the origin, in the order: face z = 0 (i outer,
-        j inner), face z = 60(n-1), face y = 0 (x index i outer, inner z rows j = 1..n-2), face
-        y = 60(n-1), face x = 0 (inner y outer, inner z inner), face x = 60(n-1).
-        """
-        n = _check_n(n, minimum=2)
-        last, full, inner = n - 1, range(n), range(1, n - 1)
-        points = [(i, j, k) for k in (0, last) for i in full for j in full]
-        points += [(i, y, j) for y in (0, last) for i in full for j in inner]
-        points += [(x, i, j) for x in (0, last) for i in inner for j in inner]
-        centres = SPACING * np.array(points, dtype=np.float64)
-        return cls("cube", centres, np.full(len(centres), R_P), jitter=True)
-
-    # library shapes (sdbd.shape_library): parameters and geometry documented there
-    @classmethod
-    def rod(cls, aspect: float = 3.0, spheres: int = 0) -> "Shape":
-        """Spherocylinder of diameter 60, length ``aspect`` x 60 (`shape_library.rod`)."""
-        from .shape_library import rod
-
-        return rod(aspect, spheres)
-
-    @classmethod
-    def disc(cls, aspect: float = 3.0) -> "Shape":
-        """Coin of thickness 60, diameter ``aspect`` x 60 (`shape_library.disc`)."""
-        from .shape_library import disc
-
-        return disc(aspect)
-
-    @classmethod
-    def prolate(cls, aspect: float = 2.0, spacing: float = 0.35) -> "Shape":
-        """Prolate spheroid, semi-axes 30 aspect, 30, 30 (`shape_library.prolate`)."""
-        from .shape_library import prolate
-
-        return prolate(aspect, spacing)
-
-    @classmethod
-    def oblate(cls, aspect: float = 2.0, spacing: float = 0.5) -> "Shape":
-        """Oblate spheroid, semi-axes 30 aspect, 30 aspect, 30 (`shape_library.oblate`)."""
-        from .shape_library import oblate
-
-        return oblate(aspect, spacing)
-
-    @classmethod
-    def tetrapod(cls, arm: float = 2.0) -> "Shape":
-        """Four arms along the tetrahedral directions (`shape_library.tetrapod`)."""
-        from .shape_library import tetrapod
-
-        return tetrapod(arm)
-
-    @classmethod
-    def helix(cls, turns: float = 2.0, radius: float = 60.0, pitch: float = 90.0) -> "Shape":
-        """Helical spring of spheres of diameter 60 (`shape_library.helix`)."""
-        from .shape_library import helix
-
-        return helix(turns, radius, pitch)
-
-    @classmethod
-    def dimer(cls, overlap: float = 0.5) -> "Shape":
-        """Two spheres, centre distance 60 (1 - overlap) (`shape_library.dimer`)."""
-        from .shape_library import dimer
-
-        return dimer(overlap)
-
-    @classmethod
-    def trimer(cls, overlap: float = 0.5, angle: float = 180.0) -> "Shape":
-        """Three bonded spheres, bond angle ``angle`` degrees (`shape_library.trimer`)."""
-        from .shape_library import trimer
-
-        return trimer(overlap, angle)
-
-    @classmethod
-    def from_mesh(cls, mesh, **options) -> "Shape":
-        """A cluster of overlapping spheres from a triangle mesh (path or trimesh.Trimesh), by
-        the multisphere package; options and the fit report in `sdbd.mesh.convert`."""
-        from .mesh import convert
-
-        return convert(mesh, **options).shape
+    # ---- constructors (the named shapes are built in `sdbd.shape_library`) ----------------------
 
     @classmethod
     def custom(
@@ -444,9 +331,10 @@ class Shape:
         ``spiky:n=5``); ``parameters`` add to or override the spec's. ``n`` is the size parameter
         of spiky and cube (a spec's ``n=`` wins) and is validated for every shape. The names are
         those of `sdbd.shape_library.LIBRARY` (sphere, spiky, cube, rod, disc, prolate, oblate,
-        tetrapod, helix, dimer, trimer). Errors are ConfigErrors naming "shape" or the parameter.
+        tetrapod, helix, dimer, trimer), whose functions build the same shapes from Python values
+        (``spiky(5)``, ``rod(aspect=4)``). Errors are ConfigErrors naming "shape" or the parameter.
         """
-        from .shape_library import build
+        from .shape_library import build  # the library builds on this module, not the reverse
 
         return build(name, n, parameters)
 

@@ -12,6 +12,7 @@ from sdbd.config import TOLERANCES, Cell, Config
 from sdbd.deposition import Deposition
 from sdbd.descent.state import COLLAPSED, ON_GROUND, STALLED
 from sdbd.mixture import SizeDistribution, Species
+from sdbd.shape_library import cube, sphere, spiky
 from sdbd.shapes import Shape
 
 from .test_invariants import contacts_of, is_stable, minimum_image
@@ -67,11 +68,11 @@ def configurations(count: int, mesh_shape: Shape | None = None) -> dict[str, Con
     lognormal = SizeDistribution("lognormal", 1.0, 0.25)
     largest = 30 * lognormal.upper
     configs["lognormal spheres"] = Config(
-        shape=Shape.sphere(), size=lognormal, count=count, cell=cell_for(largest, largest, count), seed=1
+        shape=sphere(), size=lognormal, count=count, cell=cell_for(largest, largest, count), seed=1
     )
-    mixture = (Species(Shape.spiky(3), 0.5), Species(Shape.cube(3), 0.5))
+    mixture = (Species(spiky(3), 0.5), Species(cube(3), 0.5))
     configs["spiky-cube 50/50"] = Config(
-        species=mixture, count=count, cell=cell_for(Shape.spiky(3).extent, 30.0, count), seed=1
+        species=mixture, count=count, cell=cell_for(spiky(3).extent, 30.0, count), seed=1
     )
     return configs
 

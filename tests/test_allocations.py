@@ -13,14 +13,14 @@ import json
 from numba.core.runtime import rtsys
 from sdbd.config import Config
 from sdbd.deposition import Deposition
-from sdbd.shapes import Shape
+from sdbd.shape_library import cube
 
 def allocations(action):
     before = rtsys.get_allocation_stats().alloc
     action()
     return rtsys.get_allocation_stats().alloc - before
 
-run = Deposition(Config(shape=Shape.cube(5), count=100, seed=3))
+run = Deposition(Config(shape=cube(5), count=100, seed=3))
 run.run(40)
 steps = []
 for _ in range(25):
@@ -28,7 +28,7 @@ for _ in range(25):
     steps[-1] = (steps[-1], count)
 batches = []
 for n in (20, 35):
-    run = Deposition(Config(shape=Shape.cube(5), count=100, seed=3))
+    run = Deposition(Config(shape=cube(5), count=100, seed=3))
     run.run(40)
     count = allocations(lambda: run.run(n))
     batches.append((int(run.outcomes().events[40:40 + n].sum()), count))

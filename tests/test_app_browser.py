@@ -24,7 +24,7 @@ from sdbd.app.scene import frame_pile
 from sdbd.app.server import App
 from sdbd.app.worker import PAUSED, RUNNING
 from sdbd.config import Config
-from sdbd.shapes import Shape
+from sdbd.shape_library import spiky
 
 from .waiting import wait_for
 
@@ -38,9 +38,9 @@ FLAGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
 @pytest.fixture(scope="module")
 def app(warm_numba):
     # compiled kernels first (the cache is keyed on the engine's sources); small spiky particles, added slowly: software WebGL redraws the scene at every change
-    app = App(Config(shape=Shape.spiky(2), count=3000, seed=1), port=0, quiet=True, tick=0.2, start=False)
+    app = App(Config(shape=spiky(2), count=3000, seed=1), port=0, quiet=True, tick=0.2, start=False)
     app.worker.speed_limit = 15  # keep the run going while the test clicks (set before it starts)
-    app.run.start(Config(shape=Shape.spiky(2), count=3000, seed=1))
+    app.run.start(Config(shape=spiky(2), count=3000, seed=1))
     yield app
     app.close()
 

@@ -30,7 +30,7 @@ from sdbd.app.scene import UNIT, CameraView
 from sdbd.app.server import App
 from sdbd.config import Cell, Config
 from sdbd.packing_files import load_pile
-from sdbd.shapes import Shape
+from sdbd.shape_library import spiky
 
 from .test_app_browser import CLICK, FLAGS
 from .waiting import wait_for
@@ -40,7 +40,7 @@ VIEWPORT = {"width": 900, "height": 600}
 
 def small(count: int, **kwargs) -> Config:
     """Spiky n = 2 particles (7 spheres) in a narrow cell: a dense pile of few spheres."""
-    return Config(shape=Shape.spiky(2), count=count, seed=2, cell=Cell.square(600.0), **kwargs)
+    return Config(shape=spiky(2), count=count, seed=2, cell=Cell.square(600.0), **kwargs)
 
 
 @pytest.fixture(scope="module")

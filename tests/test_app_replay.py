@@ -15,7 +15,7 @@ from sdbd.app.replay import Replay
 from sdbd.config import Config
 from sdbd.deposition import Deposition
 from sdbd.descent.state import EVENT_NAMES
-from sdbd.shapes import Shape
+from sdbd.shape_library import spiky
 
 BOX = (3000.0, 3000.0)
 TOL = 1e-9
@@ -23,7 +23,7 @@ TOL = 1e-9
 
 @pytest.fixture(scope="module")
 def pile() -> Deposition:
-    deposition = Deposition(Config(shape=Shape.spiky(3), count=120, seed=3))
+    deposition = Deposition(Config(shape=spiky(3), count=120, seed=3))
     deposition.run(100)
     return deposition
 
@@ -37,7 +37,7 @@ def traces(pile):
 @pytest.fixture(scope="module")
 def wrapped():
     """A particle dropped at x = 5: its centre of mass leaves the cell and is wrapped."""
-    deposition = Deposition(Config(shape=Shape.spiky(3), count=20, seed=3, drop_position=lambda s, b: (5.0, 1500.0)))
+    deposition = Deposition(Config(shape=spiky(3), count=20, seed=3, drop_position=lambda s, b: (5.0, 1500.0)))
     deposition.run(10)
     trace = deposition.trace_next()
     assert np.any(trace.events["wrap"] != 0), "fixture must exercise a wrap"

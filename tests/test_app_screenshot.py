@@ -46,9 +46,9 @@ def test_screenshot_of_a_loaded_pile_with_camera_and_colour(tmp_path, capsys):
     from sdbd.config import Config
     from sdbd.deposition import Deposition
     from sdbd.packing_files import save_pile
-    from sdbd.shapes import Shape
+    from sdbd.shape_library import sphere
 
-    deposition = Deposition(Config(shape=Shape.sphere(), count=300, seed=2))
+    deposition = Deposition(Config(shape=sphere(), count=300, seed=2))
     deposition.run()
     pile = tmp_path / "pile.npz"
     save_pile(pile, deposition.packing(), {"shape": "sphere"})

@@ -23,13 +23,13 @@ from sdbd.deposition import Deposition
 from sdbd.errors import ConfigError
 from sdbd.packing import Packing
 from sdbd.packing_files import save_pile, write_positions
-from sdbd.shapes import Shape
+from sdbd.shape_library import spiky
 
 from .waiting import wait_for
 
 
 def small(count: int = 40, **kwargs) -> Config:
-    return Config(shape=Shape.spiky(3), count=count, seed=1, **kwargs)
+    return Config(shape=spiky(3), count=count, seed=1, **kwargs)
 
 
 @pytest.fixture
@@ -56,7 +56,7 @@ def upload(button, name: str, content: bytes) -> None:
 @pytest.fixture(scope="module")
 def positions_file(tmp_path_factory):
     """A positions file of 30 spiky n = 3 particles (13 spheres each)."""
-    deposition = Deposition(Config(shape=Shape.spiky(3), count=30))
+    deposition = Deposition(Config(shape=spiky(3), count=30))
     deposition.run()
     path = tmp_path_factory.mktemp("piles") / "spiky30.txt"
     write_positions(path, deposition.packing())

@@ -11,6 +11,7 @@ import trimesh
 from sdbd.app.gui import BUILT_IN, SHAPES, Settings, _library_shape, config_from_settings, shape_from_upload
 from sdbd.errors import ConfigError
 from sdbd.mesh import mesh_available
+from sdbd.shape_library import spiky
 from sdbd.shapes import Shape
 
 
@@ -27,7 +28,7 @@ def test_every_library_shape_is_in_the_dropdown_and_builds():
 
 
 def test_library_shapes_with_other_parameters_are_kept_as_custom():
-    assert _library_shape(Shape.from_name("rod")) and _library_shape(Shape.spiky(5))
+    assert _library_shape(Shape.from_name("rod")) and _library_shape(spiky(5))
     assert not _library_shape(Shape.from_name("rod:aspect=6"))
     assert not _library_shape(Shape.custom([[0, 0, 0]], [10.0], name="rod"))
 
@@ -86,7 +87,7 @@ def test_app_shows_an_uploaded_mesh_and_its_cluster_until_a_pile_starts(warm_num
 
     from .test_app_server import click, upload
 
-    app = App(Config(shape=Shape.spiky(3), count=5, seed=1), port=0, quiet=True, tick=0.05, start=False)
+    app = App(Config(shape=spiky(3), count=5, seed=1), port=0, quiet=True, tick=0.05, start=False)
     try:
         scene = app.server.scene
         upload(app.gui.gui_upload, "capsule.stl", _capsule_stl())
@@ -113,7 +114,7 @@ def test_a_cluster_upload_is_previewed_without_a_mesh():
 
     from .test_app_server import upload
 
-    app = App(Config(shape=Shape.spiky(3), count=5, seed=1), port=0, quiet=True, tick=0.05, start=False)
+    app = App(Config(shape=spiky(3), count=5, seed=1), port=0, quiet=True, tick=0.05, start=False)
     try:
         upload(app.gui.gui_upload, "dimer.txt", b"0 0 0 30\n60 0 0 30\n")
         scene = app.server.scene
@@ -176,7 +177,7 @@ def test_an_opened_mixture_pile_file_is_coloured_by_its_species(tmp_path, monkey
     assert main(["deposit", "0.01", "1", "3", "1", "20", "1", "m", "--quiet", "--pile", "m.npz",
                  "--species", "sphere", "0.5", "--species", "dimer", "0.5"]) == 0
     species = pile_species(tmp_path / "m.npz")
-    app = App(Config(shape=Shape.spiky(3), count=5, seed=1), port=0, quiet=True, tick=0.05, start=False)
+    app = App(Config(shape=spiky(3), count=5, seed=1), port=0, quiet=True, tick=0.05, start=False)
     try:
         upload(app.gui.gui_open, "m.npz", (tmp_path / "m.npz").read_bytes())
         assert app.opened is not None and app.opened.name == "m.npz"

@@ -11,7 +11,7 @@ from numba.core.errors import TypingError
 import sdbd.app.server as server
 from sdbd.app.worker import ERROR, Worker, cannot_start
 from sdbd.config import Config
-from sdbd.shapes import Shape
+from sdbd.shape_library import sphere
 
 from .waiting import wait_for
 
@@ -47,19 +47,19 @@ def test_cannot_start_finds_import_and_compile_errors_in_the_chain():
 def test_worker_reports_a_start_failure_as_fatal():
     reports = []
     worker = Worker(deposition_factory=_NoLinearAlgebra, on_error=lambda *a: reports.append(a))
-    worker.start(Config(shape=Shape.sphere(), count=3))
+    worker.start(Config(shape=sphere(), count=3))
     wait_for(lambda: worker.status().state == ERROR)
     wait_for(lambda: reports)
     assert reports == [("ImportError: scipy 0.16+ is required for linear algebra", True)]
     worker = Worker(deposition_factory=_BadValue, on_error=lambda *a: reports.append(a))
-    worker.start(Config(shape=Shape.sphere(), count=3))
+    worker.start(Config(shape=sphere(), count=3))
     wait_for(lambda: len(reports) == 2)
     assert reports[1] == ("ValueError: a value the GUI can change", False)
 
 
 def test_serve_exits_with_the_cause_when_the_engine_cannot_start(monkeypatch, capsys):
     monkeypatch.setattr(server, "App", functools.partial(server.App, deposition_factory=_NoLinearAlgebra))
-    code = server.serve("127.0.0.1", 0, Config(shape=Shape.sphere(), count=3))
+    code = server.serve("127.0.0.1", 0, Config(shape=sphere(), count=3))
     assert code == 1
     lines = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
     assert lines == ["sdbd serve: error: the engine cannot start: "
@@ -67,7 +67,7 @@ def test_serve_exits_with_the_cause_when_the_engine_cannot_start(monkeypatch, ca
 
 
 def test_a_bad_value_keeps_the_server_running():
-    app = server.App(Config(shape=Shape.sphere(), count=3), port=0, quiet=True, tick=0.05,
+    app = server.App(Config(shape=sphere(), count=3), port=0, quiet=True, tick=0.05,
                      deposition_factory=_BadValue)
     try:
         wait_for(lambda: app.worker.status().state == ERROR)

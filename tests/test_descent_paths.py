@@ -32,7 +32,7 @@ from sdbd.descent.state import (
 )
 from sdbd.pile import Pile
 from sdbd.random_stream import reference_state
-from sdbd.shapes import Shape
+from sdbd.shape_library import sphere, spiky
 
 MID = 1500.0
 
@@ -96,7 +96,7 @@ def test_event_limit_freezes_the_particle():
     fixed = np.array([(MID, MID, 30.0)])
     status, events, *_ = descend(np.zeros((1, 3)), [30.0], (MID + 20.0, MID, 200.0), fixed, [30.0], tolerances=limited)
     assert (status, events) == (EVENT_LIMIT, 2)
-    run = Deposition(Config(shape=Shape.spiky(3), count=30, tolerances=limited))
+    run = Deposition(Config(shape=spiky(3), count=30, tolerances=limited))
     settled = run.run()
     assert len(settled) == 30 and max(s.events for s in settled) <= 2
     assert any(s.status == EVENT_LIMIT for s in settled)
@@ -106,7 +106,7 @@ def test_slow_progress_stops_the_particle():
     """A window of 2 events and a progress required larger than any descent: every particle
     still moving after the second window (events 3-4) is STALLED; without redrop it stays."""
     slow = dataclasses.replace(TOLERANCES, slow_events=2, slow_distance=1e6)
-    run = Deposition(Config(shape=Shape.spiky(3), count=40, redrop=False, tolerances=slow))
+    run = Deposition(Config(shape=spiky(3), count=40, redrop=False, tolerances=slow))
     settled = run.run()
     stalled = [s for s in settled if s.status == STALLED]
     assert stalled and all(s.events == 4 for s in stalled)
@@ -117,11 +117,11 @@ def test_slow_progress_stops_the_particle():
 def test_redrop_false_freezes_a_collapsed_particle():
     """Spiky n = 2, Δφ = 0.05, seed 1: particle 257 collapses (a fixed sphere touching two of
     its spheres); without redrop it is placed where it stopped, and the run goes on."""
-    run = Deposition(Config(shape=Shape.spiky(2), count=300, dphi=0.05, redrop=False))
+    run = Deposition(Config(shape=spiky(2), count=300, dphi=0.05, redrop=False))
     settled = run.run()
     assert settled[257].status == COLLAPSED and run.redrops == 0
     assert run.packing().n_particles == 300
-    again = Deposition(Config(shape=Shape.spiky(2), count=300, dphi=0.05, redrop=True))
+    again = Deposition(Config(shape=spiky(2), count=300, dphi=0.05, redrop=True))
     again.run()
     assert again.redrops >= 1  # the same particle is redropped when asked
 
@@ -138,7 +138,7 @@ def test_batch_equals_step_through_a_redrop():
     the batch kernel (which hands it to the one-particle path) gives the step-by-step run exactly.
     (Seed 1 on the 3000 cell redropped particle 2686 where this test was first written; with numba
     0.68.1 here it does not: whether a descent ends in a collapse is sensitive to rounding.)"""
-    config = Config(shape=Shape.spiky(3), count=60, dphi=0.003, seed=21, cell=Cell.square(1200.0))
+    config = Config(shape=spiky(3), count=60, dphi=0.003, seed=21, cell=Cell.square(1200.0))
     batch, steps = Deposition(config), Deposition(config)
     batch.run()
     for _ in range(config.count):
@@ -150,7 +150,7 @@ def test_batch_equals_step_through_a_redrop():
 def test_batch_equals_step_with_nudges():
     """Every sphere dropped at the same point lands exactly on top of the first: on-top nudges
     draw from the stream (the batch kernel returns after each)."""
-    config = Config(shape=Shape.sphere(), count=40, cell=Cell.square(900.0), drop_position=lambda s, box: (450.0, 450.0))
+    config = Config(shape=sphere(), count=40, cell=Cell.square(900.0), drop_position=lambda s, box: (450.0, 450.0))
     batch, steps = Deposition(config), Deposition(config)
     batch.run()
     for _ in range(config.count):
@@ -160,7 +160,7 @@ def test_batch_equals_step_with_nudges():
 
 
 def test_trace_longer_than_its_buffer():
-    run = Deposition(Config(shape=Shape.spiky(3), count=60, seed=3))
+    run = Deposition(Config(shape=spiky(3), count=60, seed=3))
     run.run(50)
     full = run.trace_next()
     while len(full) < 6:  # a particle with a few events
@@ -174,7 +174,7 @@ def test_trace_longer_than_its_buffer():
 
 
 def test_trace_pose_is_the_engine_pose():
-    run = Deposition(Config(shape=Shape.spiky(3), count=60, seed=3))
+    run = Deposition(Config(shape=spiky(3), count=60, seed=3))
     run.run(50)
     trace = run.trace_next()
     for k in range(len(trace)):
@@ -193,7 +193,7 @@ def test_request_stop_mid_run_then_continue_identically():
     """A stop requested from another thread while the batch kernel runs: the run returns with
     whole particles, the stream as before the particle in flight; cleared, it continues to the
     same pile as an uninterrupted run."""
-    config = Config(shape=Shape.spiky(3), count=8000)
+    config = Config(shape=spiky(3), count=8000)
     run = Deposition(config)
     timer = threading.Timer(0.2, run.request_stop)
     timer.start()
@@ -243,7 +243,7 @@ def test_redrops_are_limited(monkeypatch):
     ticks = np.arange(30.0, 3000.0, 60.0)
     x, y = np.meshgrid(ticks, ticks)
     floor = np.column_stack([x.ravel(), y.ravel(), np.full(x.size, 30.0)])
-    run = Deposition(Config(shape=Shape.sphere(), count=3, tolerances=slow, boundary=(floor, np.full(len(floor), 30.0))))
+    run = Deposition(Config(shape=sphere(), count=3, tolerances=slow, boundary=(floor, np.full(len(floor), 30.0))))
     settled = run.run()
     assert [s.status for s in settled] == [STALLED] * 3
     assert [s.redrops for s in settled] == [5] * 3

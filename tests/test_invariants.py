@@ -8,6 +8,7 @@ import pytest
 from sdbd.config import TOLERANCES, Cell, Config
 from sdbd.deposition import Deposition
 from sdbd.descent.state import COLLAPSED, GROUND, HANGING_ONE, HANGING_TWO, STALLED
+from sdbd.shape_library import cube, sphere, spiky
 from sdbd.shapes import Shape
 from sdbd.source import random_rotation
 
@@ -15,9 +16,9 @@ from . import naive
 
 CELL = Cell.square(900.0)
 SHAPES = {
-    "sphere": (Shape.sphere(), 400),
-    "spiky3": (Shape.spiky(3), 150),
-    "cube3": (Shape.cube(3), 80),
+    "sphere": (sphere(), 400),
+    "spiky3": (spiky(3), 150),
+    "cube3": (cube(3), 80),
     "dimer": (Shape.custom([(0, 0, 0), (60.5, 0, 0)], [30.0, 29.0], jitter=True), 250),
 }
 TOUCH = 1e-6  # gap below which spheres count as touching in these checks (residuals are ~1e-8)
@@ -145,7 +146,7 @@ def test_events_keep_contacts_descend_and_miss_no_collision(pile):
 
 
 def test_same_seed_same_pile_other_seed_other_pile():
-    shape = Shape.spiky(3)
+    shape = spiky(3)
     first = Deposition(Config(shape=shape, count=60, cell=CELL, seed=11))
     again = Deposition(Config(shape=shape, count=60, cell=CELL, seed=11))
     other = Deposition(Config(shape=shape, count=60, cell=CELL, seed=12))
@@ -166,7 +167,7 @@ def uniform_drop(dx=0.0, turn=False):
     return drop
 
 
-@pytest.mark.parametrize("shape, count, agree", [(Shape.sphere(), 300, 300), (Shape.spiky(3), 60, 30)])
+@pytest.mark.parametrize("shape, count, agree", [(sphere(), 300, 300), (spiky(3), 60, 30)])
 def test_shifting_the_drops_shifts_the_pile(shape, count, agree):
     """§12.8: shifted initial placements (also across the boundary) give the shifted pile, up to
     round-off; spiky piles are compared over a leading part (rounding is amplified later)."""
@@ -184,8 +185,8 @@ def test_shifting_the_drops_shifts_the_pile(shape, count, agree):
 def test_turning_the_problem_turns_the_pile():
     """§12.10 for spheres (orientation plays no part): drops turned by 90° about the cell centre
     give the turned pile."""
-    plain = Deposition(Config(shape=Shape.sphere(), count=300, cell=CELL, drop_position=uniform_drop()))
-    turned = Deposition(Config(shape=Shape.sphere(), count=300, cell=CELL, drop_position=uniform_drop(turn=True)))
+    plain = Deposition(Config(shape=sphere(), count=300, cell=CELL, drop_position=uniform_drop()))
+    turned = Deposition(Config(shape=sphere(), count=300, cell=CELL, drop_position=uniform_drop(turn=True)))
     plain.run()
     turned.run()
     a = plain.packing().centres
@@ -206,7 +207,7 @@ def test_random_rotations_are_isotropic_and_proper():
     assert abs((third[:, 2] ** 2).mean() - 1 / 3) < 0.02
 
 
-@pytest.mark.parametrize("shape, count", [(Shape.sphere(), 500), (Shape.spiky(3), 120), (Shape.cube(3), 40)])
+@pytest.mark.parametrize("shape, count", [(sphere(), 500), (spiky(3), 120), (cube(3), 40)])
 def test_batched_run_equals_step_by_step(shape, count):
     """`Deposition.run` (many particles per kernel call) and `step` give bit-identical piles,
     events and final states."""
@@ -220,9 +221,9 @@ def test_batched_run_equals_step_by_step(shape, count):
 
 
 def test_numpy_stream_mode_gives_its_own_valid_pile():
-    reference = Deposition(Config(shape=Shape.spiky(3), count=40, cell=CELL, seed=5))
-    modern = Deposition(Config(shape=Shape.spiky(3), count=40, cell=CELL, seed=5, rng="numpy"))
-    again = Deposition(Config(shape=Shape.spiky(3), count=40, cell=CELL, seed=5, rng="numpy"))
+    reference = Deposition(Config(shape=spiky(3), count=40, cell=CELL, seed=5))
+    modern = Deposition(Config(shape=spiky(3), count=40, cell=CELL, seed=5, rng="numpy"))
+    again = Deposition(Config(shape=spiky(3), count=40, cell=CELL, seed=5, rng="numpy"))
     for run in (reference, modern, again):
         run.run()
     assert not np.allclose(reference.packing().radii, modern.packing().radii)

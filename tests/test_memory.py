@@ -16,14 +16,15 @@ from sdbd.errors import ConfigError
 from sdbd.packing_files import format_positions, write_positions
 from sdbd.pile import Pile
 from sdbd.random_stream import RandomStream
+from sdbd.shape_library import cube, sphere, spiky
 from sdbd.shapes import Shape
 from sdbd.source import DrawnParticles, ParticleSource
 
 CELL = Cell.square(900.0)
 SHAPES = {
-    "sphere": Shape.sphere(),
-    "spiky3": Shape.spiky(3),
-    "cube3": Shape.cube(3),
+    "sphere": sphere(),
+    "spiky3": spiky(3),
+    "cube3": cube(3),
     "dimer": Shape.custom([(0, 0, 0), (60.5, 0, 0)], [30.0, 29.0], jitter=True),
 }
 
@@ -62,8 +63,8 @@ def test_a_drop_position_with_state_of_its_own_is_kept_not_redrawn(monkeypatch):
 
         return along_x
 
-    expected = ParticleSource(Shape.sphere(), CELL.box, RandomStream(2), counter()).draw_all(10)
-    drawn = DrawnParticles(ParticleSource(Shape.sphere(), CELL.box, RandomStream(2), counter()), 10)
+    expected = ParticleSource(sphere(), CELL.box, RandomStream(2), counter()).draw_all(10)
+    drawn = DrawnParticles(ParticleSource(sphere(), CELL.box, RandomStream(2), counter()), 10)
     assert all(same_particle(drawn[i], expected[i]) for i in (9, 0, 5))
     assert drawn[9].centre[0] == 100.0
 
@@ -86,7 +87,7 @@ def test_runs_across_many_blocks_equal_one_block(monkeypatch, name, count):
 
 
 def test_outcomes_are_the_settled_values_and_minus_one_for_placed_particles():
-    run = Deposition(Config(shape=Shape.spiky(3), count=30, cell=CELL, seed=2))
+    run = Deposition(Config(shape=spiky(3), count=30, cell=CELL, seed=2))
     settled = run.run(20)
     stepped = run.step()
     run.place_next(stepped.centres + np.array([0.0, 0.0, 200.0]))  # put by hand, not simulated
@@ -106,14 +107,14 @@ def test_outcomes_are_the_settled_values_and_minus_one_for_placed_particles():
 
 
 def test_place_next_takes_exactly_the_particles_spheres():
-    run = Deposition(Config(shape=Shape.spiky(3), count=3, cell=CELL, seed=2))
+    run = Deposition(Config(shape=spiky(3), count=3, cell=CELL, seed=2))
     with pytest.raises(ConfigError, match="13 of each"):
         run.place_next(np.full((12, 3), 100.0))
     assert run.settled == 0 and run.pile.count == 0
 
 
 def test_packing_shares_the_pile_and_never_changes():
-    run = Deposition(Config(shape=Shape.sphere(), count=200, cell=CELL, seed=2))
+    run = Deposition(Config(shape=sphere(), count=200, cell=CELL, seed=2))
     run.run(100)
     packing = run.packing()
     before = packing.centres.copy()
@@ -151,14 +152,14 @@ def test_grid_overlap_count_equals_every_pair_and_the_audit(side):
 
 
 def test_a_deposited_pile_has_no_overlaps():
-    run = Deposition(Config(shape=Shape.spiky(3), count=80, cell=CELL, seed=1))
+    run = Deposition(Config(shape=spiky(3), count=80, cell=CELL, seed=1))
     run.run()
     assert run.pile.overlaps(run.config.tolerances.overlap) == (0, 0.0)
     assert Pile(CELL.box, 30.0).overlaps(0.0) == (0, 0.0)
 
 
 def test_positions_written_in_chunks_are_the_whole_text(monkeypatch, tmp_path):
-    run = Deposition(Config(shape=Shape.spiky(3), count=5, cell=CELL, seed=1))
+    run = Deposition(Config(shape=spiky(3), count=5, cell=CELL, seed=1))
     run.run()
     monkeypatch.setattr(sdbd.packing_files, "WRITE_CHUNK", 7)  # 65 spheres: 10 chunks
     write_positions(tmp_path / "positions", run.packing())
@@ -171,7 +172,7 @@ def test_restore_with_a_boundary_continues_as_the_uninterrupted_run(tmp_path):
     """Restoring puts a checkpoint's particles back at once (boundary spheres first, skipped):
     the run then goes on exactly as one that was never stopped."""
     floor = np.array([(x, 450.0, 30.0) for x in np.arange(30.0, 900.0, 60.0)])
-    config = Config(shape=Shape.spiky(3), count=40, cell=CELL, seed=3, boundary=(floor, np.full(len(floor), 30.0)))
+    config = Config(shape=spiky(3), count=40, cell=CELL, seed=3, boundary=(floor, np.full(len(floor), 30.0)))
     whole = Deposition(config)
     whole.run()
     first = Deposition(config)

@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from sdbd import shape_library as library
 from sdbd.cli import main
 from sdbd.config import Cell, Config
 from sdbd.deposition import Deposition
@@ -52,8 +53,8 @@ def test_table_fractions(tmp_path):
 
 
 def test_one_species_without_a_size_makes_the_original_draws():
-    plain = Deposition(Config(shape=Shape.spiky(3), count=20, seed=3))
-    one = Deposition(Config(species=(Species(Shape.spiky(3), 1.0),), count=20, seed=3))
+    plain = Deposition(Config(shape=library.spiky(3), count=20, seed=3))
+    one = Deposition(Config(species=(Species(library.spiky(3), 1.0),), count=20, seed=3))
     for a, b in zip(plain.particles, one.particles):
         assert np.array_equal(a.offsets, b.offsets) and np.array_equal(a.rotation, b.rotation)
         assert np.array_equal(a.centre, b.centre)
@@ -62,7 +63,7 @@ def test_one_species_without_a_size_makes_the_original_draws():
 
 def test_documented_draw_order():
     """Species (one uniform), size factor, then the original's jitter, drop x, y, rotation."""
-    spiky, cube = Shape.spiky(3), Shape.cube(3)
+    spiky, cube = library.spiky(3), library.cube(3)
     size = SizeDistribution("uniform", 1.0, 0.1)
     species = (Species(spiky, 0.3, size), Species(cube, 0.7))
     source = ParticleSource(spiky, CELL.box, RandomStream(11), species=species)
@@ -85,7 +86,7 @@ def test_documented_draw_order():
 
 def test_same_seed_same_mixture_pile():
     config = Config(
-        species=(Species(Shape.spiky(3), 0.5), Species(Shape.from_name("rod"), 0.5, SizeDistribution("normal", 1, 0.1))),
+        species=(Species(library.spiky(3), 0.5), Species(Shape.from_name("rod"), 0.5, SizeDistribution("normal", 1, 0.1))),
         count=40, seed=2, cell=CELL,
     )
     a, b = Deposition(config), Deposition(config)
@@ -95,7 +96,7 @@ def test_same_seed_same_mixture_pile():
 
 
 def test_grid_and_search_radius_follow_the_largest_particle():
-    small, large = Shape.sphere(), Shape.spiky(3)
+    small, large = library.sphere(), library.spiky(3)
     config = Config(species=(Species(small, 0.5, SizeDistribution("uniform", 2.0, 0.2)), Species(large, 0.5)), cell=CELL)
     assert config.rmax == pytest.approx(30.0 * (2.0 + math.sqrt(3) * 0.2))
     assert config.extent == pytest.approx(max(large.extent, 30.0 * (2.0 + math.sqrt(3) * 0.2)))
@@ -117,7 +118,7 @@ def test_grid_and_search_radius_follow_the_largest_particle():
         (lambda: parse_species("spiky:m=3", "0.5"), "shape spiky"),
         (lambda: parse_species("spikey", "0.5"), "shape"),
         (lambda: parse_species("spiky", "half"), "species fraction"),
-        (lambda: Config(species=(Species(Shape.sphere(), 0.5), Species(Shape.spiky(3), 0.6)), cell=CELL), "species fractions"),
+        (lambda: Config(species=(Species(library.sphere(), 0.5), Species(library.spiky(3), 0.6)), cell=CELL), "species fractions"),
     ],
 )
 def test_bad_distributions_and_species(make, parameter):
@@ -171,7 +172,7 @@ def test_cli_mixture_writes_species_into_the_pile_and_analyze_reports_them(tmp_p
 def test_mixture_checkpoint_resumes_to_the_same_pile(tmp_path):
     from sdbd.checkpoint import load_checkpoint, save_checkpoint
 
-    config = Config(species=(Species(Shape.spiky(3), 0.5), Species(Shape.from_name("dimer"), 0.5)), count=40, seed=8, cell=CELL)
+    config = Config(species=(Species(library.spiky(3), 0.5), Species(Shape.from_name("dimer"), 0.5)), count=40, seed=8, cell=CELL)
     whole = Deposition(config)
     whole.run()
     first = Deposition(config)

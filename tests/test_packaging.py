@@ -268,7 +268,7 @@ def test_the_numba_import_check_sees_a_direct_import():
 LOAD_AND_REPORT = """
 import sys
 {setup}
-run = Deposition(Config(shape=Shape.spiky(3), count=3))
+run = Deposition(Config(shape=spiky(3), count=3))
 run.run(2)
 run.trace_next()
 loaded = "scipy.linalg" in sys.modules
@@ -297,7 +297,7 @@ def test_kernels_load_without_importing_scipy_linalg(warm_numba):
     """numba's BLAS probe would import all of scipy.linalg (0.3-0.5 s of every start); SciPy and
     numba's own BLAS (np.dot) still work afterwards in the same process."""
     pytest.importorskip("scipy")
-    engine_first = "from sdbd.config import Config\nfrom sdbd.deposition import Deposition\nfrom sdbd.shapes import Shape"
+    engine_first = "from sdbd.config import Config\nfrom sdbd.deposition import Deposition\nfrom sdbd.shape_library import spiky"
     assert _load_and_report(engine_first) == ["False", "-2.0", "3.0"]
     # the control: with numba's array functions loaded before the engine, the probe runs as usual
     numba_first = "import numba.np.arraymath\n" + engine_first

@@ -418,6 +418,7 @@ def test_cluster_overlap_check_by_cell_list_matches_all_pairs():
     """The template check (cell-list candidates, exact test) against the all-pairs twin, on random
     clusters: spread, on the 60-lattice (touching, where the jitter rule decides), mixed radii."""
     from sdbd import shapes
+    from sdbd.shape_library import R_P
 
     rng = np.random.default_rng(3)
     found = 0
@@ -426,7 +427,7 @@ def test_cluster_overlap_check_by_cell_list_matches_all_pairs():
         centres = rng.uniform(-150, 150, (k, 3)) * rng.choice([0.2, 1.0, 3.0])
         if rng.random() < 0.3:
             centres = np.round(centres / 60) * 60
-        radii = np.full(k, shapes.R_P) if rng.random() < 0.3 else rng.uniform(5, 35, k)
+        radii = np.full(k, R_P) if rng.random() < 0.3 else rng.uniform(5, 35, k)
         jitter = bool(rng.random() < 0.5)
         expected = shapes._first_overlap_of_all_pairs(centres, radii, jitter)
         assert shapes._first_overlap_by_cells(centres, radii, jitter) == expected
@@ -436,8 +437,8 @@ def test_cluster_overlap_check_by_cell_list_matches_all_pairs():
 
 
 def test_the_largest_clusters_are_checked_fast():
-    from sdbd.shapes import Shape
+    from sdbd.shape_library import spiky
 
     started = time.perf_counter()
-    assert len(Shape.spiky(1667).radii) == 9997  # all-pairs took ~12 s on a busy machine
+    assert len(spiky(1667).radii) == 9997  # all-pairs took ~12 s on a busy machine
     assert time.perf_counter() - started < 10

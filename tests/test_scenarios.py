@@ -8,7 +8,7 @@ import pytest
 from sdbd.config import Config
 from sdbd.deposition import Deposition
 from sdbd.descent.state import FALL_ON_SPHERE, LOCKED, ON_GROUND
-from sdbd.shapes import Shape
+from sdbd.shape_library import sphere
 
 MID = 1500.0  # centre of the default 3000 x 3000 cell
 
@@ -17,7 +17,7 @@ def drop_one(fixed, x, y):
     """Deposit one sphere (R = 30) at (x, y) over fixed spheres of radius 30; return it and its trace."""
     fixed = np.asarray(fixed, dtype=float)
     config = Config(
-        shape=Shape.sphere(),
+        shape=sphere(),
         count=1,
         boundary=(fixed, np.full(len(fixed), 30.0)),
         drop_position=lambda stream, box: (x, y),
@@ -87,7 +87,7 @@ def test_spheres_roll_on_a_floor_of_fixed_spheres():
     are too narrow to reach the sticky ground, so every sphere of the first layer ends in a
     pocket, touching four floor spheres, at 30 + sqrt(3600 - 2 * 30**2)."""
     floor = square_floor()
-    run = Deposition(Config(shape=Shape.sphere(), count=300, boundary=(floor, np.full(len(floor), 30.0))))
+    run = Deposition(Config(shape=sphere(), count=300, boundary=(floor, np.full(len(floor), 30.0))))
     settled = run.run()
     assert not any(s.status == ON_GROUND for s in settled)
     packing = run.packing()

@@ -10,6 +10,7 @@ import pytest
 
 from sdbd.errors import ConfigError
 from sdbd.random_stream import RandomStream, reference_state
+from sdbd.shape_library import cube, sphere, spiky
 from sdbd.shapes import Shape, generate
 
 
@@ -26,17 +27,17 @@ def min_gap(centres: np.ndarray, radii: np.ndarray) -> float:
 
 
 def test_counts() -> None:
-    assert len(Shape.sphere().radii) == 1
-    assert len(Shape.spiky(3).radii) == 13
-    assert len(Shape.cube(5).radii) == 98
+    assert len(sphere().radii) == 1
+    assert len(spiky(3).radii) == 13
+    assert len(cube(5).radii) == 98
     for n in range(1, 8):
-        assert len(Shape.spiky(n).radii) == 6 * n - 5
+        assert len(spiky(n).radii) == 6 * n - 5
     for n in range(2, 8):
-        assert len(Shape.cube(n).radii) == n**3 - (n - 2) ** 3
+        assert len(cube(n).radii) == n**3 - (n - 2) ** 3
 
 
 def test_sphere() -> None:
-    shape = Shape.sphere()
+    shape = sphere()
     assert shape.name == "sphere" and not shape.jitter
     assert np.array_equal(shape.centres, [[0.0, 0.0, 0.0]])
     assert shape.radii[0] == 30.0
@@ -52,11 +53,11 @@ def test_spiky_order() -> None:
         (0, 0, 60), (0, 0, 120),
         (0, 0, -60), (0, 0, -120),
     ]  # fmt: skip
-    shape = Shape.spiky(3)
+    shape = spiky(3)
     assert np.array_equal(shape.centres, np.array(expected, dtype=float))
     assert np.allclose(shape.radii, 29.994, rtol=0, atol=1e-13)
     assert shape.jitter and shape.name == "spiky"
-    assert np.array_equal(Shape.spiky(1).centres, [[0.0, 0.0, 0.0]])
+    assert np.array_equal(spiky(1).centres, [[0.0, 0.0, 0.0]])
 
 
 def test_cube_order() -> None:
@@ -68,22 +69,22 @@ def test_cube_order() -> None:
         + [(0, 2, 1), (1, 2, 1), (2, 2, 1)]
         + [(0, 1, 1), (2, 1, 1)]
     )
-    assert np.array_equal(Shape.cube(3).centres, 60.0 * np.array(expected))
+    assert np.array_equal(cube(3).centres, 60.0 * np.array(expected))
     # n = 4: face y = 0 runs x index outer, inner z rows inner; face x = 0 inner y outer.
-    cube4 = Shape.cube(4).centres / 60.0
+    cube4 = cube(4).centres / 60.0
     assert np.array_equal(cube4[32:40], [(i, 0, j) for i in range(4) for j in (1, 2)])
     assert np.array_equal(cube4[48:52], [(0, i, j) for i in (1, 2) for j in (1, 2)])
 
 
 @pytest.mark.parametrize("n", [2, 4, 5])
 def test_cube_is_the_hollow_shell(n: int) -> None:
-    points = {tuple(p) for p in (Shape.cube(n).centres / 60.0).astype(int)}
+    points = {tuple(p) for p in (cube(n).centres / 60.0).astype(int)}
     shell = {p for p in product(range(n), repeat=3) if any(c in (0, n - 1) for c in p)}
-    assert points == shell and len(Shape.cube(n).centres) == len(shell)
+    assert points == shell and len(cube(n).centres) == len(shell)
 
 
 def test_generate_draw_order_and_ranges() -> None:
-    shape = Shape.spiky(2)
+    shape = spiky(2)
     state = reference_state(3)
     centres, radii = generate(shape, state)
     u = legacy_raws(3, 4 * 7).reshape(7, 4)  # per sphere: z, y, x shifts, then the radius
@@ -97,12 +98,12 @@ def test_generate_draw_order_and_ranges() -> None:
 def test_sphere_makes_no_draws() -> None:
     state = reference_state(1)
     before = state.copy()
-    centres, radii = generate(Shape.sphere(), state)
+    centres, radii = generate(sphere(), state)
     assert np.array_equal(state, before)
     assert np.array_equal(centres, [[0.0, 0.0, 0.0]]) and radii[0] == 30.0
 
 
-@pytest.mark.parametrize("shape", [Shape.spiky(3), Shape.cube(4)], ids=["spiky3", "cube4"])
+@pytest.mark.parametrize("shape", [spiky(3), cube(4)], ids=["spiky3", "cube4"])
 def test_generated_particles_do_not_overlap(shape: Shape) -> None:
     stream = RandomStream(8)
     for _ in range(50):
@@ -140,12 +141,12 @@ def test_centre_of_mass() -> None:
 
 
 def test_spiky_extent() -> None:
-    assert Shape.spiky(3).extent == pytest.approx(120 + 29.994 + 2 * 3**0.5 * 0.006)
-    assert Shape.spiky(3).max_radius == pytest.approx(29.994)
+    assert spiky(3).extent == pytest.approx(120 + 29.994 + 2 * 3**0.5 * 0.006)
+    assert spiky(3).max_radius == pytest.approx(29.994)
 
 
 def test_shape_arrays_are_read_only() -> None:
-    shape = Shape.spiky(2)
+    shape = spiky(2)
     with pytest.raises(ValueError):
         shape.centres[0, 0] = 1.0
 
@@ -154,17 +155,17 @@ def test_from_name() -> None:
     for code, name in [(0, "sphere"), (1, "spiky"), (2, "cube"), ("1", "spiky"), ("Cube", "cube")]:
         shape = Shape.from_name(code, 3)
         assert shape.name == name
-    assert np.array_equal(Shape.from_name(1, 4).centres, Shape.spiky(4).centres)
-    assert np.array_equal(Shape.from_name("cube", 3).centres, Shape.cube(3).centres)
+    assert np.array_equal(Shape.from_name(1, 4).centres, spiky(4).centres)
+    assert np.array_equal(Shape.from_name("cube", 3).centres, cube(3).centres)
 
 
 @pytest.mark.parametrize(
     ("make", "parameter"),
     [
-        (lambda: Shape.spiky(0), "n"),
-        (lambda: Shape.spiky(2.0), "n"),
-        (lambda: Shape.spiky(True), "n"),
-        (lambda: Shape.cube(1), "n"),
+        (lambda: spiky(0), "n"),
+        (lambda: spiky(2.0), "n"),
+        (lambda: spiky(True), "n"),
+        (lambda: cube(1), "n"),
         (lambda: Shape.from_name("spiky", -3), "n"),
         (lambda: Shape.from_name("blob", 3), "shape"),
         (lambda: Shape.from_name(3, 3), "particle"),

@@ -14,7 +14,7 @@ import pytest
 
 from sdbd.errors import ConfigError
 from sdbd.random_stream import RandomStream, reference_state
-from sdbd.shapes import Shape
+from sdbd.shape_library import cube, sphere, spiky
 from sdbd.source import Particle, ParticleSource, random_rotation
 
 DATA = Path(__file__).parent / "data"
@@ -104,7 +104,7 @@ def spiky_file() -> np.ndarray:
 
 @pytest.fixture(scope="module")
 def spiky_particles() -> list[Particle]:
-    return ParticleSource(Shape.spiky(3), (L, L), RandomStream(1)).draw_all(1000)
+    return ParticleSource(spiky(3), (L, L), RandomStream(1)).draw_all(1000)
 
 
 def test_spiky_particles_are_the_references(
@@ -139,7 +139,7 @@ def test_spiky_drop_positions_and_orientations(
 
 def test_spheres_drop_positions() -> None:
     reference = load("spheres_seed1_N1000.txt.gz", 1)[:, 0, :]
-    particles = ParticleSource(Shape.sphere(), (L, L), RandomStream(1)).draw_all(1000)
+    particles = ParticleSource(sphere(), (L, L), RandomStream(1)).draw_all(1000)
     drop = np.array([p.centre[:2] for p in particles])
     assert all(np.array_equal(p.world(30.0), [[*p.centre[:2], 30.0]]) for p in particles)
     assert np.all(reference[:, 3] == 30.0)
@@ -155,7 +155,7 @@ def test_spheres_drop_positions() -> None:
 def test_long_run_radii_and_bodies() -> None:
     """Δφ = 0.003, N = 4000, with three redrops: redropping keeps each particle's perturbation."""
     reference = load("spiky3_dphi0.003_seed1_N4000.txt.gz", 13)
-    particles = ParticleSource(Shape.spiky(3), (L, L), RandomStream(1)).draw_all(4000)
+    particles = ParticleSource(spiky(3), (L, L), RandomStream(1)).draw_all(4000)
     radii = np.array([p.radii for p in particles])
     assert np.allclose(radii, reference[:, :, 3], rtol=1e-12, atol=0)
     for k in (0, 1977, 3037, 3321, 3999):  # the redropped ones, and the ends
@@ -166,7 +166,7 @@ def test_long_run_radii_and_bodies() -> None:
 def test_first_drop_puts_the_reference_point_at_the_drop_position() -> None:
     stream = RandomStream(21)
     draws = Draws(numpy_twin(stream))
-    particle = ParticleSource(Shape.cube(3), (L, 2000.0), stream).draw()
+    particle = ParticleSource(cube(3), (L, 2000.0), stream).draw()
     jitter = []
     for _ in range(26):
         dz, dy, dx = (0.006 * draws.s() for _ in range(3))
@@ -186,7 +186,7 @@ def test_first_drop_puts_the_reference_point_at_the_drop_position() -> None:
 
 
 def test_world() -> None:
-    particle = ParticleSource(Shape.spiky(2), (L, L), RandomStream(2)).draw()
+    particle = ParticleSource(spiky(2), (L, L), RandomStream(2)).draw()
     world = particle.world(500.0)
     weights = particle.radii**3
     assert np.allclose(weights @ world / weights.sum(), particle.centre + [0, 0, 500.0], atol=1e-10)
@@ -197,7 +197,7 @@ def test_world() -> None:
 
 def test_redrop() -> None:
     stream = RandomStream(5)
-    source = ParticleSource(Shape.spiky(3), (L, L), stream)
+    source = ParticleSource(spiky(3), (L, L), stream)
     original = source.draw_all(3)[1]
     draws = Draws(numpy_twin(stream))
     again = source.redrop(original)
@@ -215,7 +215,7 @@ def test_redrop() -> None:
 def test_sphere_particles_still_draw_position_and_rotation() -> None:
     stream = RandomStream(1)
     draws = Draws(legacy_stream(1))
-    particles = ParticleSource(Shape.sphere(), (L, L), stream).draw_all(3)
+    particles = ParticleSource(sphere(), (L, L), stream).draw_all(3)
     for particle in particles:
         ddx, ddy = L / 2 + L / 2 * draws.s(), L / 2 + L / 2 * draws.s()
         draws.rotation()
@@ -251,14 +251,14 @@ def test_custom_drop_position() -> None:
 
     stream = RandomStream(3)
     u_expected = legacy_stream(3).random_raw(1)[0] / 2.0**32
-    particle = ParticleSource(Shape.sphere(), (L, 2000.0), stream, along_a_line).draw()
+    particle = ParticleSource(sphere(), (L, 2000.0), stream, along_a_line).draw()
     assert calls == [(L, 2000.0)]
     assert np.allclose(particle.centre, [100.0, 250.0 * u_expected, 0.0], rtol=0, atol=1e-12)
 
 
 @pytest.mark.parametrize("result", [(np.nan, 1.0), (1.0, np.inf), (1.0,), "ab", None])
 def test_bad_drop_position(result: object) -> None:
-    source = ParticleSource(Shape.sphere(), (L, L), RandomStream(1), lambda stream, box: result)
+    source = ParticleSource(sphere(), (L, L), RandomStream(1), lambda stream, box: result)
     with pytest.raises(ConfigError) as error:
         source.draw()
     assert error.value.parameter == "drop_position"
@@ -266,9 +266,9 @@ def test_bad_drop_position(result: object) -> None:
 
 def test_bad_source_arguments() -> None:
     with pytest.raises(ConfigError) as error:
-        ParticleSource(Shape.sphere(), (L, L), RandomStream(1), 5)  # type: ignore[arg-type]
+        ParticleSource(sphere(), (L, L), RandomStream(1), 5)  # type: ignore[arg-type]
     assert error.value.parameter == "drop_position"
     for box in [(0.0, L), (L, np.inf), (L,), "ab"]:
         with pytest.raises(ConfigError) as error:
-            ParticleSource(Shape.sphere(), box, RandomStream(1))  # type: ignore[arg-type]
+            ParticleSource(sphere(), box, RandomStream(1))  # type: ignore[arg-type]
         assert error.value.parameter == "box"

@@ -12,7 +12,7 @@ from viser._messages import FileTransferPart, FileTransferPartAck, FileTransferS
 from sdbd.app.server import App
 from sdbd.app.uploads import PART_BYTES, UploadGuard
 from sdbd.config import Config
-from sdbd.shapes import Shape
+from sdbd.shape_library import sphere
 
 
 class Clock:
@@ -25,7 +25,7 @@ class Clock:
 
 @pytest.fixture
 def app():
-    app = App(Config(shape=Shape.sphere(), count=5, seed=1), port=0, quiet=True, start=False)
+    app = App(Config(shape=sphere(), count=5, seed=1), port=0, quiet=True, start=False)
     yield app
     app.close()
 

@@ -59,12 +59,12 @@ def test_dice_of_a_sphere_with_itself_and_with_a_far_one():
 def test_packing_fractions_count_a_clusters_overlap_once():
     """A pile of overlapping dimers: phi(z) integrates to the particles' union volumes, not to
     their spheres' summed volume (checked with the exact lens formula)."""
+    from sdbd import shape_library as library
     from sdbd.analysis import analyse, phi_profile, sphere_volume_weights
     from sdbd.config import Cell, Config
     from sdbd.deposition import Deposition
-    from sdbd.shapes import Shape
 
-    run = Deposition(Config(shape=Shape.dimer(0.5), count=60, cell=Cell.square(600.0), seed=3))
+    run = Deposition(Config(shape=library.dimer(0.5), count=60, cell=Cell.square(600.0), seed=3))
     run.run()
     packing = run.packing()
     weights = sphere_volume_weights(packing)
@@ -78,6 +78,6 @@ def test_packing_fractions_count_a_clusters_overlap_once():
     assert weights.min() < 0.9
     summary = analyse(packing).summary()
     assert summary["phi_total"] * 600.0**2 * summary["filling_height"] == pytest.approx(exact, rel=2e-3)
-    spiky = Deposition(Config(shape=Shape.spiky(3), count=5, cell=Cell.square(900.0)))
+    spiky = Deposition(Config(shape=library.spiky(3), count=5, cell=Cell.square(900.0)))
     spiky.run()
     assert (sphere_volume_weights(spiky.packing()) == 1.0).all()

@@ -18,7 +18,7 @@ from ..analysis import summarize
 from ..config import Config
 from ..deposition import Deposition
 from ..packing import Packing
-from ..shapes import Shape
+from ..shape_library import sphere, spiky
 
 
 def sdbd_version() -> str:
@@ -80,6 +80,6 @@ def warm_up() -> float:
     """Compile the numba kernels, or load them from numba's cache, with two tiny runs and their
     analysis (every kernel a case calls); returns the seconds it took."""
     start = time.perf_counter()
-    for shape in (Shape.sphere(), Shape.spiky(2)):
+    for shape in (sphere(), spiky(2)):
         summarize(deposit(Config(shape=shape, count=3, seed=1)).packing())
     return time.perf_counter() - start
