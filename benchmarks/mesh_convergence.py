@@ -21,7 +21,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np  # noqa: E402
 import trimesh  # noqa: E402
 
-from sdbd.mesh import convert  # noqa: E402
+from sdbd.mesh import MeshOptions, convert  # noqa: E402
 
 SETTINGS = (
     # (label, options)
@@ -49,7 +49,7 @@ def main() -> None:
     for body, mesh in meshes().items():
         for label, options in SETTINGS:
             began = time.process_time()
-            fit = convert(mesh, cells=240, **options)
+            fit = convert(mesh, MeshOptions(cells=240, **options))
             seconds = time.process_time() - began
             r = fit.report
             print(

@@ -16,7 +16,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import trimesh  # noqa: E402
 
-from sdbd.mesh import convert, mesh_available  # noqa: E402
+from sdbd.mesh import from_mesh, mesh_available  # noqa: E402
 from tests.shape_piles import check, configurations  # noqa: E402
 
 
@@ -29,7 +29,7 @@ def main() -> None:
     if mesh_available():
         ellipsoid = trimesh.creation.icosphere(subdivisions=4)
         ellipsoid.apply_scale([90.0, 45.0, 45.0])
-        mesh_shape = convert(ellipsoid, size=60.0).shape
+        mesh_shape = from_mesh(ellipsoid, size=60.0)
     configs = configurations(args.count, mesh_shape)
     print(f"{'pile':20s} {'particles':>9s} {'spheres':>8s} {'overlaps':>8s} {'unstable':>8s} {'redrops':>7s} {'on floor':>8s} {'H/2extent':>9s} {'CPU s':>7s}  species")
     for name, config in configs.items():

@@ -9,6 +9,8 @@ are placed. Its radii come out about one voxel too large (1.5 voxels for a spher
 distance transform counts to the first empty voxel's centre), so by default (``match_volume``) all
 radii are then shifted by one common offset that makes the union's volume equal to the mesh's;
 the report gives the volume before and after, and the moments, which the offset does not fit.
+These options are a `MeshOptions`, read and checked in one place for the command line, a sweep's
+mesh table, the app and Python.
 
 Volumes, centres of mass and moments of the union are sampled on a voxel grid (`sdbd.voxels`);
 the mesh's exact ones come from trimesh. The particle's centre of mass is the union's (the body
@@ -31,7 +33,7 @@ import math
 import os
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
 
 import numpy as np
@@ -40,20 +42,6 @@ from .config import parse_number
 from .errors import ConfigError
 from .shapes import Shape
 from .voxels import DEFAULT_CELLS, dice, union_properties
-
-
-def conversion_options(given) -> dict:
-    """The conversion options of ``given`` (attributes ``size``, ``scale``, ``spheres``,
-    ``precision``, ``resolution`` as text or numbers, ``no_volume_match``: the command line's
-    names), validated (`ConfigError`), as keywords of `convert`."""
-    options: dict = {}
-    for name, kind in (("size", float), ("scale", float), ("spheres", int), ("precision", float), ("resolution", int)):
-        text = getattr(given, name, None)
-        if text is not None:
-            options[name] = parse_number(name, text, kind)
-    if getattr(given, "no_volume_match", False):
-        options["match_volume"] = False
-    return options
 
 
 INSTALL_HINT = "pip install 'sdbd[mesh]'"
@@ -213,13 +201,6 @@ class MeshFit:
     mesh: object
 
 
-def _positive(name: str, value, integer: bool = False):
-    bad = isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating))
-    if bad or not math.isfinite(value) or value <= 0 or (integer and int(value) != value):
-        raise ConfigError(name, value, "a whole number > 0" if integer else "a number > 0")
-    return int(value) if integer else float(value)
-
-
 def _matched_offset(centres, radii, volume: float, cells: int) -> float:
     """The common radius offset d for which the union of spheres (centres, radii + d) has
     ``volume`` (bisection; the union's volume grows with d)."""
@@ -237,22 +218,20 @@ def _matched_offset(centres, radii, volume: float, cells: int) -> float:
     return 0.5 * (low + high)
 
 
-def convert(
-    source,
-    *,
-    size: float | None = None,
-    scale: float | None = None,
-    spheres: int | None = None,
-    precision: float | None = None,
-    resolution: int = RESOLUTION,
-    min_radius: int = MIN_RADIUS,
-    match_volume: bool = True,
-    cells: int = DEFAULT_CELLS,
-    name: str | None = None,
-) -> MeshFit:
-    """Convert a closed mesh (path or trimesh.Trimesh) into a jittered cluster `Shape`.
+def _positive(name: str, value, integer: bool = False):
+    bad = isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating))
+    if bad or not math.isfinite(value) or value <= 0 or (integer and int(value) != value):
+        raise ConfigError(name, value, "a whole number > 0" if integer else "a number > 0")
+    return int(value) if integer else float(value)
 
-    Parameters
+
+@dataclass(frozen=True)
+class MeshOptions:
+    """How a mesh becomes a cluster, checked here: the options of ``sdbd deposit --mesh`` and
+    ``sdbd shape``, of a sweep's ``mesh = {path = FILE, ...}`` table and of the app's upload (the
+    defaults). None is "not given": the default applies, and `given` leaves the option out.
+
+    Attributes
     ----------
     size : diameter of the volume-equivalent sphere, in the cell's units (the mesh is scaled);
         default: the mesh keeps its own units. Not together with ``scale``.
@@ -260,29 +239,88 @@ def convert(
     spheres : the most spheres to place (multisphere's ``max_spheres``); without ``precision``
         the precision criterion is then off, so the cluster gets up to this many spheres.
     precision : voxel precision in (0, 1] at which to stop (default 0.9 without ``spheres``).
-    resolution : voxels across the shortest bounding-box edge (default 60).
-    min_radius : smallest sphere radius in voxels (default 4).
+    resolution : voxels across the shortest bounding-box edge (default `RESOLUTION`, 60).
     match_volume : shift all radii by one offset so the union has the mesh's volume.
-    cells : voxels per longest edge for the sampled volumes, moments and Dice coefficient.
+    min_radius : smallest sphere radius in voxels (default `MIN_RADIUS`, 4).
+    cells : voxels per longest edge for the sampled volumes, moments and Dice coefficient
+        (default `sdbd.voxels.DEFAULT_CELLS`).
     """
+
+    size: float | None = None
+    scale: float | None = None
+    spheres: int | None = None
+    precision: float | None = None
+    resolution: int | None = None
+    match_volume: bool = True
+    min_radius: int | None = None
+    cells: int | None = None
+
+    def __post_init__(self) -> None:
+        if self.size is not None and self.scale is not None:
+            raise ConfigError("size", self.size, "either --size or --scale, not both")
+        for name, integer in (("size", False), ("scale", False), ("resolution", True), ("min_radius", True),
+                              ("spheres", True), ("cells", True)):
+            value = getattr(self, name)
+            if value is not None:
+                object.__setattr__(self, name, _positive(name.replace("_", "-"), value, integer))
+        precision = self.precision
+        if precision is not None and not (isinstance(precision, (int, float)) and 0 < precision <= 1):
+            raise ConfigError("precision", precision, "a number in (0, 1]")
+
+    @classmethod
+    def parse(cls, **values) -> "MeshOptions":
+        """The options from text (the command line) or numbers (a sweep's TOML table), each read
+        as the command line reads numbers (`sdbd.config.parse_number`: "8" and 8.0 are 8
+        spheres); None: not given; ``match_volume`` as it is."""
+        parsed = {
+            name: value if name == "match_volume" else parse_number(name, value, _KINDS[name])
+            for name, value in values.items() if value is not None
+        }
+        return cls(**parsed)
+
+    def given(self) -> dict:
+        """The options given, by name, defaults left out (``match_volume`` only when off): what a
+        checkpoint's shape id and a sweep case's identity record."""
+        options = {}
+        for item in fields(self):
+            value = getattr(self, item.name)
+            if value is not None and not (item.name == "match_volume" and value):
+                options[item.name] = value
+        return options
+
+    def text(self) -> str:
+        """The options given as ``key=value`` pairs in name order (``resolution=30,spheres=4``)."""
+        options = self.given()
+        return ",".join(f"{key}={options[key]}" for key in sorted(options))
+
+
+_KINDS = {"size": float, "scale": float, "spheres": int, "precision": float, "resolution": int,
+          "min_radius": int, "cells": int}
+"""How `MeshOptions.parse` reads each option's text."""
+
+
+def convert(source, options: MeshOptions | None = None, *, name: str | None = None) -> MeshFit:
+    """Convert a closed mesh (path or trimesh.Trimesh) into a jittered cluster `Shape`, with
+    ``options`` (`MeshOptions`; default: all defaults) and the report of its fit; ``name`` names
+    the shape (default: the file's stem)."""
     started = time.perf_counter()
+    options = MeshOptions() if options is None else options
+    if not isinstance(options, MeshOptions):
+        raise ConfigError("mesh options", options, "a MeshOptions")
     mesh = load_mesh(source)
-    if size is not None and scale is not None:
-        raise ConfigError("size", size, "either --size or --scale, not both")
     factor = 1.0
-    if size is not None:
+    if options.size is not None:
         equivalent = (6.0 * mesh.volume / math.pi) ** (1.0 / 3.0)
-        factor = _positive("size", size) / equivalent
-    elif scale is not None:
-        factor = _positive("scale", scale)
-    resolution = _positive("resolution", resolution, integer=True)
-    min_radius = _positive("min-radius", min_radius, integer=True)
-    if spheres is not None:
-        spheres = _positive("spheres", spheres, integer=True)
-    if precision is not None and not (isinstance(precision, (int, float)) and 0 < precision <= 1):
-        raise ConfigError("precision", precision, "a number in (0, 1]")
+        factor = options.size / equivalent
+    elif options.scale is not None:
+        factor = options.scale
+    resolution = RESOLUTION if options.resolution is None else options.resolution
+    min_radius = MIN_RADIUS if options.min_radius is None else options.min_radius
+    cells = DEFAULT_CELLS if options.cells is None else options.cells
+    spheres, precision = options.spheres, options.precision
     if precision is None and spheres is None:
         precision = PRECISION
+    match_volume = options.match_volume
     mesh.apply_scale(factor)
     reconstruction = _multisphere()
     with contextlib.redirect_stdout(io.StringIO()):  # it prints why it stopped
@@ -333,8 +371,8 @@ def convert(
 
 def from_mesh(source, **options) -> Shape:
     """The particle `Shape` of a closed mesh (path or trimesh.Trimesh): `convert`'s shape, without
-    the fit report; ``options`` as `convert` takes them (``from_mesh("grain.stl", size=60)``)."""
-    return convert(source, **options).shape
+    the fit report; ``options`` are those of `MeshOptions` (``from_mesh("grain.stl", size=60)``)."""
+    return convert(source, MeshOptions(**options)).shape
 
 
 def write_cluster(path: str | os.PathLike, shape: Shape, header: list[str] = ()) -> None:

@@ -236,10 +236,11 @@ def _split_top(text: str) -> list[str]:
     return [p.strip() for p in parts if p.strip()]
 
 
-def parse_species(spec: str, fraction: str | float, n: int = 3, mesh_options: dict | None = None) -> Species:
+def parse_species(spec: str, fraction: str | float, n: int = 3) -> Species:
     """A species from its command-line spec and fraction: ``SHAPE[:key=value,...]`` with the
     shape's parameters (`sdbd.shape_library`), ``size=DIST`` for its size distribution, and for
-    ``mesh:path=FILE`` the conversion options of `sdbd.mesh.convert`."""
+    ``mesh:path=FILE`` the conversion options of `sdbd.mesh.MeshOptions` (``diameter`` for its
+    ``size``)."""
     from .shape_library import build
 
     text = str(spec).strip()
@@ -257,12 +258,12 @@ def parse_species(spec: str, fraction: str | float, n: int = 3, mesh_options: di
     except (TypeError, ValueError):
         raise ConfigError("species fraction", fraction, "a number in (0, 1]") from None
     if name.strip().lower() == "mesh":
-        from .mesh import convert
+        from .mesh import MeshOptions, convert
 
         if "path" not in parameters:
             raise ConfigError("species", spec, "mesh:path=FILE[,diameter=D,spheres=K]")
         path = parameters.pop("path")
-        options = dict(mesh_options or {})
+        options = {}
         for key, value_text in parameters.items():
             if key not in ("diameter", "scale", "spheres", "precision", "resolution"):
                 raise ConfigError(f"species {spec}", key, "mesh options: path, diameter, scale, spheres, precision, resolution")
@@ -271,7 +272,7 @@ def parse_species(spec: str, fraction: str | float, n: int = 3, mesh_options: di
             except ValueError:
                 raise ConfigError(f"species {spec}: {key}", value_text, "a number") from None
             options["size" if key == "diameter" else key] = int(number) if key in ("spheres", "resolution") else number
-        shape = convert(path, **options).shape
+        shape = convert(path, MeshOptions(**options)).shape
     else:
         shape = build(label, n)
     return Species(shape, value, size, label=text)

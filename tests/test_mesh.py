@@ -12,7 +12,7 @@ import trimesh
 
 from sdbd.cli import main
 from sdbd.errors import ConfigError
-from sdbd.mesh import convert, mesh_available, write_cluster
+from sdbd.mesh import MeshOptions, convert, mesh_available, write_cluster
 from sdbd.shapes import Shape
 from sdbd.voxels import union_properties
 
@@ -74,20 +74,20 @@ def test_cluster_file_round_trip(ellipsoid_fit, tmp_path):
 
 
 def test_size_is_the_volume_equivalent_diameter():
-    fit = convert(ellipsoid(3), size=60.0, resolution=40)
+    fit = convert(ellipsoid(3), MeshOptions(size=60.0, resolution=40))
     assert fit.report.volume == pytest.approx(math.pi / 6 * 60.0**3, rel=0.01)
     assert fit.report.scale == pytest.approx(60.0 / (6 * ellipsoid(3).volume / math.pi) ** (1 / 3))
 
 
 def test_capsule_at_low_resolution():
     capsule = trimesh.creation.capsule(height=120.0, radius=30.0)
-    fit = convert(capsule, resolution=30)
+    fit = convert(capsule, MeshOptions(resolution=30))
     assert np.abs(fit.report.moment_errors).max() < 0.1
     assert fit.report.dice > 0.9
 
 
 def test_spheres_caps_the_count():
-    fit = convert(ellipsoid(3), spheres=3, resolution=40)
+    fit = convert(ellipsoid(3), MeshOptions(spheres=3, resolution=40))
     assert fit.report.spheres <= 3
 
 
@@ -102,7 +102,7 @@ def test_bad_meshes_and_options(tmp_path):
         assert error.value.parameter == "mesh" and words in error.value.allowed
     for option in ({"size": 0.0}, {"size": -1.0}, {"scale": -2.0}, {"spheres": 0}, {"precision": 1.5}):
         with pytest.raises(ConfigError) as error:
-            convert(ellipsoid(2), **option)
+            convert(ellipsoid(2), MeshOptions(**option))
         assert error.value.parameter == next(iter(option))
 
 

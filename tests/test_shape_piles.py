@@ -7,7 +7,7 @@ from __future__ import annotations
 import pytest
 import trimesh
 
-from sdbd.mesh import convert, mesh_available
+from sdbd.mesh import MeshOptions, convert, mesh_available
 
 from .shape_piles import check, configurations
 
@@ -19,7 +19,7 @@ def _mesh_shape():
         return None
     mesh = trimesh.creation.icosphere(subdivisions=3)
     mesh.apply_scale([60.0, 30.0, 24.0])  # a triaxial grain
-    return convert(mesh, resolution=30).shape
+    return convert(mesh, MeshOptions(resolution=30)).shape
 
 
 CONFIGS = configurations(COUNT, _mesh_shape())

@@ -26,8 +26,7 @@ from ..checkpoint import load_checkpoint, save_checkpoint
 from ..config import Config, default_input, parse_number
 from ..deposition import Deposition
 from ..errors import ConfigError
-from ..mesh import conversion_options as mesh_options
-from ..mesh import convert
+from ..mesh import MeshOptions, convert
 from ..mixture import parse_size, parse_species
 from ..packing_files import read_positions, save_pile, write_positions
 from ..shapes import Shape
@@ -74,6 +73,15 @@ def add_parser(subparsers) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
 
 
+MESH_FLAGS = ("size", "scale", "spheres", "precision", "resolution")
+"""The mesh conversion options given as numbers (`add_mesh_arguments`), as `MeshOptions` names them."""
+
+
+def mesh_options(args: argparse.Namespace) -> MeshOptions:
+    """The `MeshOptions` of the mesh conversion flags (`add_mesh_arguments`), checked."""
+    return MeshOptions.parse(**{name: getattr(args, name) for name in MESH_FLAGS}, match_volume=not args.no_volume_match)
+
+
 def add_mesh_arguments(parser, flag: str, text: str) -> None:
     """The mesh and its conversion options (shared by ``deposit --mesh`` and ``shape``)."""
     parser.add_argument(flag, metavar="MESH", help=text)
@@ -99,17 +107,17 @@ def particle_configuration(args) -> tuple[dict, str]:
     chosen = [flag for flag, value in (("--custom", args.custom), ("--mesh", args.mesh), ("--species", args.species)) if value]
     if len(chosen) > 1:
         raise ConfigError(chosen[1], "given with " + chosen[0], "one of --custom, --mesh, --species")
-    if options and not args.mesh:
-        raise ConfigError(next(iter(options)).replace("_", "-"), "without --mesh", "mesh conversion options only with --mesh")
+    if options.given() and not args.mesh:
+        raise ConfigError(next(iter(options.given())).replace("_", "-"), "without --mesh", "mesh conversion options only with --mesh")
     keywords: dict = {}
     if args.species:
         n = parse_number("n", args.n, int)
         keywords["species"] = tuple(parse_species(spec, fraction, n) for spec, fraction in args.species)
         shape_id = "species:" + ";".join(f"{spec}@{fraction}" for spec, fraction in args.species)
     elif args.mesh:
-        fit = convert(args.mesh, **options)
+        fit = convert(args.mesh, options)
         keywords["shape"] = fit.shape
-        shape_id = "mesh:" + _digest(args.mesh) + ":" + json_options(options)
+        shape_id = "mesh:" + _digest(args.mesh) + ":" + options.text()
         if not args.quiet:
             print("\n".join(f"mesh {args.mesh}: {line}" for line in fit.report.lines()), file=sys.stderr)
     elif args.custom:
@@ -135,10 +143,6 @@ def particle_configuration(args) -> tuple[dict, str]:
         keywords["size"] = size
         shape_id += "|size:" + size.describe()
     return keywords, shape_id
-
-
-def json_options(options: dict) -> str:
-    return ",".join(f"{key}={options[key]}" for key in sorted(options))
 
 
 @contextlib.contextmanager

@@ -13,10 +13,9 @@ import sys
 from pathlib import Path
 
 from ..errors import ConfigError
-from ..mesh import conversion_options as mesh_options
 from ..mesh import convert, write_cluster
 from ..shapes import Shape
-from .deposit import add_mesh_arguments
+from .deposit import add_mesh_arguments, mesh_options
 
 
 def add_parser(subparsers) -> None:
@@ -37,13 +36,13 @@ def run(args: argparse.Namespace) -> int:
     if out.is_dir():
         raise ConfigError("out", args.out, "a file path, not a folder")
     if not Path(args.mesh).exists() and not any(sep in args.mesh for sep in "/\\") and "." not in args.mesh.split(":")[0]:
-        if options:
-            raise ConfigError(next(iter(options)).replace("_", "-"), "with a library shape", "mesh conversion options only with a mesh file")
+        if options.given():
+            raise ConfigError(next(iter(options.given())).replace("_", "-"), "with a library shape", "mesh conversion options only with a mesh file")
         shape = Shape.from_name(args.mesh)
         write_cluster(out, shape, [f"sdbd shape {args.mesh}: {len(shape.radii)} spheres"])
         print(f"wrote {out}: {shape.name}, {len(shape.radii)} spheres", file=sys.stderr)
         return 0
-    fit = convert(args.mesh, **options)
+    fit = convert(args.mesh, options)
     lines = fit.report.lines()
     write_cluster(out, fit.shape, [f"sdbd shape {args.mesh}"] + lines)
     if args.json:

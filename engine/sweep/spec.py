@@ -37,7 +37,6 @@ import os
 import re
 import sys
 from dataclasses import dataclass, fields, replace
-from types import SimpleNamespace
 from pathlib import Path
 
 import numpy as np
@@ -49,6 +48,7 @@ else:  # pragma: no cover - Python 3.10
 
 from ..config import Cell, Config
 from ..errors import ConfigError
+from ..mesh import MeshOptions, convert
 from ..mixture import SizeDistribution, parse_size, parse_species
 from ..packing_files import read_positions
 from ..shape_library import ALIASES, LIBRARY
@@ -293,9 +293,8 @@ def _particle(where: str, values: dict, files: "_FileCache") -> _Particle:
         return _Particle({"shape": shape}, shape.name, None, {}, identity)
     if "mesh" in values:
         shape, path, options, digest = files.mesh(where, values["mesh"])
-        text = ",".join(f"{key}={options[key]}" for key in sorted(options))
-        identity = {"mesh": digest, "mesh_options": options, "geometry": shape_digest(shape)}
-        return _Particle({"shape": shape}, shape.name, None, {"mesh": path, "mesh_options": text}, identity)
+        identity = {"mesh": digest, "mesh_options": options.given(), "geometry": shape_digest(shape)}
+        return _Particle({"shape": shape}, shape.name, None, {"mesh": path, "mesh_options": options.text()}, identity)
     if "species" in values:
         species = files.species(where, values["species"], values["n"])
         uses_n = any(_uses_n(s.label) for s in species)
@@ -493,12 +492,10 @@ class _FileCache:
             self.boundaries[key] = ((fixed.centres, fixed.radii), digest)
         return self.boundaries[key]
 
-    def mesh(self, where: str, value) -> tuple[Shape, str, dict, str]:
+    def mesh(self, where: str, value) -> tuple[Shape, str, MeshOptions, str]:
         """The converted shape of ``mesh = FILE`` or ``mesh = {path = FILE, OPTION = ...}``, the
-        path as given, the conversion options (as ``sdbd deposit --mesh`` parses them) and the
+        path as given, the conversion options (read as ``sdbd deposit --mesh`` reads them) and the
         file's SHA-256."""
-        from ..mesh import conversion_options  # as the deposit command parses them
-
         table = value if isinstance(value, dict) else {"path": value}
         for key in table:
             if key != "path" and key not in MESH_OPTIONS:
@@ -508,14 +505,11 @@ class _FileCache:
         flag = table.get("no-volume-match", False)
         if not isinstance(flag, bool):
             raise ConfigError(f"{where}.mesh", value, "no-volume-match = true or false")
-        given = SimpleNamespace(**{k.replace("-", "_"): table.get(k) for k in MESH_OPTIONS[:-1]}, no_volume_match=flag)
         try:
-            options = conversion_options(given)
-            cache_key = (str(path), json.dumps(options, sort_keys=True))
+            options = MeshOptions.parse(**{k: table.get(k) for k in MESH_OPTIONS[:-1]}, match_volume=not flag)
+            cache_key = (str(path), json.dumps(options.given(), sort_keys=True))
             if cache_key not in self.meshes:
-                from ..mesh import convert
-
-                shape = convert(path, **options).shape
+                shape = convert(path, options).shape
                 self.meshes[cache_key] = (shape, hashlib.sha256(path.read_bytes()).hexdigest())
         except ConfigError as error:
             raise ConfigError(f"{where}.mesh", value, _allowed(error, "")) from None
