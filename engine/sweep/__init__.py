@@ -5,14 +5,17 @@
     from sdbd.sweep import run_sweep
     table = run_sweep("sweep.toml", "out", workers=2)   # a pandas DataFrame, one row per case
 
-`spec` expands a TOML spec into cases, `case` runs one case on a worker (as ``sdbd deposit``
-does), `store` writes each case folder atomically, `table` and `plots` make the outputs, and
-`runner` puts it on a Dask cluster (local by default). Dask is imported only by `runner`.
+`spec` expands a TOML spec into combinations of values, `values` reads each into a case (its
+values checked, its `Config`), `identity` names it (what the pile depends on, its folder), `case`
+runs one case on a worker (as ``sdbd deposit`` does), `store` writes each case folder atomically,
+`table` and `plots` make the outputs, and `runner` puts it on a Dask cluster (local by default).
+Dask is imported only by `runner`.
 """
 
 from __future__ import annotations
 
-from .spec import Case, expand, load_spec
+from .identity import Case
+from .spec import expand, load_spec
 
 
 def __getattr__(name: str):

@@ -27,7 +27,8 @@ from ..errors import ConfigError
 from .case import Outcome, run_case, warm_up
 from .plots import plot_sweep
 from .progress import Reporter
-from .spec import Case, expand, load_spec
+from .identity import Case
+from .spec import expand, load_spec
 from .store import is_complete, locked, read_record, remove_leftovers, write_case
 from .table import build_table, write_table
 

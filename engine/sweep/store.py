@@ -23,7 +23,7 @@ from ..atomic import atomic_write
 from ..errors import ConfigError
 from ..packing_files import write_positions
 from .case import Outcome
-from .spec import Case
+from .identity import Case
 
 CASES = "cases"
 CASE_FILE = "case.json"

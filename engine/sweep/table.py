@@ -7,7 +7,7 @@ from pathlib import Path
 import pandas as pd
 
 from ..atomic import atomic_write
-from .spec import Case
+from .identity import Case
 
 PARAMETER_COLUMNS = (
     "shape", "n", "dphi", "seed", "count", "redrop", "lx", "ly", "rng", "custom", "boundary",
