@@ -19,8 +19,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from sdbd.descent.state import GROUND
 from sdbd.errors import ConfigError
+from sdbd.trace import GROUND
 
 from .camera import panel_fraction
 from .replay import Replay

@@ -1,7 +1,8 @@
-"""The engine's modules import each other without a circle.
+"""The engine's modules import each other without a circle, and the app uses the engine's public
+names only.
 
-At module level there is none at all: any module imports alone, whatever was imported before it.
-An import deferred into a function may point back only where `DEFERRED` lists it, each for its
+At module level there is no circle at all: any module imports alone, whatever was imported before
+it. An import deferred into a function may point back only where `DEFERRED` lists it, each for its
 reason; any other circle (the shapes, the shape library and the mesh module once called each
 other) fails here with the modules that form it.
 """
@@ -12,6 +13,10 @@ import ast
 from pathlib import Path
 
 ENGINE = Path(__file__).resolve().parent.parent / "engine"  # the package sdbd
+APP = ENGINE.parent / "app"  # sdbd.app
+INTERNAL = ("sdbd.descent",)
+"""The descent kernels' own package: the app takes its names where the engine shows them
+(`sdbd.trace` re-exports the event and status codes)."""
 
 DEFERRED = {
     ("sdbd.config", "sdbd.shapes"): "Config checks its shape; sdbd.config is imported before numpy",
@@ -129,3 +134,31 @@ def test_the_circle_check_sees_deferred_and_module_level_imports():
     }
     assert _circle({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == ["a", "b", "c", "a"]
     assert _circle({"a": {"b"}, "b": {"c"}, "d": {"a", "c"}}) == []
+
+
+def _app_imports(source: str) -> set[str]:
+    names = set()
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            names.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            names.add(node.module)
+            names.update(f"{node.module}.{alias.name}" for alias in node.names)
+    return names
+
+
+def _internal(names: set[str]) -> list[str]:
+    return sorted(n for n in names if any(n == m or n.startswith(m + ".") for m in INTERNAL))
+
+
+def test_the_app_imports_no_kernel_internals():
+    offenders = {str(path.relative_to(APP)): _internal(_app_imports(path.read_text(encoding="utf-8")))
+                 for path in APP.rglob("*.py")}
+    assert {path: names for path, names in offenders.items() if names} == {}
+
+
+def test_the_internals_check_sees_each_spelling():
+    for text in ("from sdbd.descent.state import GROUND\n", "import sdbd.descent.state\n", "from sdbd import descent\n",
+                 "def f():\n    from sdbd.descent import state\n"):
+        assert _internal(_app_imports(text)), text
+    assert _internal(_app_imports("from sdbd.trace import GROUND\nfrom sdbd import analysis\n")) == []
