@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import hashlib
 import signal
 import sys
 import threading
@@ -23,12 +22,13 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from ..atomic import append_line
 from ..checkpoint import load_checkpoint, save_checkpoint
-from ..config import Config, default_input, parse_number
+from ..config import CLUSTER_FILE_BYTES, MESH_FILE_BYTES, Config, default_input, parse_number, positions_text_limit
 from ..deposition import Deposition
 from ..errors import ConfigError
 from ..mesh import MeshOptions, convert
 from ..mixture import parse_size, parse_species
 from ..packing_files import read_positions, save_pile, write_positions
+from ..reading import file_digest
 from ..shapes import Shape
 from . import outputs
 
@@ -94,13 +94,6 @@ def add_mesh_arguments(parser, flag: str, text: str) -> None:
     group.add_argument("--no-volume-match", action="store_true", help="keep multisphere's radii (by default they are offset so the union has the mesh's volume)")
 
 
-def _digest(path: str) -> str:
-    try:
-        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
-    except OSError as error:
-        raise ConfigError("file", path, f"a readable file ({error.strerror})") from None
-
-
 def particle_configuration(args) -> tuple[dict, str]:
     """The shape keywords of `Config` (shape, size, species) and an id for checkpoints."""
     options = mesh_options(args)
@@ -117,12 +110,12 @@ def particle_configuration(args) -> tuple[dict, str]:
     elif args.mesh:
         fit = convert(args.mesh, options)
         keywords["shape"] = fit.shape
-        shape_id = "mesh:" + _digest(args.mesh) + ":" + options.text()
+        shape_id = "mesh:" + file_digest(args.mesh, "mesh", MESH_FILE_BYTES) + ":" + options.text()
         if not args.quiet:
             print("\n".join(f"mesh {args.mesh}: {line}" for line in fit.report.lines()), file=sys.stderr)
     elif args.custom:
         keywords["shape"] = Shape.from_file(args.custom)
-        shape_id = "custom:" + _digest(args.custom)
+        shape_id = "custom:" + file_digest(args.custom, "custom", CLUSTER_FILE_BYTES)
     else:
         n = parse_number("n", args.n, int)
         text = str(args.particle).strip()
@@ -243,13 +236,15 @@ def configuration(args: argparse.Namespace) -> tuple[Config, dict, object]:
     if args.boundary:
         fixed = read_positions(args.boundary, 1, inputs.cell.box)
         boundary = (fixed.centres, fixed.radii)
-        boundary_id = hashlib.sha256(Path(args.boundary).read_bytes()).hexdigest()
+        boundary_id = file_digest(args.boundary, "boundary", positions_text_limit())
     try:
         config = Config(
             count=count, dphi=dphi, seed=seed, redrop=bool(redrop), cell=inputs.cell,
             rng=args.rng, boundary=boundary, **keywords,
         )
     except ConfigError as error:
+        if error.parameter == "size":
+            raise ConfigError("size-distribution", args.size_distribution, error.allowed) from None
         if error.parameter != "cell":
             raise
         if Path("input").is_file():

@@ -44,7 +44,9 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
+from ..config import SPEC_FILE_BYTES
 from ..errors import ConfigError
+from ..reading import read_text
 from .identity import Case
 from .values import DEFAULTS, KEYS, PARTICLE_KEYS, SpecFiles, case_of
 
@@ -63,19 +65,28 @@ _TABLES = ("defaults", "grid", "cases")
 def load_spec(path: str | os.PathLike) -> list[Case]:
     """The cases of the TOML spec at ``path`` (file paths in it are relative to its folder)."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as error:
-        raise ConfigError("spec", str(path), f"a readable TOML file ({getattr(error, 'strerror', error)})") from None
+    text = read_text(path, "spec", SPEC_FILE_BYTES, errors="strict")
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as error:
         raise ConfigError(f"spec {path}", "TOML syntax", f"valid TOML ({error})") from None
+    except RecursionError:
+        raise ConfigError(f"spec {path}", "arrays or tables nested too deep", NESTING_ALLOWED) from None
     return expand(data, path.parent)
+
+
+NESTING_ALLOWED = "values nested a few levels deep (a list of mixtures is the deepest a spec needs: 4)"
 
 
 def expand(data: dict, base: str | os.PathLike = ".") -> list[Case]:
     """The cases of a spec given as a dict (the parsed TOML); duplicates are dropped."""
+    try:
+        return _expand(data, base)
+    except RecursionError:  # a value nested thousands deep, given as a dict
+        raise ConfigError("spec", "values nested too deep", NESTING_ALLOWED) from None
+
+
+def _expand(data: dict, base: str | os.PathLike) -> list[Case]:
     if not isinstance(data, dict):
         raise ConfigError("spec", type(data).__name__, "a table of [defaults], [grid], [[cases]]")
     for name in data:

@@ -5,7 +5,6 @@ them. An error names the block, the key, the value and what is allowed (`ConfigE
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 import numbers
@@ -13,11 +12,12 @@ import re
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from ..config import Cell, Config
+from ..config import CLUSTER_FILE_BYTES, MESH_FILE_BYTES, Cell, Config, positions_text_limit
 from ..errors import ConfigError
 from ..mesh import MeshOptions, convert
 from ..mixture import SizeDistribution, parse_size, parse_species
 from ..packing_files import read_positions
+from ..reading import file_digest
 from ..shape_library import ALIASES, LIBRARY
 from ..shapes import Shape
 from .identity import Case, distribution_identity, folder_name, shape_digest
@@ -226,7 +226,7 @@ class SpecFiles:
                 shape = Shape.from_file(path)
             except ConfigError as error:
                 raise ConfigError(f"{where}.custom", value, f"{error.parameter}: {error.allowed}") from None
-            self.shapes[value] = (shape, hashlib.sha256(path.read_bytes()).hexdigest())
+            self.shapes[value] = (shape, file_digest(path, f"{where}.custom", CLUSTER_FILE_BYTES))
         return self.shapes[value]
 
     def boundary(self, where: str, value, cell: Cell) -> tuple[tuple, str]:
@@ -237,7 +237,7 @@ class SpecFiles:
                 fixed = read_positions(path, 1, cell.box)
             except ConfigError as error:
                 raise ConfigError(f"{where}.boundary", value, f"{error.parameter}: {error.allowed}") from None
-            digest = hashlib.sha256(path.read_bytes()).hexdigest()
+            digest = file_digest(path, f"{where}.boundary", positions_text_limit())
             self.boundaries[key] = ((fixed.centres, fixed.radii), digest)
         return self.boundaries[key]
 
@@ -259,7 +259,7 @@ class SpecFiles:
             cache_key = (str(path), json.dumps(options.given(), sort_keys=True))
             if cache_key not in self.meshes:
                 shape = convert(path, options).shape
-                self.meshes[cache_key] = (shape, hashlib.sha256(path.read_bytes()).hexdigest())
+                self.meshes[cache_key] = (shape, file_digest(path, f"{where}.mesh", MESH_FILE_BYTES))
         except ConfigError as error:
             raise ConfigError(f"{where}.mesh", value, _allowed(error, "")) from None
         shape, digest = self.meshes[cache_key]
