@@ -1,14 +1,12 @@
-"""The grid searches against naive twins that try every fixed sphere in every periodic image:
-the collision search along an arc (dense sampling of the rotation, then bisection) and the
-free fall, on small cells so that arcs and columns cross the periodic boundary."""
+"""The grid searches against their naive twins (`tests.naive.collisions`, `tests.naive.fall`), which
+try every fixed sphere in every periodic image: the collision search along an arc (dense sampling
+of the rotation, then bisection) and the free fall, on small cells so that arcs and columns cross
+the periodic boundary."""
 
 from __future__ import annotations
 
-import itertools
-
 import numpy as np
 import pytest
-from scipy.optimize import brentq
 
 from sdbd.config import TOLERANCES
 from sdbd.descent.falling import fall
@@ -27,7 +25,7 @@ fall, earliest_collision, no_candidate, rotation_frame, horizontal_axis = (  # i
 BOX = 400.0
 RNG = np.random.default_rng(88)
 RULES = make_rules(TOLERANCES, 0.01)
-IMAGES = [np.array((BOX * i, BOX * j, 0.0)) for i, j in itertools.product((-1, 0, 1), repeat=2)]
+IMAGES = naive.images((BOX, BOX))
 
 
 def v(a):
@@ -47,17 +45,6 @@ def random_pile(count, cluster, cluster_radii, radius=30.0):
     return pile
 
 
-def first_entry(k_path, q, reach, end):
-    """First angle in [0, end] at which the sampled path comes within ``reach`` of ``q``."""
-    grid = np.linspace(0.0, end, 4001)
-    gap = np.linalg.norm(k_path(grid) - q, axis=1) - reach
-    inside = np.flatnonzero(gap < 0)
-    if not len(inside):
-        return None
-    i = inside[0]
-    return brentq(lambda t: float(np.linalg.norm(k_path(np.array([t]))[0] - q) - reach), grid[i - 1], grid[i], xtol=1e-14)
-
-
 def test_collision_search_along_an_arc_matches_every_image_sampled():
     across = hits = 0
     for case in range(40):
@@ -75,31 +62,18 @@ def test_collision_search_along_an_arc_matches_every_image_sampled():
             ClusterSpheres(world, radii), frame, bottom, Excluded(NONE, NONE, NONE, NONE),
             pile.kernel_arrays(), RULES, no_candidate(), ONE_COLLISION,
         )
-        expected = None
-        axis = np.asarray(n)
-        for k in range(3):
-            def path(t, k=k):
-                return naive.rotate(world[k], p, n, t)
-            foot = p + np.dot(world[k] - p, axis) * axis
-            rho = np.linalg.norm(world[k] - foot)
-            for j in range(pile.count):
-                for shift in IMAGES:
-                    q = pile.centres[j] + shift
-                    h = np.dot(q - foot, axis)
-                    if np.hypot(h, np.linalg.norm(q - foot - h * axis) - rho) > 61.0:
-                        continue  # farther than reach from every point of the circle
-                    phi = first_entry(path, q, 60.0, bottom)
-                    if phi is not None and (expected is None or phi < expected[0]):
-                        expected = (phi, k, j, shift)
+        found = naive.collisions(world, radii, p, n, pile.centres[: pile.count], pile.radii[: pile.count], (BOX, BOX),
+                                 lo=0.0, hi=bottom)
+        expected = min(found, key=lambda hit: hit[0]) if found else None
         if expected is None:
             assert best.kind == -1, f"case {case}: a collision the sampling does not see"
             continue
         hits += 1
-        across += bool(np.any(expected[3]))
+        across += bool(np.any(expected[3] != pile.centres[expected[2]]))
         assert best.kind == ONE_COLLISION, f"case {case}: missed {expected}"
         assert best.angle == pytest.approx(expected[0], abs=1e-8)
         assert (best.sphere, best.fixed) == expected[1:3]
-        assert np.allclose(best.image, pile.centres[expected[2]] + expected[3])
+        assert np.allclose(best.image, expected[3])
     assert hits >= 10 and across >= 2  # collisions found, some through a periodic image
 
 
@@ -113,15 +87,8 @@ def test_fall_matches_every_image_tried():
         state = np.zeros(1, STATE)
         state["tabu_sphere"] = state["tabu_fixed"] = NONE
         drop = fall(world, radii, pile.kernel_arrays(), state[0], TOLERANCES.eps_z)
-        expected, via = min(world[k, 2] - radii[k] for k in range(4)), None  # the floor
-        for k, j, shift in itertools.product(range(4), range(pile.count), IMAGES):
-            q = pile.centres[j] + shift
-            sigma = np.hypot(*(world[k, :2] - q[:2]))
-            reach = radii[k] + 30.0
-            if sigma < reach:
-                d = world[k, 2] - (q[2] + np.sqrt(reach**2 - sigma**2))
-                if 0 <= d < expected:
-                    expected, via = d, shift
-        across += via is not None and bool(np.any(via))
+        expected, _, j, q = naive.fall(world, radii, pile.centres[: pile.count], pile.radii[: pile.count], (BOX, BOX),
+                                       TOLERANCES.eps_z)
+        across += j != naive.GROUND and bool(np.any(q != pile.centres[j]))
         assert drop == pytest.approx(expected, abs=1e-9), f"case {case}"
     assert across >= 3
