@@ -8,6 +8,8 @@ values (a button's ``value = True`` is a click).
 
 from __future__ import annotations
 
+import io
+import json
 import time
 import urllib.request
 
@@ -343,7 +345,11 @@ def test_open_positions_file_shows_its_spheres_and_figures(positions_file):
         click(app.gui.gui_trace_particle)
         assert "no descents to replay" in app.gui.gui_message.content and app.replays.state is None
         assert "no descents" in app.gui.gui_replay_info.content
-        assert len(app.exports.pile_file(None)) > 0
+        with np.load(io.BytesIO(app.exports.pile_file(None))) as pile:  # the file's own spheres, read by numpy
+            np.testing.assert_array_equal(pile["centres"], expected.centres)
+            np.testing.assert_array_equal(pile["radii"], expected.radii)
+            np.testing.assert_array_equal(pile["particle"], np.repeat(np.arange(30), 13))
+            assert json.loads(str(pile["header"]))["metadata"] == {"source": "spiky30.txt", "settled": 30}
 
         click(app.gui.gui_start)  # "Start new pile" deposits again
         assert app.opened is None

@@ -9,6 +9,7 @@ from __future__ import annotations
 import gzip
 import json
 
+import numpy as np
 import pytest
 
 from sdbd.cli import main
@@ -41,36 +42,40 @@ def redrop_report(tmp_path_factory, warm_numba, tools):
     return verify_json(tools, tmp_path_factory.mktemp("v"), tools.SPIKY_4000, "0.003", "1", "3", "1")
 
 
-def _check_report(report: dict, particles: int) -> None:
+def _check_report(report: dict, particles: int, largest: float) -> None:
+    """The report's keys, its particles, the tolerance (1e-6: the README's and the reference's
+    acceptance test) and a largest deviation below ``largest``."""
     assert KEYS <= set(report), sorted(KEYS - set(report))
     assert report["particles"] == particles
-    assert 0 < report["tolerance"] <= 1e-6
-    assert 0 <= report["max_deviation"]
-    assert report["events_mean"] >= 1
+    assert report["tolerance"] == 1e-6
+    assert 0 <= report["max_deviation"] <= largest
 
 
 def test_spiky_all_1000_match(spiky_report):
     code, report = spiky_report
-    _check_report(report, 1000)
+    _check_report(report, 1000, 1e-8)  # the reference's README: all within 7.3e-9 (this one 7.7e-9)
     assert code == 0
     assert report["matched"] == 1000
     assert report["first_mismatch"] is None
     assert report["max_deviation"] <= report["tolerance"]
     assert report["redrops"] == 0  # README: neither nudges nor redrops in the N = 1000 runs
     assert report.get("mismatches", []) == []
-    # README: 11.3 events per particle for spiky n = 3, N = 1000
-    assert report["events_mean"] == pytest.approx(11.3, rel=0.05)
+    # the original's 11.3 events per particle for spiky n = 3, N = 1000 (to its printed digit)
+    assert report["events_mean"] == pytest.approx(11.3, abs=0.05)
 
 
-def test_spheres_all_1000_match(spheres_report):
+def test_spheres_all_1000_match(spheres_report, tools):
     code, report = spheres_report
-    _check_report(report, 1000)
+    _check_report(report, 1000, 1e-10)  # README: the largest deviation 4.5e-11
     assert code == 0
     assert report["matched"] == 1000
     assert report["first_mismatch"] is None
     assert report["redrops"] == 0
-    # README: float64 gives 1.97 events per sphere (the reference's 2.1 comes from a rounding tie)
-    assert 1.5 < report["events_mean"] < 2.5
+    # at least one event (the fall) per sphere and one more for each resting on spheres (read from
+    # the original's file); at most the reference's 2.1, which a rounding tie raises (its README)
+    positions = tools.load_positions(tools.SPHERES_1000)
+    on_spheres = float(np.mean(positions[:, 2] - positions[:, 3] > 1e-6))
+    assert 1.0 + on_spheres <= report["events_mean"] <= 2.1
 
 
 def test_plain_output_exit_code_zero(tmp_path, tools):
@@ -84,14 +89,14 @@ def test_plain_output_exit_code_zero(tmp_path, tools):
 
 def test_count_checks_only_the_first_particles(tmp_path, tools):
     code, report = verify_json(tools, tmp_path, tools.SPIKY_1000, "0.01", "1", "3", "1", "--count", "50")
-    _check_report(report, 50)
+    _check_report(report, 50, 1e-8)
     assert code == 0 and report["matched"] == 50 and report["first_mismatch"] is None
 
 
 @pytest.mark.slow
 def test_redropped_particles_match(redrop_report):
     code, report = redrop_report
-    _check_report(report, 4000)
+    _check_report(report, 4000, 1e-4)  # README: the three that miss are off by 3e-6 to 3.5e-5
     assert report["redrops"] == 3
     assert report["matched"] >= 0.99 * 4000
     failing = [item["particle"] for item in report["mismatches"]]

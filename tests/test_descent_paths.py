@@ -142,7 +142,7 @@ def test_batch_equals_step_through_a_redrop():
     batch.run()
     for _ in range(config.count):
         steps.step()
-    assert batch.redrops >= 1
+    assert batch.redrops == 1 and np.flatnonzero(batch.outcomes().redrops).tolist() == [47]
     same_run(batch, steps)
 
 

@@ -16,10 +16,16 @@ from sdbd.voxels import union_properties
 NEW = ("rod", "disc", "prolate", "oblate", "tetrapod", "helix", "dimer", "trimer")
 
 
+#: spheres of each shape with its defaults (n = 3), as docs/shapes.md lists them
+SPHERES = {"sphere": 1, "spiky": 6 * 3 - 5, "cube": 3**3 - 1**3, "rod": 5, "disc": 23, "prolate": 13, "oblate": 81,
+           "tetrapod": 17, "helix": 27, "dimer": 2, "trimer": 3}
+
+
 def test_every_library_name_builds_through_from_name():
+    assert set(LIBRARY) == set(SPHERES)
     for name in LIBRARY:
         shape = Shape.from_name(name, 3)
-        assert len(shape.radii) >= 1 and shape.name == name
+        assert len(shape.radii) == SPHERES[name] and shape.name == name
     for alias, name in (("spherocylinder", "rod"), ("coin", "disc"), ("spiral", "helix"), ("1", "spiky")):
         assert Shape.from_name(alias, 3).name == name
 
