@@ -86,23 +86,22 @@ _STATE_FIELDS = [
     ("event_fixed", np.int64),
     ("draws", np.int64),  # draws from the random stream during this descent (degeneracy nudges)
 ]
-#: One cluster's descent state.
-STATE = np.dtype(_STATE_FIELDS)
+#: One cluster's descent state. A record dtype: numpy reads and writes its fields as attributes
+#: too, as numba does (the same numba type as the plain structured dtype), so that the kernels also
+#: run as Python under ``NUMBA_DISABLE_JIT``.
+STATE = np.dtype((np.record, _STATE_FIELDS))
 #: One event of a trace: the state after it, its motion (a fall by ``drop``, or a rotation by
 #: ``angle`` about the axis through ``axis_point`` along ``axis_direction``), the pose after it
 #: (with the periodic ``wrap`` of the centre of mass applied).
-TRACE_EVENT = np.dtype(
-    _STATE_FIELDS
-    + [
-        ("axis_point", np.float64, 3),
-        ("axis_direction", np.float64, 3),
-        ("angle", np.float64),
-        ("drop", np.float64),
-        ("rotation", np.float64, (3, 3)),
-        ("centre", np.float64, 3),
-        ("wrap", np.float64, 2),
-    ]
-)
+TRACE_EVENT = np.dtype((np.record, _STATE_FIELDS + [
+    ("axis_point", np.float64, 3),
+    ("axis_direction", np.float64, 3),
+    ("angle", np.float64),
+    ("drop", np.float64),
+    ("rotation", np.float64, (3, 3)),
+    ("centre", np.float64, 3),
+    ("wrap", np.float64, 2),
+]))
 
 
 class Rules(NamedTuple):
