@@ -63,6 +63,7 @@ def sphere_pixels(image: np.ndarray) -> np.ndarray:
     return flat[(np.abs(flat - background).sum(axis=1) > 40) & (spread > 25)]
 
 
+@pytest.mark.slow  # two browsers, 25 s
 def test_two_browsers_scene_colours_clicks_and_a_disconnect(app, browsers):
     known: dict = {}
     for browser in browsers:  # connect one after the other to know which client is which

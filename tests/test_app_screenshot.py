@@ -29,6 +29,7 @@ def _not_blank(image: np.ndarray) -> float:
     return float((np.abs(image.astype(int) - background).sum(axis=2) > 40).mean())
 
 
+@pytest.mark.slow  # a deposition and a render, 13 s; the loaded pile's render stays quick
 def test_screenshot_of_a_deposited_pile(tmp_path, capsys):
     out = tmp_path / "pile.png"
     code = sdbd(["screenshot", "--out", str(out), "--shape", "spiky", "--n", "3", "--count", "200",

@@ -79,6 +79,7 @@ def _capsule_stl() -> bytes:
     return data.getvalue()
 
 
+@pytest.mark.slow  # a mesh conversion in the app
 @pytest.mark.skipif(not mesh_available(), reason="needs sdbd[mesh]")
 def test_app_shows_an_uploaded_mesh_and_its_cluster_until_a_pile_starts(warm_numba):
     from sdbd.app.server import App

@@ -429,6 +429,7 @@ def test_ctrl_c_writes_the_particles_settled_so_far(tmp_path, warm_numba, tools)
     assert len(cms) == 1 and float(cms[0]) == pytest.approx(tools.filling_height(positions), rel=1e-12)
 
 
+@pytest.mark.slow  # a deposition on a boundary
 def test_boundary_spheres_come_first_and_carry_the_pile(tmp_path, warm_numba, tools):
     """--boundary: fixed spheres placed before deposition (here a row of floor spheres along
     y = 1500); they are written first, unchanged, and spheres dropped on them roll off them."""

@@ -51,6 +51,7 @@ def _check_report(report: dict, particles: int, largest: float) -> None:
     assert 0 <= report["max_deviation"] <= largest
 
 
+@pytest.mark.slow  # 1000 drops; the quick variant checks the first 50
 def test_spiky_all_1000_match(spiky_report):
     code, report = spiky_report
     _check_report(report, 1000, 1e-8)  # the reference's README: all within 7.3e-9 (this one 7.7e-9)
@@ -64,6 +65,7 @@ def test_spiky_all_1000_match(spiky_report):
     assert report["events_mean"] == pytest.approx(11.3, abs=0.05)
 
 
+@pytest.mark.slow  # 1000 drops; the quick variant checks the first 50 spiky
 def test_spheres_all_1000_match(spheres_report, tools):
     code, report = spheres_report
     _check_report(report, 1000, 1e-10)  # README: the largest deviation 4.5e-11
@@ -78,6 +80,7 @@ def test_spheres_all_1000_match(spheres_report, tools):
     assert 1.0 + on_spheres <= report["events_mean"] <= 2.1
 
 
+@pytest.mark.slow  # 100 drops through the console script
 def test_plain_output_exit_code_zero(tmp_path, tools):
     result = tools.run(["verify", tools.SPIKY_1000, "0.01", "1", "3", "1", "--count", "100"], tmp_path)
     assert result.returncode == 0, result.stderr

@@ -188,6 +188,7 @@ def test_trace_pose_is_the_engine_pose():
         trace.pose(len(trace), 0.5)
 
 
+@pytest.mark.slow  # two runs of a pile
 def test_request_stop_mid_run_then_continue_identically():
     """A stop requested from another thread while the batch kernel runs: the run returns with
     whole particles, the stream as before the particle in flight; cleared, it continues to the

@@ -297,6 +297,7 @@ def run_case(index: int, folder, checkpoint: bytes, capsys) -> tuple[str, str]:
     return outcome, ""
 
 
+@pytest.mark.slow  # 400 hostile runs; bad input stays quick in test_reliability, test_cli_deposit
 @pytest.mark.timeout(900)
 def test_fuzz_the_command_line(tmp_path_factory, checkpoint, monkeypatch, capsys):
     outcomes: dict[str, int] = {}

@@ -45,6 +45,7 @@ def _call(tmp_path, mode):
     return int(out.stdout.split()[-1])
 
 
+@pytest.mark.slow  # numba compiles in two fresh processes
 def test_numba_alone_loads_a_kernel_compiled_against_an_old_helper(tmp_path):
     """The defect the module exists for (if numba ever checks the callees itself, this fails and
     `sdbd.kernel_cache` can go)."""
@@ -54,6 +55,7 @@ def test_numba_alone_loads_a_kernel_compiled_against_an_old_helper(tmp_path):
     assert _call(tmp_path, "plain") == 1  # stale
 
 
+@pytest.mark.slow  # numba compiles in two fresh processes
 def test_a_changed_helper_is_recompiled_into_the_kernel(tmp_path):
     _toy(tmp_path, 1)
     assert _call(tmp_path, "keyed") == 1

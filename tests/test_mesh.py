@@ -18,7 +18,6 @@ from sdbd.voxels import union_properties
 
 if not mesh_available():
     pytest.skip("the optional multisphere package is not installed", allow_module_level=True)
-pytestmark = pytest.mark.slow  # conversions take seconds
 
 
 def ellipsoid(subdivisions: int = 4) -> trimesh.Trimesh:
@@ -32,6 +31,7 @@ def ellipsoid_fit():
     return convert(ellipsoid())
 
 
+@pytest.mark.slow  # a conversion takes seconds
 def test_a_sphere_mesh_becomes_one_sphere_of_its_radius():
     mesh = trimesh.creation.icosphere(subdivisions=3, radius=30.0)
     fit = convert(mesh)
@@ -44,6 +44,7 @@ def test_a_sphere_mesh_becomes_one_sphere_of_its_radius():
     assert 0 < raw - equivalent <= 1.5 * fit.report.voxel_size + 1e-9
 
 
+@pytest.mark.slow  # a conversion takes seconds
 def test_ellipsoid_default_volume_moments_and_dice(ellipsoid_fit):
     report = ellipsoid_fit.report
     mesh = ellipsoid()
@@ -57,12 +58,14 @@ def test_ellipsoid_default_volume_moments_and_dice(ellipsoid_fit):
     np.testing.assert_allclose(report.mesh_moments, np.linalg.eigvalsh(mesh.moment_inertia))
 
 
+@pytest.mark.slow  # a conversion takes seconds
 def test_the_cluster_is_in_its_centre_of_mass_frame_and_jittered(ellipsoid_fit):
     shape = ellipsoid_fit.shape
     np.testing.assert_allclose(union_properties(shape.centres, shape.radii, 240).centre_of_mass, 0, atol=0.05)
     assert shape.jitter and shape.jitter_size == pytest.approx(2e-4 * shape.radii.min())
 
 
+@pytest.mark.slow  # a conversion takes seconds
 def test_cluster_file_round_trip(ellipsoid_fit, tmp_path):
     path = tmp_path / "grain.txt"
     write_cluster(path, ellipsoid_fit.shape, ["a header"])
@@ -73,12 +76,14 @@ def test_cluster_file_round_trip(ellipsoid_fit, tmp_path):
     np.testing.assert_allclose(read.centre_of_mass, 0)
 
 
+@pytest.mark.slow  # a conversion takes seconds
 def test_size_is_the_volume_equivalent_diameter():
     fit = convert(ellipsoid(3), size=60.0, resolution=40)
     assert fit.report.volume == pytest.approx(math.pi / 6 * 60.0**3, rel=0.01)
     assert fit.report.scale == pytest.approx(60.0 / (6 * ellipsoid(3).volume / math.pi) ** (1 / 3))
 
 
+@pytest.mark.slow  # a conversion takes seconds
 def test_capsule_at_low_resolution():
     capsule = trimesh.creation.capsule(height=120.0, radius=30.0)
     fit = convert(capsule, resolution=30)
@@ -86,11 +91,13 @@ def test_capsule_at_low_resolution():
     assert fit.report.dice > 0.9
 
 
+@pytest.mark.slow  # a conversion takes seconds
 def test_spheres_caps_the_count():
     fit = convert(ellipsoid(3), spheres=3, resolution=40)
     assert fit.report.spheres <= 3
 
 
+@pytest.mark.slow  # a conversion takes seconds
 def test_bad_meshes_and_options(tmp_path):
     box = trimesh.creation.box((10, 10, 10))
     box.faces = box.faces[:-2]
@@ -119,6 +126,7 @@ def test_missing_multisphere_says_how_to_install():
     assert "pip install 'sdbd[mesh]'" in out
 
 
+@pytest.mark.slow  # a conversion takes seconds
 def test_shape_command_writes_the_cluster_and_the_report(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     ellipsoid(3).export("ell.stl")

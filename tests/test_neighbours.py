@@ -45,9 +45,10 @@ def random_pile(count, cluster, cluster_radii, radius=30.0):
     return pile
 
 
-def test_collision_search_along_an_arc_matches_every_image_sampled():
+@pytest.mark.parametrize("cases, least_hits", [(8, 1), pytest.param(40, 10, marks=pytest.mark.slow)])
+def test_collision_search_along_an_arc_matches_every_image_sampled(cases, least_hits):
     across = hits = 0
-    for case in range(40):
+    for case in range(cases):
         c = np.array((RNG.uniform(-30, 30) % BOX, RNG.uniform(-30, 30) % BOX, 200.0))
         offsets = RNG.uniform(-60, 60, (3, 3))
         world = c + offsets
@@ -74,12 +75,13 @@ def test_collision_search_along_an_arc_matches_every_image_sampled():
         assert best.angle == pytest.approx(expected[0], abs=1e-8)
         assert (best.sphere, best.fixed) == expected[1:3]
         assert np.allclose(best.image, expected[3])
-    assert hits >= 10 and across >= 2  # collisions found, some through a periodic image
+    assert hits >= least_hits and across >= least_hits // 5  # collisions found, some through an image
 
 
-def test_fall_matches_every_image_tried():
+@pytest.mark.parametrize("cases, least_across", [(10, 0), pytest.param(60, 3, marks=pytest.mark.slow)])
+def test_fall_matches_every_image_tried(cases, least_across):
     across = 0
-    for case in range(60):
+    for case in range(cases):
         c = np.array((RNG.uniform(-40, 40) % BOX, RNG.uniform(-40, 40) % BOX, 420.0))
         world = c + RNG.uniform(-70, 70, (4, 3))
         radii = RNG.uniform(20.0, 30.0, 4)
@@ -91,4 +93,4 @@ def test_fall_matches_every_image_tried():
                                        TOLERANCES.eps_z)
         across += j != naive.GROUND and bool(np.any(q != pile.centres[j]))
         assert drop == pytest.approx(expected, abs=1e-9), f"case {case}"
-    assert across >= 3
+    assert across >= least_across

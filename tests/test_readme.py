@@ -4,8 +4,8 @@ Every ```python block runs in a fresh interpreter (``python -c``, as pasted into
 empty folder holding a copy of ``docs/`` (the blocks name ``docs/sweep_example.toml``). Of the
 ```bash blocks, every ``sdbd ...`` command runs (in order, one folder per block; the parts of a
 line joined by ``&&`` that are not ``sdbd`` commands, such as ``pip install``, are the set-up's
-business and are left out), except those that cannot end or cannot run here, each named in
-`NOT_RUN`. A file the blocks take from the user, ``grain.stl``, is written first: an ellipsoid
+business and are left out), except those that cannot end, cannot run here or are not cheap, each
+named with its reason in `NOT_RUN`. A file the blocks take from the user, ``grain.stl``, is written first: an ellipsoid
 with semi-axes 90, 45, 45 (the fit report's mesh in docs/shapes.md). Nothing is made smaller: a
 block that takes more than a few seconds is marked slow.
 """
@@ -26,10 +26,12 @@ DOCUMENTS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 FENCE = re.compile(r"^```(\w*)\n(.*?)^```", re.MULTILINE | re.DOTALL)
 
 #: ``sdbd`` commands not run, with the reason: a server that runs until stopped, a sweep on a
-#: scheduler of the reader's cluster, Python that needs a batch system
+#: scheduler of the reader's cluster, the worked example's minutes of CPU
 NOT_RUN = {
     "sdbd serve": "runs until stopped (tests/test_app_server.py and .ci/smoke run it)",
     "--scheduler tcp://": "needs a Dask scheduler at that address",
+    "sweep docs/sweep_example.toml": "the worked example, 50 cases of 3000 particles, is not cheap "
+                                     "(tests/test_sweep.py runs smaller sweeps on local clusters)",
 }
 #: Python blocks not run: they start jobs on a batch system (SLURM) through dask-jobqueue
 NOT_RUN_PYTHON = {"SLURMCluster(": "starts SLURM jobs through dask-jobqueue"}

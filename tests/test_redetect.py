@@ -13,6 +13,7 @@ then the collapse, then the steepest feasible motion on all the contacts (`naive
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from sdbd.config import TOLERANCES
 from sdbd.descent.modes import contact_list
@@ -146,13 +147,14 @@ def state_contacts(state):
     return {(int(state["contact_sphere"][i]), int(state["fixed_sphere"][i])) for i in range(state["contacts"])}
 
 
-def test_redetect_finds_the_contacts_of_every_image_and_applies_the_rules():
+@pytest.mark.parametrize("cases, least", [(60, 0), pytest.param(240, 5, marks=pytest.mark.slow)])  # every kind seen: slow
+def test_redetect_finds_the_contacts_of_every_image_and_applies_the_rules(cases, least):
     rng = np.random.default_rng(808)
     seen = dict.fromkeys(
         ("through an image", "straddling", "near miss", "tabu kept out", "collapsed", "tabu averts collapse",
          "floor", "floor near miss", "fall", "single", "pair", "locked"), 0
     )
-    for case in range(240):
+    for case in range(cases):
         collapse, on_floor, cradle = case % 3 == 1, case % 5 == 4, case % 7 == 3
         world, radii, c, centres, fixed_radii, planted = make_case(rng, collapse, on_floor, cradle)
         pile = Pile((BOX, BOX), RMAX)
@@ -213,4 +215,4 @@ def test_redetect_finds_the_contacts_of_every_image_and_applies_the_rules():
         small_state, _ = run_redetect(world, radii, c, pile, tabu, 1)
         assert small_state["status"] == state["status"] and state_contacts(small_state) == state_contacts(state)
     print(seen)
-    assert all(count >= 5 for count in seen.values()), seen
+    assert all(count >= least for count in seen.values()), seen

@@ -53,6 +53,7 @@ def identical_spheres(path, count: int = 20_000) -> None:
 # ---- 1. a degenerate pile: overlaps counted, memory bounded -------------------------------------
 
 
+@pytest.mark.slow  # 20 000 spheres analysed
 def test_identical_spheres_are_counted_not_listed(tmp_path, monkeypatch, capsys):
     path = tmp_path / "same.gz"
     identical_spheres(path)
@@ -66,6 +67,7 @@ def test_identical_spheres_are_counted_not_listed(tmp_path, monkeypatch, capsys)
     assert summary["mean_contacts"] is None and "degenerate pile" in summary["pair_search_note"]
 
 
+@pytest.mark.slow  # 20 000 spheres analysed in a fresh process
 def test_identical_spheres_analysis_memory_is_bounded(tmp_path):
     """tracemalloc sees numpy's buffers: listing the 2e8 pairs took 4.8 GB, counting them takes
     a few MB (the limit here, 64 MB, is ~3 kB per sphere)."""

@@ -97,6 +97,7 @@ def test_import_and_a_deposition_change_nothing_outside_sdbd(warm_numba):
     assert "sdbd.deposition" in report["new"] and "numba" in report["new"]
 
 
+@pytest.mark.slow
 def test_the_check_sees_an_import_hook_a_fake_module_and_numbas_blas_state(warm_numba):
     """The mutation check of the test above: what the engine once did on import is seen."""
     control = python(without_sdbd(*ENGINE_IMPORTS))
@@ -109,6 +110,7 @@ def test_the_check_sees_an_import_hook_a_fake_module_and_numbas_blas_state(warm_
             _check_nothing_changed(report, control)
 
 
+@pytest.mark.slow
 def test_a_mesh_conversion_leaves_no_multisphere_module_behind(warm_numba):
     from sdbd.mesh import mesh_available
 
@@ -167,6 +169,7 @@ def test_import_removes_no_file_and_warns_of_a_stale_cache(tmp_path):
     assert "4 files" in report["warnings"][0][1] and "prepare_process" in report["warnings"][0][1]
 
 
+@pytest.mark.slow  # four fresh processes; the dropping itself is quick in test_kernel_cache
 def test_prepare_process_and_the_sdbd_command_drop_the_stale_cache(tmp_path):
     package = _engine_copy(tmp_path)
     env = _own_cache_env(tmp_path)
@@ -204,6 +207,7 @@ print(json.dumps({**extra, "det": scipy.linalg.det([[1.0, 2.0], [3.0, 4.0]]), "d
 """
 
 
+@pytest.mark.slow  # three fresh processes
 def test_the_sdbd_command_skips_numbas_blas_probe(tmp_path, warm_numba, tools):
     """numba's BLAS probe would import all of scipy.linalg (0.3-0.5 s of every start); the command
     owns its process and skips it. SciPy and numba's own BLAS (np.dot) still work afterwards."""

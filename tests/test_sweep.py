@@ -365,6 +365,7 @@ def test_ctrl_c_stops_the_sweep_cleanly_and_writes_the_table_of_what_finished(tm
     assert set(table["status"]) <= {"done", "missing"}
 
 
+@pytest.mark.slow  # a sweep command
 def test_a_folder_of_other_parameters_under_a_case_name_is_an_error(tmp_path, tools):
     spec = write_spec(tmp_path, '[grid]\nshape = "sphere"\ncount = 3\n')
     case = load_spec(spec)[0]
