@@ -143,7 +143,7 @@ def test_batch_equals_step_through_a_redrop():
     batch.run()
     for _ in range(config.count):
         steps.step()
-    assert batch.redrops >= 1
+    assert batch.redrops == 1 and np.flatnonzero(batch.outcomes().redrops).tolist() == [47]
     same_run(batch, steps)
 
 
@@ -189,6 +189,7 @@ def test_trace_pose_is_the_engine_pose():
         trace.pose(len(trace), 0.5)
 
 
+@pytest.mark.slow  # two runs of a pile
 def test_request_stop_mid_run_then_continue_identically():
     """A stop requested from another thread while the batch kernel runs: the run returns with
     whole particles, the stream as before the particle in flight; cleared, it continues to the
