@@ -8,6 +8,8 @@ values (a button's ``value = True`` is a click).
 
 from __future__ import annotations
 
+import io
+import json
 import time
 import urllib.request
 
@@ -23,13 +25,13 @@ from sdbd.deposition import Deposition
 from sdbd.errors import ConfigError
 from sdbd.packing import Packing
 from sdbd.packing_files import save_pile, write_positions
-from sdbd.shapes import Shape
+from sdbd.shape_library import spiky
 
 from .waiting import wait_for
 
 
 def small(count: int = 40, **kwargs) -> Config:
-    return Config(shape=Shape.spiky(3), count=count, seed=1, **kwargs)
+    return Config(shape=spiky(3), count=count, seed=1, **kwargs)
 
 
 @pytest.fixture
@@ -56,7 +58,7 @@ def upload(button, name: str, content: bytes) -> None:
 @pytest.fixture(scope="module")
 def positions_file(tmp_path_factory):
     """A positions file of 30 spiky n = 3 particles (13 spheres each)."""
-    deposition = Deposition(Config(shape=Shape.spiky(3), count=30))
+    deposition = Deposition(Config(shape=spiky(3), count=30))
     deposition.run()
     path = tmp_path_factory.mktemp("piles") / "spiky30.txt"
     write_positions(path, deposition.packing())
@@ -344,7 +346,11 @@ def test_open_positions_file_shows_its_spheres_and_figures(positions_file):
         click(app.gui.gui_trace_particle)
         assert "no descents to replay" in app.gui.gui_message.content and app.replays.state is None
         assert "no descents" in app.gui.gui_replay_info.content
-        assert len(app.exports.pile_file(None)) > 0
+        with np.load(io.BytesIO(app.exports.pile_file(None))) as pile:  # the file's own spheres, read by numpy
+            np.testing.assert_array_equal(pile["centres"], expected.centres)
+            np.testing.assert_array_equal(pile["radii"], expected.radii)
+            np.testing.assert_array_equal(pile["particle"], np.repeat(np.arange(30), 13))
+            assert json.loads(str(pile["header"]))["metadata"] == {"source": "spiky30.txt", "settled": 30}
 
         click(app.gui.gui_start)  # "Start new pile" deposits again
         assert app.opened is None

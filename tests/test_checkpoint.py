@@ -399,14 +399,15 @@ def test_a_damaged_identity_is_refused(tmp_path, monkeypatch, capsys, small_chec
 
 
 def test_the_identity_holds_every_parameter_exactly():
-    from sdbd import Config, Shape
+    from sdbd import Config
     from sdbd.mixture import SizeDistribution
+    from sdbd.shape_library import rod
 
-    config = Config(shape=Shape.rod(4), count=7, dphi=0.1 + 0.2, seed=5, size=SizeDistribution("normal", 1.0, 0.1))
+    config = Config(shape=rod(4), count=7, dphi=0.1 + 0.2, seed=5, size=SizeDistribution("normal", 1.0, 0.1))
     identity = checkpoint.run_identity(config, {"files": {"x": "abc"}})
     assert identity["dphi"] == 0.1 + 0.2 and identity["size"]["spread"] == 0.1
     assert identity["cell"]["nx"] == 25 and identity["tolerances"]["eps"] == config.tolerances.eps
     assert identity == json.loads(json.dumps(identity))  # what the checkpoint's JSON holds, exactly
-    other = checkpoint.run_identity(Config(shape=Shape.rod(4), count=7, dphi=0.30000000000000004 + 1e-16, seed=5,
+    other = checkpoint.run_identity(Config(shape=rod(4), count=7, dphi=0.30000000000000004 + 1e-16, seed=5,
                                            size=SizeDistribution("normal", 1.0, 0.1)), {"files": {"x": "abd"}})
     assert checkpoint.differences(identity, other) == ["dphi", "inputs.files.x"]

@@ -17,7 +17,7 @@ from sdbd.config import Cell, Config
 from sdbd.deposition import Deposition
 from sdbd.packing_files import format_positions
 from sdbd.pile import Pile
-from sdbd.shapes import Shape
+from sdbd.shape_library import spiky
 
 CELL = Cell.square(900.0)
 
@@ -56,7 +56,7 @@ def test_the_count_from_first_is_what_the_later_spheres_add():
 
 
 def _run(count: int = 30) -> Deposition:
-    run = Deposition(Config(shape=Shape.spiky(3), count=count, cell=CELL, seed=2))
+    run = Deposition(Config(shape=spiky(3), count=count, cell=CELL, seed=2))
     return run
 
 

@@ -24,7 +24,7 @@ from ..errors import ConfigError
 from ..packing_files import write_positions
 from ..reading import file_digest, read_text
 from .case import Outcome
-from .spec import Case
+from .identity import Case
 
 CASES = "cases"
 CASE_FILE = "case.json"
