@@ -78,6 +78,20 @@ ANALYSIS_BYTES_PER_SPHERE = 1500
 """Peak memory of reading and analysing a pile per sphere: measured 430 B (`sdbd analyze` of a
 2.5 million sphere lattice, 1.27 GB peak), plus the pair lists at their cap of 24 per sphere
 (576 B), plus margin."""
+MAX_SWEEP_CASES = 10_000
+"""Cases of one sweep at most (before duplicates are dropped), counted from the lengths of its
+lists and ranges before any case is made; also the most values of one range ``{first, last,
+step}`` or ``{first, last, num}``. Ten thousand one-minute cases are a week of a machine."""
+MAX_MESH_VOXELS = 20_000_000
+"""Voxels of one mesh conversion at most (multisphere's grid: ``resolution`` voxels across the
+mesh's shortest bounding-box edge, so a box of resolution 270 or a 1 x 1 x 10^5 needle of
+resolution 1 reach it; also the sampling grid of ``cells`` per longest edge, counted as a cube)."""
+MESH_BYTES_PER_VOXEL = 400
+"""Peak memory of a mesh conversion per voxel of its grid and per unit of the bounding box's
+elongation (longest / shortest edge): an elongated mesh takes more per voxel. Measured peaks
+against this estimate: a box, resolution 150 (3.7 million voxels) 1.26 GB (1.5 GB estimated),
+resolution 250 2.6 GB (6.5); a 1 x 1 x 20 box, resolution 15 (0.12 million voxels) 0.99 GB
+(0.98), resolution 30 3.4 GB (5.9), resolution 60 12.6 GB (41)."""
 MEMORY_SHARE = 0.5
 """Share of the machine's physical memory one run may plan to use."""
 

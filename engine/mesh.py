@@ -42,7 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import MESH_FILE_BYTES, parse_number
+from .config import MAX_MESH_VOXELS, MESH_BYTES_PER_VOXEL, MESH_FILE_BYTES, memory_limit, parse_number
 from .errors import ConfigError
 from .reading import check_file
 from .shapes import Shape
@@ -357,6 +357,7 @@ def convert(source, options: MeshOptions | None = None, *, name: str | None = No
         precision = PRECISION
     match_volume = options.match_volume
     mesh.apply_scale(factor)
+    check_voxels(mesh.extents, resolution, cells, name or str(source))
     reconstruction = _multisphere()
     with contextlib.redirect_stdout(io.StringIO()):  # it prints why it stopped
         try:
@@ -402,6 +403,57 @@ def convert(source, options: MeshOptions | None = None, *, name: str | None = No
         seconds=time.perf_counter() - started,
     )
     return MeshFit(shape, report, mesh)
+
+
+PADDING = 2
+"""Empty voxels multisphere adds on each side of its grid (``padding``)."""
+
+
+def grid_voxels(extents, resolution: int) -> int | float:
+    """Voxels of multisphere's grid for a mesh of bounding box ``extents``: ``resolution`` voxels
+    across the shortest edge, each edge's voxels + 2 at most (trimesh's grid of a centred mesh
+    takes a voxel beyond each end), `PADDING` on each side: an upper bound of what
+    ``mesh.voxelized(min(extents) / resolution)`` makes, counted without making it."""
+    extents = [float(e) for e in extents]
+    pitch = min(extents) / resolution
+    if not pitch > 0:
+        return math.inf
+    voxels = 1.0
+    for edge in extents:
+        voxels *= math.ceil(min(edge / pitch, 1e18)) + 2 + 2 * PADDING
+    return voxels
+
+
+def check_voxels(extents, resolution: int, cells: int, name: str) -> None:
+    """Refuse a conversion whose voxel grid (`grid_voxels`) or sampling grid (``cells`` cubed)
+    exceeds `MAX_MESH_VOXELS`, or whose memory (`MESH_BYTES_PER_VOXEL` per voxel and unit of
+    elongation) exceeds the run's, before anything is voxelised; the error says the largest
+    resolution that fits."""
+    if cells**3 > MAX_MESH_VOXELS:
+        raise ConfigError("cells", cells, f"at most {int(MAX_MESH_VOXELS ** (1 / 3))} "
+                                          f"(a sampling grid of at most {MAX_MESH_VOXELS} voxels)")
+    extents = [float(e) for e in extents]
+    elongation = max(extents) / min(extents) if min(extents) > 0 else math.inf
+    memory = memory_limit()
+
+    def fits(division: int) -> bool:
+        voxels = grid_voxels(extents, division)
+        return voxels <= MAX_MESH_VOXELS and voxels * MESH_BYTES_PER_VOXEL * elongation <= memory
+
+    if fits(resolution):
+        return
+    largest, step = 0, 1 << 20
+    while step:  # the largest resolution that fits (the voxels grow with it)
+        if fits(largest + step):
+            largest += step
+        step >>= 1
+    voxels = grid_voxels(extents, resolution)
+    box = " x ".join(f"{e:.4g}" for e in extents)
+    advice = f"at most {largest} for this mesh" if largest else "none for this mesh: it is too elongated"
+    raise ConfigError("resolution", resolution,
+                      f"a resolution giving at most {MAX_MESH_VOXELS} voxels and {memory / 1e9:.3g} GB (mesh {name}, "
+                      f"bounding box {box}: {voxels:.3g} voxels, about "
+                      f"{voxels * MESH_BYTES_PER_VOXEL * elongation / 1e9:.3g} GB); {advice}")
 
 
 def from_mesh(source, **options) -> Shape:

@@ -16,6 +16,11 @@ A shape spec names a shape and its parameters: ``rod``, ``rod:aspect=4``, ``spik
 ``trimer:overlap=0.3,angle=120``. `LIBRARY` lists every name with its parameters as data (name,
 default, meaning, the values allowed), from which the constructors check their arguments and the
 command's help and the app's fields can be made.
+
+Every shape's number of spheres follows from its parameters (`spheres_of`, one formula per entry,
+the constructor's own arithmetic): each constructor refuses more than `MAX_CLUSTER_SPHERES` before
+it allocates anything, so ``rod:aspect=1e300`` or ``helix:turns=1e7`` is one error, at once, from
+the Python API, the command line, a species, ``sdbd shape``, a sweep and the page alike.
 """
 
 from __future__ import annotations
@@ -154,16 +159,41 @@ def _check_n(n: object) -> int:
     return int(n)
 
 
+def _ceil(x: float) -> int | float:
+    """``math.ceil`` of a size; a size beyond 2**53 (or not finite) stays a float, so that what huge
+    parameters would build is compared with the limit, never built (ceil(inf) raises)."""
+    return math.ceil(x) if abs(x) < 2.0**53 else x
+
+
 def _even_ring(radius: float, spacing: float) -> int:
     """Spheres on a ring: even (so the ring is centrosymmetric), neighbours <= spacing apart."""
     return 2 * max(1, math.ceil(math.pi * radius / spacing))
+
+
+def _ring_count(rho_max: float, spacing: float) -> int | float:
+    """Rings of `_rings` (the centre point not counted)."""
+    return _ceil(rho_max / spacing - 1e-12)
+
+
+def _rings_spheres(rho_max: float, spacing: float) -> int | float:
+    """Points of `_rings`, counted without making them (at least two a ring: a count beyond
+    `MAX_CLUSTER_SPHERES` stops the sum)."""
+    rings = _ring_count(rho_max, spacing)
+    if not 1 + 2 * rings <= MAX_CLUSTER_SPHERES:
+        return 1 + 2 * rings
+    total = 1
+    for m in range(1, rings + 1):
+        total += _even_ring(rho_max * m / rings, spacing)
+        if total > MAX_CLUSTER_SPHERES:
+            break
+    return total
 
 
 def _rings(rho_max: float, spacing: float) -> np.ndarray:
     """(M, 2) centres on concentric rings up to ``rho_max``, ring and neighbour spacing <= spacing;
     the set is symmetric under (x, y) -> (-x, -y)."""
     points = [np.zeros((1, 2))]
-    rings = math.ceil(rho_max / spacing - 1e-12)
+    rings = _ring_count(rho_max, spacing)
     for m in range(1, rings + 1):
         rho = rho_max * m / rings
         count = _even_ring(rho, spacing)
@@ -184,6 +214,7 @@ def spiky(n: int = 3) -> Shape:
     -x, +y, -y, +z, -z arms (distances 60, ..., 60(n-1)), each outward.
     """
     (n,) = _checked("spiky", n)
+    _check_spheres("spiky", n=n)
     steps = SPACING * np.arange(1, n)
     centres = [np.zeros((1, 3))]
     for axis, sign in ((0, 1.0), (0, -1.0), (1, 1.0), (1, -1.0), (2, 1.0), (2, -1.0)):
@@ -202,6 +233,7 @@ def cube(n: int = 3) -> Shape:
     y = 60(n-1), face x = 0 (inner y outer, inner z inner), face x = 60(n-1).
     """
     (n,) = _checked("cube", n)
+    _check_spheres("cube", n=n)
     last, full, inner = n - 1, range(n), range(1, n - 1)
     points = [(i, j, k) for k in (0, last) for i in full for j in full]
     points += [(i, y, j) for y in (0, last) for i in full for j in inner]
@@ -215,8 +247,7 @@ def rod(aspect: float = 3.0, spheres: int = 0) -> Shape:
     spheres equally spaced (0: the fewest with spacing <= one radius)."""
     aspect, spheres = _checked("rod", aspect, spheres)
     span = DIAMETER * (aspect - 1.0)  # first to last centre
-    if spheres == 0:
-        spheres = 1 + math.ceil(span / (DIAMETER / 2) - 1e-12)
+    spheres = _check_spheres("rod", aspect=aspect, spheres=spheres)
     if spheres == 1 and span > 0:
         raise ConfigError("spheres", spheres, "at least 2 for aspect > 1")
     x = np.linspace(-span / 2, span / 2, spheres)
@@ -228,6 +259,7 @@ def disc(aspect: float = 3.0) -> Shape:
     """Coin of thickness 60 and diameter ``aspect`` x 60 in the xy plane: spheres of diameter 60 on
     rings (spacing <= one radius); the rim is the rounded edge of the outer ring."""
     (aspect,) = _checked("disc", aspect)
+    _check_spheres("disc", aspect=aspect)
     plane = _rings(DIAMETER / 2 * (aspect - 1.0), DIAMETER / 2)
     centres = np.column_stack([plane, np.zeros(len(plane))])
     return _jittered_shape("disc", centres, np.full(len(plane), R_P), np.zeros(3))
@@ -238,10 +270,26 @@ def _inscribed_positions(a: float, b: float, spacing: float, start: float) -> np
     of the centres of inscribed spheres of a spheroid with semi-axes a > b: x = L sin(theta),
     L^2 = a^2 - b^2, theta evenly spaced from ``start`` to arcsin(L / a), so that neighbours are
     about ``spacing`` x the local radius b cos(theta) apart (denser towards the thin edge)."""
+    length, theta_max, steps = _inscribed_steps(a, b, spacing, start)
+    return length * np.sin(np.linspace(start, theta_max, steps + 1))
+
+
+def _inscribed_steps(a: float, b: float, spacing: float, start: float) -> tuple[float, float, int | float]:
+    """L, arcsin(L / a) and the steps of `_inscribed_positions` (steps + 1 positions); the steps
+    are inf where a * a overflows (they would be about a / (spacing b), far beyond any limit)."""
+    if a * a == math.inf:
+        return math.inf, math.pi / 2, math.inf
     length = math.sqrt(a * a - b * b)
     theta_max = math.asin(length / a)
-    steps = math.ceil((theta_max - start) / (spacing * b / length) - 1e-12)
-    return length * np.sin(np.linspace(start, theta_max, steps + 1))
+    return length, theta_max, _ceil((theta_max - start) / (spacing * b / length) - 1e-12)
+
+
+def _oblate_rings(a: float, c: float, spacing: float) -> tuple[np.ndarray, np.ndarray, list[int]]:
+    """The rings of `oblate` (centre point not included): their distances from the centre, the
+    radii of their spheres and the spheres on each; `spheres_of` checked their number first."""
+    rings = _inscribed_positions(a, c, spacing, 0.0)[1:]
+    radii = _inscribed_radii(rings, a, c)
+    return rings, radii, [_even_ring(rho, spacing * radius) for rho, radius in zip(rings, radii)]
 
 
 def _inscribed_radii(distance: np.ndarray, a: float, b: float) -> np.ndarray:
@@ -257,6 +305,7 @@ def prolate(aspect: float = 2.0, spacing: float = 0.35) -> Shape:
     inside: 1.1 % under its volume for aspect 2 (13 spheres), 1.2 % for aspect 3 (21 spheres)
     (measured by `sdbd.voxels`, 240 voxels per length)."""
     aspect, spacing = _checked("prolate", aspect, spacing)
+    _check_spheres("prolate", aspect=aspect, spacing=spacing)
     b = DIAMETER / 2
     half = _inscribed_positions(aspect * b, b, spacing, 0.0)
     x = np.concatenate([-half[:0:-1], half])
@@ -269,12 +318,12 @@ def oblate(aspect: float = 2.0, spacing: float = 0.5) -> Shape:
     its equatorial plane on rings, neighbours ``spacing`` x their radius apart: 3.4 % under its
     volume for aspect 2 (81 spheres), 1.6 % with spacing 0.35 (157 spheres)."""
     aspect, spacing = _checked("oblate", aspect, spacing)
+    _check_spheres("oblate", aspect=aspect, spacing=spacing)
     c = DIAMETER / 2
     a = aspect * c
     points = [np.zeros((1, 2))]
-    rings = _inscribed_positions(a, c, spacing, 0.0)[1:]
-    for m, (rho, radius) in enumerate(zip(rings, _inscribed_radii(rings, a, c)), start=1):
-        count = _even_ring(rho, spacing * radius)
+    rings, _, counts = _oblate_rings(a, c, spacing)
+    for m, (rho, count) in enumerate(zip(rings, counts), start=1):
         angle = 2 * math.pi * (np.arange(count) + 0.5 * (m % 2)) / count
         points.append(rho * np.column_stack([np.cos(angle), np.sin(angle)]))
     plane = np.concatenate(points)
@@ -288,8 +337,9 @@ def tetrapod(arm: float = 2.0) -> Shape:
     (-1,1,-1), (-1,-1,1), each of overlapping spheres up to a tip sphere ``arm`` x 60 from the
     centre (spacing <= one radius); centre of mass at the centre by symmetry."""
     (arm,) = _checked("tetrapod", arm)
+    _check_spheres("tetrapod", arm=arm)
     length = arm * DIAMETER
-    beads = math.ceil(length / (DIAMETER / 2) - 1e-12)
+    beads = _tetrapod_beads(arm)
     steps = length * np.arange(1, beads + 1) / beads
     directions = np.array([[1, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1]]) / math.sqrt(3.0)
     centres = np.concatenate([np.zeros((1, 3))] + [np.outer(steps, d) for d in directions])
@@ -301,8 +351,7 @@ def helix(turns: float = 2.0, radius: float = 60.0, pitch: float = 90.0) -> Shap
     pitch t / 2 pi) for t in [-pi turns, pi turns], spacing <= one sphere radius along the
     curve; the centre of mass (on the x axis by the helix's two-fold symmetry) is sampled."""
     turns, radius, pitch = _checked("helix", turns, radius, pitch)
-    length = turns * math.hypot(2 * math.pi * radius, pitch)
-    spheres = 1 + math.ceil(length / (DIAMETER / 2) - 1e-12)
+    spheres = _check_spheres("helix", turns=turns, radius=radius, pitch=pitch)
     t = np.linspace(-math.pi * turns, math.pi * turns, spheres)
     centres = np.column_stack([radius * np.cos(t), radius * np.sin(t), pitch * t / (2 * math.pi)])
     return _jittered_shape("helix", centres, np.full(spheres, R_P))
@@ -327,6 +376,69 @@ def trimer(overlap: float = 0.5, angle: float = 180.0) -> Shape:
     centres = np.array([[-d * s, -d * c, 0.0], [0.0, 0.0, 0.0], [d * s, -d * c, 0.0]])
     cm = np.zeros(3) if angle == 180.0 else None
     return _jittered_shape("trimer", centres, np.full(3, R_P), cm)
+
+
+def _tetrapod_beads(arm: float) -> int | float:
+    """Spheres on each arm of `tetrapod` (the centre sphere not counted)."""
+    return _ceil(arm * DIAMETER / (DIAMETER / 2) - 1e-12)
+
+
+def _prolate_spheres(aspect: float, spacing: float) -> int | float:
+    return 2 * _inscribed_steps(aspect * DIAMETER / 2, DIAMETER / 2, spacing, 0.0)[2] + 1
+
+
+def _oblate_spheres(aspect: float, spacing: float) -> int | float:
+    c = DIAMETER / 2
+    rings = _inscribed_steps(aspect * c, c, spacing, 0.0)[2]
+    if not 1 + 2 * rings <= MAX_CLUSTER_SPHERES:  # two spheres a ring at least
+        return 1 + 2 * rings
+    return 1 + sum(_oblate_rings(aspect * c, c, spacing)[2])
+
+
+SPHERES = {
+    "sphere": lambda: 1,
+    "spiky": lambda n: 6 * n - 5,
+    "cube": lambda n: n**3 - (n - 2) ** 3,
+    "rod": lambda aspect, spheres: spheres or 1 + _ceil(DIAMETER * (aspect - 1.0) / (DIAMETER / 2) - 1e-12),
+    "disc": lambda aspect: _rings_spheres(DIAMETER / 2 * (aspect - 1.0), DIAMETER / 2),
+    "prolate": _prolate_spheres,
+    "oblate": _oblate_spheres,
+    "tetrapod": lambda arm: 1 + 4 * _tetrapod_beads(arm),
+    "helix": lambda turns, radius, pitch: 1 + _ceil(turns * math.hypot(2 * math.pi * radius, pitch) / (DIAMETER / 2) - 1e-12),
+    "dimer": lambda overlap: 2,
+    "trimer": lambda overlap, angle: 3,
+}
+"""The number of spheres of each library shape from its (checked) parameters, by the constructor's
+own arithmetic, without building it: exact up to `MAX_CLUSTER_SPHERES`, beyond it at least
+that many (a float when too large for an int)."""
+
+
+def spheres_of(name: str, **parameters) -> int | float:
+    """The spheres shape ``name`` has with ``parameters`` (its defaults for those not given), each
+    checked by its `Parameter`; nothing is built."""
+    entry = LIBRARY[name]
+    values = {p.name: parameters.get(p.name, p.default) for p in entry.parameters}
+    checked = _checked(name, *values.values())
+    return SPHERES[name](*checked)
+
+
+def _check_spheres(name: str, **parameters) -> int:
+    """The spheres of shape ``name`` with ``parameters`` (checked), or a `ConfigError` naming the
+    shape, its parameters and the limit when they exceed `MAX_CLUSTER_SPHERES`."""
+    spheres = SPHERES[name](*parameters.values())
+    if not spheres <= MAX_CLUSTER_SPHERES:
+        given = ",".join(f"{key}={_size_text(value)}" for key, value in parameters.items())
+        raise ConfigError(f"shape {name}", given, f"parameters giving at most {MAX_CLUSTER_SPHERES} spheres per "
+                                                  f"particle ({name}:{given} has {_size_text(spheres)})")
+    return int(spheres)
+
+
+def _size_text(value: int | float) -> str:
+    """A parameter or a size as an error says it: 1700, 2.5, 3.33e+301, ~1e+5000 (an int too
+    long to print or to make a float)."""
+    if isinstance(value, numbers.Integral) and abs(value) >= 10**15:
+        return f"~1e+{int(value.bit_length() * math.log10(2))}"
+    return f"{value}" if isinstance(value, numbers.Integral) else f"{value:g}"
 
 
 _BUILDERS = {
@@ -383,11 +495,6 @@ def build(spec: str | int, n: int = 3, parameters: dict | None = None) -> Shape:
     n = _check_n(_number("n", values.pop("n", n), True))
     arguments = {key: _number(key, value, known[key].integer) for key, value in values.items()}
     if name in ("spiky", "cube"):
-        spheres = 6 * n - 5 if name == "spiky" else n**3 - max(n - 2, 0) ** 3
-        if spheres > MAX_CLUSTER_SPHERES:
-            raise ConfigError(
-                "n", n, f"a size with at most {MAX_CLUSTER_SPHERES} spheres per particle ({name} n = {n} has {spheres})"
-            )
         return _BUILDERS[name](n)
     return _cached(name, tuple(sorted(arguments.items())))
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import itertools
 import logging
 import os
 import signal
@@ -35,6 +36,9 @@ from .table import build_table, write_table
 
 TASK_PREFIX = "sdbd-case"
 """Key prefix of the case tasks: their progress bar on the Dask dashboard."""
+SUBMITTED_AHEAD = 256
+"""Cases on the cluster at most (submitted, not yet back): the rest wait in this process as
+`Case` objects, so the scheduler holds a bounded batch whatever the sweep's size."""
 
 
 class WarmNumba(WorkerPlugin):
@@ -221,11 +225,20 @@ def _run_on(client: Client, todo, out, records, progress, echo) -> None:
         started = "none yet: cases wait for workers to join"
     echo(f"{_count(len(warm), 'worker')} ready ({started}); Dask dashboard: {client.dashboard_link}")
     began = time.perf_counter()
-    futures = {
-        client.submit(run_case, case.config, key=(TASK_PREFIX, case.key), pure=False): case for case in todo
-    }
+    waiting = iter(todo)
+    futures: dict = {}
+    running = as_completed()
+
+    def submit(cases: int) -> None:
+        for case in itertools.islice(waiting, cases):
+            future = client.submit(run_case, case.config, key=(TASK_PREFIX, case.key), pure=False)
+            futures[future] = case
+            running.add(future)
+
+    submit(SUBMITTED_AHEAD)
     with _interrupt_flag() as interrupted, Reporter(len(todo), enabled=progress, echo=echo) as report:
-        for future in as_completed(futures):
+        for future in running:
+            submit(1)  # one more for each one back: at most SUBMITTED_AHEAD on the cluster
             case = futures.pop(future)
             if future.status == "error":
                 error = future.exception()

@@ -23,7 +23,8 @@ fraction, size}``, as ``--species`` takes; a list of mixtures is swept); ``size`
 distribution as ``--size-distribution`` takes. They are parsed by the engine's own parsers
 (`sdbd.mixture`, `sdbd.mesh`, the deposit command's mesh options). Every case is validated
 before anything runs, by building its engine `Config`; an error names the block, the key, the
-value and what is allowed (`ConfigError`).
+value and what is allowed (`ConfigError`). The number of cases is counted from the lengths of
+the lists and ranges before any case is made, and held to `MAX_SWEEP_CASES`.
 
 This module reads the tables and expands each block into its combinations of values;
 `sdbd.sweep.values` makes each combination a case (its values read and checked, its `Config`),
@@ -44,7 +45,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
-from ..config import SPEC_FILE_BYTES
+from ..config import MAX_SWEEP_CASES, SPEC_FILE_BYTES
 from ..errors import ConfigError
 from ..reading import read_text
 from .identity import Case
@@ -102,15 +103,33 @@ def _expand(data: dict, base: str | os.PathLike) -> list[Case]:
     blocks += [(f"cases[{i}]", _keys_checked(f"cases[{i}]", entry)) for i, entry in enumerate(entries)]
     if not blocks:
         raise ConfigError("spec", "no cases", "a [grid] table or [[cases]] tables")
-    files = SpecFiles(Path(base))
-    cases: dict[str, Case] = {}
+    swept = []
     for where, block in blocks:
         # a block's own particle (shape, custom, mesh or species) replaces the defaults' one
         own = any(key in block for key in PARTICLE_KEYS)
         inherited = {k: v for k, v in defaults.items() if not (own and k in PARTICLE_KEYS)}
-        for case in _expand_block(where, {**inherited, **block}, files):
+        swept.append((where, _block_values(where, {**inherited, **block})))
+    _check_case_count(swept)
+    files = SpecFiles(Path(base))
+    cases: dict[str, Case] = {}
+    for where, (keys, lists) in swept:
+        for combination in itertools.product(*lists):
+            case = case_of(where, dict(zip(keys, combination)), files)
             cases.setdefault(case.folder, case)
     return list(cases.values())
+
+
+def _check_case_count(swept: list[tuple[str, tuple[list, list]]]) -> None:
+    """Refuse a spec of more than `MAX_SWEEP_CASES` cases (the product of each block's list
+    lengths, summed over the blocks) before any case is made, naming the largest lists."""
+    total = 0
+    for where, (keys, lists) in swept:
+        block = math.prod(len(values) for values in lists)
+        total += block
+        if total > MAX_SWEEP_CASES:
+            sizes = ", ".join(f"{key}: {len(values)}" for key, values in zip(keys, lists) if len(values) > 1)
+            raise ConfigError(where, f"{block} cases ({sizes})" if where == swept[0][0] else f"{total} cases in all",
+                              f"at most {MAX_SWEEP_CASES} cases per sweep (split it into several sweeps)")
 
 
 def _table(data: dict, name: str) -> dict:
@@ -170,21 +189,25 @@ def _range(where: str, table: dict) -> list:
         num = table["num"]
         if not isinstance(num, int) or num < 2:
             raise ConfigError(where, table, allowed)
+        if num > MAX_SWEEP_CASES:
+            raise ConfigError(where, table, f"at most {MAX_SWEEP_CASES} values")
         values = [first + (last - first) * i / (num - 1) for i in range(num)]
     else:
         step = table.get("step", 1)
         if step <= 0 or last < first:
             raise ConfigError(where, table, "first <= last and a step > 0")
-        count = math.floor((last - first) / step * (1 + 1e-12)) + 1
-        if count > 1_000_000:
-            raise ConfigError(where, table, "at most 1,000,000 values")
+        span = (last - first) / step * (1 + 1e-12)  # inf for {first = -1e308, last = 1e308}
+        if not span < MAX_SWEEP_CASES:
+            raise ConfigError(where, table, f"at most {MAX_SWEEP_CASES} values")
+        count = math.floor(span) + 1
         values = [first + i * step for i in range(count)]
         if all(isinstance(v, int) for v in (first, last, step)):
             return values
     return [float(f"{v:.12g}") for v in values]  # 0.01 + 2 * 0.01 is 0.03, not 0.030000000000000002
 
 
-def _expand_block(where: str, block: dict, files: SpecFiles) -> list[Case]:
+def _block_values(where: str, block: dict) -> tuple[list, list]:
+    """The keys of a block and the list of values each takes (their product: its cases)."""
     given = [key for key in PARTICLE_KEYS if key in block]
     if len(given) > 1:
         allowed = f"either {' or '.join(given)} in one block, not both"
@@ -192,5 +215,4 @@ def _expand_block(where: str, block: dict, files: SpecFiles) -> list[Case]:
     if not given:
         raise ConfigError(f"{where}.shape", "missing", _PARTICLE_ALLOWED)
     keys = [key for key in KEYS if key in block or key in DEFAULTS]
-    lists = [_values(where, key, block.get(key, DEFAULTS.get(key))) for key in keys]
-    return [case_of(where, dict(zip(keys, combination)), files) for combination in itertools.product(*lists)]
+    return keys, [_values(where, key, block.get(key, DEFAULTS.get(key))) for key in keys]
