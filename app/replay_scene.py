@@ -11,6 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sdbd.neighbours import minimum_image_array
+
 from .scene import UNIT, unit_sphere
 
 
@@ -56,8 +58,7 @@ def near_path(pile_centres: np.ndarray, pile_radii: np.ndarray, path: np.ndarray
         index = order[lo:hi]
         delta = pile_centres[index] - point
         if box is not None:
-            delta[:, 0] -= box[0] * np.round(delta[:, 0] / box[0])
-            delta[:, 1] -= box[1] * np.round(delta[:, 1] / box[1])
+            delta = minimum_image_array(delta, box)
         near[index[np.einsum("ij,ij->i", delta, delta) <= (reach + pile_radii[index]) ** 2]] = True
     return np.flatnonzero(near)
 

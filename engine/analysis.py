@@ -17,6 +17,7 @@ import numpy as np
 from .config import TOLERANCES
 from .errors import ConfigError
 from .jit import njit
+from .neighbours import NearPairs, fold, image_near, minimum_image, minimum_image_array, near_pairs
 from .packing import Packing
 
 AXIS_GAP = 0.01
@@ -41,14 +42,6 @@ def _positive(name: str, value: float) -> float:
     if not (isinstance(value, (int, float, np.floating)) and math.isfinite(value) and value > 0):
         raise ConfigError(name, value, "a finite number > 0")
     return float(value)
-
-
-def _minimum_image(delta: np.ndarray, box: tuple[float, float]) -> np.ndarray:
-    """Displacements ``(..., 3)`` with x and y folded to the nearest periodic image."""
-    out = np.array(delta, dtype=np.float64)
-    for axis, period in enumerate(box):
-        out[..., axis] -= period * np.rint(out[..., axis] / period)
-    return out
 
 
 def _volume_below(t: np.ndarray | float, z: np.ndarray, r: np.ndarray) -> np.ndarray:
@@ -97,14 +90,14 @@ def sphere_volume_weights(packing: Packing, near: NearPairs | None = None) -> np
     true volume, spread over height as its spheres are. The union is sampled on a voxel grid
     (`sdbd.voxels`, UNION_CELLS per length, ~0.1 %); the ratio does not change with size, so
     particles of one shape (up to the jitter) share one sampling. ``near``: sphere pairs from
-    `_near_pairs` with a margin >= 0, if found already.
+    `sdbd.neighbours.near_pairs` with a margin >= 0, if found already.
     """
     from .voxels import union_properties
 
     weights = np.ones(packing.n_spheres)
     if packing.n_spheres < 2 or not np.any(np.diff(packing.particle) == 0):
         return weights
-    near = _near_pairs(packing, 0.0) if near is None else near
+    near = near_pairs(packing, 0.0) if near is None else near
     i, j, g = near.i, near.j, near.gap  # empty when a degenerate pile has too many to list
     own = (packing.particle[i] == packing.particle[j]) & (packing.particle[i] >= 0) & (g < 0)
     starts = _particle_starts(packing)
@@ -113,7 +106,8 @@ def sphere_volume_weights(packing: Packing, near: NearPairs | None = None) -> np
     for p in np.unique(packing.particle[i[own]]):
         spheres = slice(starts[p], starts[p + 1])
         centres, radii = packing.centres[spheres].copy(), packing.radii[spheres]
-        centres[:, :2] -= np.round((centres[:, :2] - centres[0, :2]) / (lx, ly)) * (lx, ly)
+        centres[:, 0] = image_near(centres[:, 0], centres[0, 0], lx)
+        centres[:, 1] = image_near(centres[:, 1], centres[0, 1], ly)
         scale = float(radii.max())
         distances = np.linalg.norm(centres[:, None] - centres[None], axis=-1)[np.triu_indices(len(radii), 1)]
         key = (len(radii), tuple(np.round(np.sort(radii) / scale, 3)), tuple(np.round(np.sort(distances) / scale, 3)))
@@ -146,106 +140,6 @@ def _particle_starts(packing: Packing) -> np.ndarray:
 
 
 @njit(cache=True)
-def _near_pairs_kernel(
-    centres, radii, lx, ly, margin, overlap_margin, max_cells, max_pairs, max_checks
-):  # pragma: no cover - jitted
-    """Pairs i < j with surface gap ``|si - sj| - Ri - Rj < margin`` (minimum image in x, y).
-
-    Cell list: cells at least one interaction range wide, neighbour cells deduplicated when a
-    period holds fewer than 3 cells; the cells grow (in z first, then in x and y) when more than
-    ``max_cells`` would be needed. Two passes: count, then fill, the fill only when at most
-    ``max_pairs`` pairs were found. The first pass also counts the pairs with gap
-    ``< overlap_margin`` and the smallest gap, and stops after ``max_checks`` distance
-    evaluations. Returns ``(i, j, gap, close, overlapping, smallest gap, complete)``.
-    """
-    m = len(radii)
-    reach = 2.0 * radii.max() + max(margin, 0.0)
-    ncx = max(1, int(min(lx / reach, max_cells)))
-    ncy = max(1, int(min(ly / reach, max_cells)))
-    if ncx * ncy > max_cells:  # a wide cell of few spheres: wider cells, same result
-        shrink = np.sqrt(ncx * ncy / max_cells)
-        ncx = max(1, int(ncx / shrink))
-        ncy = max(1, int(ncy / shrink))
-    zmin = centres[:, 2].min()
-    height = centres[:, 2].max() - zmin
-    wz = max(reach, height * ncx * ncy / max_cells)
-    ncz = int(min(height / wz, max_cells)) + 1
-    wx = lx / ncx
-    wy = ly / ncy
-    cell = np.empty(m, np.int64)
-    for i in range(m):
-        cx = int(np.floor(centres[i, 0] / wx)) % ncx
-        cy = int(np.floor(centres[i, 1] / wy)) % ncy
-        cz = min(int((centres[i, 2] - zmin) / wz), ncz - 1)
-        cell[i] = (cz * ncy + cy) * ncx + cx
-    start = np.zeros(ncx * ncy * ncz + 1, np.int64)
-    for i in range(m):
-        start[cell[i] + 1] += 1
-    for c in range(1, len(start)):
-        start[c] += start[c - 1]
-    order = np.empty(m, np.int64)  # spheres by cell, in index order within a cell (a counting sort)
-    filled = start[:-1].copy()
-    for i in range(m):
-        order[filled[cell[i]]] = i
-        filled[cell[i]] += 1
-    xs = np.arange(-1, 2) if ncx >= 3 else np.arange(ncx)
-    ys = np.arange(-1, 2) if ncy >= 3 else np.arange(ncy)
-    count = 0
-    overlapping = 0
-    smallest = np.inf
-    checks = 0
-    complete = True
-    pi = np.empty(0, np.int64)
-    pj = np.empty(0, np.int64)
-    pg = np.empty(0, np.float64)
-    for stage in range(2):
-        if stage == 1:
-            if count > max_pairs or not complete:
-                break
-            pi = np.empty(count, np.int64)
-            pj = np.empty(count, np.int64)
-            pg = np.empty(count, np.float64)
-            count = 0
-        for a in range(m):
-            if not complete:
-                break
-            i = order[a]
-            c = cell[i]
-            cx = c % ncx
-            cy = (c // ncx) % ncy
-            cz = c // (ncx * ncy)
-            for oz in range(max(cz - 1, 0), min(cz + 2, ncz)):
-                for ox in xs:
-                    for oy in ys:
-                        c2 = (oz * ncy + (cy + oy) % ncy) * ncx + (cx + ox) % ncx
-                        if stage == 0:
-                            checks += start[c2 + 1] - start[c2]
-                        for b in range(start[c2], start[c2 + 1]):
-                            j = order[b]
-                            if j <= i:
-                                continue
-                            dx = centres[j, 0] - centres[i, 0]
-                            dy = centres[j, 1] - centres[i, 1]
-                            dz = centres[j, 2] - centres[i, 2]
-                            dx -= lx * np.rint(dx / lx)
-                            dy -= ly * np.rint(dy / ly)
-                            gap = np.sqrt(dx * dx + dy * dy + dz * dz) - radii[i] - radii[j]
-                            if gap < margin:
-                                if stage == 1:
-                                    pi[count] = i
-                                    pj[count] = j
-                                    pg[count] = gap
-                                else:
-                                    smallest = min(smallest, gap)
-                                    if gap < overlap_margin:
-                                        overlapping += 1
-                                count += 1
-            if stage == 0 and checks > max_checks:
-                complete = False
-    return pi, pj, pg, count, overlapping, smallest, complete
-
-
-@njit(cache=True)
 def _max_extent_kernel(centres, radii, starts, lx, ly, exact_up_to):  # pragma: no cover - jitted
     """Largest ``|si - sj| + Ri + Rj`` (or ``2 Ri``) over the sphere pairs of each particle; for
     particles of more than ``exact_up_to`` spheres, twice the largest ``|si - s0| + Ri`` about
@@ -258,95 +152,24 @@ def _max_extent_kernel(centres, radii, starts, lx, ly, exact_up_to):  # pragma: 
             sy = 0.0
             sz = 0.0
             for a in range(first, last):
-                dx = centres[a, 0] - centres[first, 0]
-                dy = centres[a, 1] - centres[first, 1]
-                sx += dx - lx * np.rint(dx / lx)
-                sy += dy - ly * np.rint(dy / ly)
+                sx += minimum_image(centres[a, 0] - centres[first, 0], lx)
+                sy += minimum_image(centres[a, 1] - centres[first, 1], ly)
                 sz += centres[a, 2] - centres[first, 2]
             k = last - first
             for a in range(first, last):
-                dx = centres[a, 0] - centres[first, 0]
-                dy = centres[a, 1] - centres[first, 1]
-                dx = dx - lx * np.rint(dx / lx) - sx / k
-                dy = dy - ly * np.rint(dy / ly) - sy / k
+                dx = minimum_image(centres[a, 0] - centres[first, 0], lx) - sx / k
+                dy = minimum_image(centres[a, 1] - centres[first, 1], ly) - sy / k
                 dz = centres[a, 2] - centres[first, 2] - sz / k
                 best = max(best, 2.0 * (np.sqrt(dx * dx + dy * dy + dz * dz) + radii[a]))
             continue
         for a in range(first, last):
             best = max(best, 2.0 * radii[a])
             for b in range(a + 1, last):
-                dx = centres[b, 0] - centres[a, 0]
-                dy = centres[b, 1] - centres[a, 1]
+                dx = minimum_image(centres[b, 0] - centres[a, 0], lx)
+                dy = minimum_image(centres[b, 1] - centres[a, 1], ly)
                 dz = centres[b, 2] - centres[a, 2]
-                dx -= lx * np.rint(dx / lx)
-                dy -= ly * np.rint(dy / ly)
                 best = max(best, np.sqrt(dx * dx + dy * dy + dz * dz) + radii[a] + radii[b])
     return best
-
-
-@dataclass(frozen=True)
-class NearPairs:
-    """Sphere pairs ``i < j`` closer than a margin, found by one bounded search.
-
-    A valid pile has a few close pairs per sphere; a degenerate one (e.g. a file of identical
-    spheres) can have ~M^2/2. The search therefore lists the pairs only up to
-    `PAIRS_PER_SPHERE` per sphere and evaluates at most `PAIR_CHECKS` distances (plus
-    `PAIR_CHECKS_PER_SPHERE` per sphere); beyond, the pairs are counted, not listed
-    (``listed`` False), and beyond the checks budget even the count stops (``complete`` False:
-    ``close`` and ``overlapping`` are then lower bounds).
-
-    Attributes
-    ----------
-    i, j : (K,) int64, sphere indices (empty unless ``listed``); gap : (K,) float, surface gaps.
-    close : pairs with gap < the search margin; overlapping : pairs with gap < the overlap margin.
-    smallest : smallest gap found (inf for none).
-    """
-
-    i: np.ndarray
-    j: np.ndarray
-    gap: np.ndarray
-    close: int
-    overlapping: int
-    smallest: float
-    complete: bool
-
-    @property
-    def listed(self) -> bool:
-        return self.complete and len(self.i) == self.close
-
-    def note(self) -> str:
-        """Why pairs are not listed ('' when they are)."""
-        if not self.complete:
-            return (f"degenerate pile: the pair search stopped after its budget of distance checks "
-                    f"with {self.close} close pairs found; counts are lower bounds")
-        if not self.listed:
-            return (f"degenerate pile: {self.close} close sphere pairs (more than {PAIRS_PER_SPHERE} "
-                    f"per sphere); overlaps counted, contacts not computed")
-        return ""
-
-
-PAIRS_PER_SPHERE = 24
-"""Close pairs listed per sphere at most: equal spheres touch at most 12 others (kissing number),
-so twice that leaves room for mixed radii while keeping the lists O(M)."""
-PAIR_CHECKS = 500_000_000
-"""Distance evaluations of one pair search at most (a few seconds), plus the next per sphere."""
-PAIR_CHECKS_PER_SPHERE = 1000
-
-
-def _near_pairs(packing: Packing, margin: float, overlap_margin: float | None = None) -> NearPairs:
-    """Sphere pairs ``(i, j, gap)``, i < j, with surface gap below ``margin`` (minimum image),
-    and the number of them below ``overlap_margin`` (default ``margin``); see `NearPairs`."""
-    overlap_margin = margin if overlap_margin is None else overlap_margin
-    m = packing.n_spheres
-    if m < 2:
-        empty = np.empty(0, np.int64)
-        return NearPairs(empty, empty, np.empty(0), 0, 0, math.inf, True)
-    lx, ly = packing.box
-    i, j, gap, close, overlapping, smallest, complete = _near_pairs_kernel(
-        packing.centres, packing.radii, lx, ly, float(margin), float(overlap_margin),
-        16.0 * m + 4096.0, PAIRS_PER_SPHERE * m + 1024, PAIR_CHECKS + PAIR_CHECKS_PER_SPHERE * m,
-    )
-    return NearPairs(i, j, gap, int(close), int(overlapping), float(smallest), bool(complete))
 
 
 # --------------------------------------------------------------------------- packing fraction
@@ -555,7 +378,7 @@ def contacts(packing: Packing, gap: float = TOLERANCES.eps_contact) -> Contacts:
     """Sphere-sphere contacts (surface gap ``< gap``, minimum image) between different particles,
     and floor contacts; found with a cell list."""
     gap = _positive("gap", gap)
-    return _contacts_from(packing, _near_pairs(packing, gap), gap)
+    return _contacts_from(packing, near_pairs(packing, gap), gap)
 
 
 # --------------------------------------------------------------------------- orientation
@@ -598,7 +421,7 @@ def orientation_order(packing: Packing) -> Orientation:
     pid = packing.particle[deposited]
     centres, w = packing.centres[deposited], packing.radii[deposited] ** 3
     first = _particle_starts(packing)[:-1]
-    rel = _minimum_image(centres - packing.centres[first][pid], packing.box)
+    rel = minimum_image_array(centres - packing.centres[first][pid], packing.box)
     weight = np.bincount(pid, weights=w, minlength=p)
     with np.errstate(invalid="ignore", divide="ignore"):
         cm = (
@@ -666,12 +489,12 @@ def height_map(packing: Packing, bins: int | tuple[int, int]) -> HeightMap:
         for di in range(-min(reach_x, nx), min(reach_x, nx) + 1):
             cx = ix + di
             dx = x - (cx + 0.5) * hx
-            dx -= lx * np.rint(dx / lx)
+            dx = fold(dx, lx)
             near_x = dx * dx < r * r
             for dj in range(-min(reach_y, ny), min(reach_y, ny) + 1):
                 cy = iy + dj
                 dy = y - (cy + 0.5) * hy
-                dy -= ly * np.rint(dy / ly)
+                dy = fold(dy, ly)
                 rho2 = dx * dx + dy * dy
                 hit = near_x & (rho2 < r * r)
                 column = (cx[hit] % nx) * ny + cy[hit] % ny
@@ -725,7 +548,7 @@ def _audit_from(packing: Packing, near: NearPairs, tolerance: float) -> OverlapA
 def overlap_audit(packing: Packing, tolerance: float = TOLERANCES.overlap) -> OverlapAudit:
     """Pairs of spheres overlapping by more than ``tolerance`` and spheres below the floor."""
     tolerance = _positive("tolerance", tolerance)
-    return _audit_from(packing, _near_pairs(packing, -tolerance), tolerance)
+    return _audit_from(packing, near_pairs(packing, -tolerance), tolerance)
 
 
 # --------------------------------------------------------------------------- summary
@@ -792,7 +615,7 @@ def analyse(packing: Packing, particle_size: float | None = None) -> Analysis:
     The height map samples columns about one sphere radius wide (at most `MAX_COLUMNS` of them).
     """
     gap, tolerance = TOLERANCES.eps_contact, TOLERANCES.overlap
-    near = _near_pairs(packing, max(gap, -tolerance), -tolerance)
+    near = near_pairs(packing, max(gap, -tolerance), -tolerance)
     weights = sphere_volume_weights(packing, near)
     r_max = float(packing.radii.max()) if packing.n_spheres else 1.0
     nx, ny = (max(1.0, min(side / r_max, MAX_COLUMNS)) for side in packing.box)

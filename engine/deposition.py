@@ -30,6 +30,7 @@ from .descent.settle import settle, start_height, wrapped_positions
 from .descent.state import COLLAPSED, STALLED, STATE, STATUS_NAMES, STOPPED, TRACE_EVENT, make_rules
 from .errors import ConfigError
 from .mixture import SizeDistribution, Species, check_species
+from .neighbours import near_pairs
 from .packing import Packing
 from .pile import Pile
 from .random_stream import RandomStream
@@ -177,14 +178,12 @@ def _check_boundary(boundary, rmax) -> None:
                           f"radii in [{MIN_RADIUS:g}, {MAX_LENGTH:g}], coordinates up to {MAX_LENGTH:g}")
     if np.any(centres[:, 2] < radii - TOLERANCES.overlap):
         raise ConfigError("boundary", "a sphere below the floor", "every sphere with z >= R")
-    # overlap audit of the boundary itself, with the analysis' bounded pair search (no periodic
-    # images here: the box is made wide enough that none can be nearer)
+    # overlap audit of the boundary itself, with the bounded pair search (no periodic images
+    # here: the box is made wide enough that none can be nearer)
     span = np.ptp(centres[:, :2], axis=0) + 4.0 * float(radii.max()) + 1.0
     packing = Packing(centres - centres.min(axis=0) * [1, 1, 0], radii, np.full(len(radii), -1),
                       (float(2 * span[0]), float(2 * span[1])))
-    from .analysis import _near_pairs  # only for a boundary: the analysis module takes a while to import
-
-    near = _near_pairs(packing, -TOLERANCES.overlap)
+    near = near_pairs(packing, -TOLERANCES.overlap)
     if near.close:
         where = f"spheres {near.i[0]} and {near.j[0]}" if len(near.i) else f"{near.close} pairs of spheres"
         raise ConfigError("boundary", f"{where} overlap", "non-overlapping fixed spheres")

@@ -219,6 +219,35 @@ def height_roots(circle, height):
 
 
 @helper
+def _arc_range(foot, a, b, ce, se, end, margin):
+    """Range of ``foot + a cos t + b sin t`` over t in [0, end], inflated by ``margin``."""
+    v1 = a * ce + b * se
+    low = min(a, v1)
+    high = max(a, v1)
+    if math.hypot(a, b) > 0.0:
+        t_max = math.atan2(b, a)
+        for t in (t_max, t_max + math.pi, t_max - math.pi, t_max + 2.0 * math.pi):
+            if 0.0 <= t <= end:
+                value = a * math.cos(t) + b * math.sin(t)
+                low = min(low, value)
+                high = max(high, value)
+    return foot + low - margin, foot + high + margin
+
+
+@helper
+def arc_box(circle, end, margin):
+    """Bounding box ``(lo, hi)`` of the arc ``t`` in [0, end] of the `Circle`, inflated by
+    ``margin``: exact per coordinate (end points and the extremes that fall inside the arc)."""
+    foot, rho, u, w = circle
+    ce = math.cos(end)
+    se = math.sin(end)
+    x0, x1 = _arc_range(foot[0], rho * u[0], rho * w[0], ce, se, end, margin)
+    y0, y1 = _arc_range(foot[1], rho * u[1], rho * w[1], ce, se, end, margin)
+    z0, z1 = _arc_range(foot[2], rho * u[2], rho * w[2], ce, se, end, margin)
+    return (x0, y0, z0), (x1, y1, z1)
+
+
+@helper
 def signed_angle(v, target, n):
     """Signed angle about ``n`` that turns ``v`` onto ``target`` (both perpendicular to ``n``)."""
     return math.atan2(dot(n, cross(v, target)), dot(v, target))

@@ -4,8 +4,8 @@ Fixed sphere centres are stored with x, y wrapped into the periodic cell. The gr
 at least ``2 * rmax`` (spec §11.15) in a whole number per period, an empty layer below the floor,
 and grows upwards as the pile does. Each cell is a linked list (``head`` per cell, ``next_in_cell``
 per sphere), so adding a sphere is O(1) and nothing is ever moved. A query box in unwrapped
-coordinates visits each periodic image at most once (`sdbd.descent.neighbours.box_cells`), and
-the image shift of a sphere follows from the unwrapped cell it was found in.
+coordinates visits each periodic image at most once (`sdbd.neighbours.box_cells`), and the image
+shift of a sphere follows from the unwrapped cell it was found in.
 """
 
 from __future__ import annotations
@@ -16,7 +16,8 @@ from typing import NamedTuple
 import numpy as np
 
 from .errors import ConfigError
-from .jit import helper, njit
+from .jit import njit
+from .neighbours import around, cell_of, minimum_image, wrap_coordinate
 from .packing import Packing
 
 
@@ -50,17 +51,6 @@ class PileArrays(NamedTuple):
     grid: Grid
 
 
-@helper
-def wrap_coordinate(x, period):
-    """``x`` mod ``period`` in [0, period) (also for -1e-17, which plain mod rounds to period)."""
-    w = x - period * math.floor(x / period)
-    if w >= period:
-        w -= period
-    if w < 0.0:
-        w = 0.0
-    return w
-
-
 @njit(cache=True)
 def _wrap_all(centres, period_x, period_y):
     for i in range(len(centres)):
@@ -72,11 +62,8 @@ def _wrap_all(centres, period_x, period_y):
 def insert_spheres(pile, start, stop):
     """Register fixed spheres ``start .. stop-1`` of `PileArrays` ``pile`` in their cells (linked
     lists) and column tops."""
-    grid = pile.grid
     for j in range(start, stop):
-        ix = min(int(pile.centres[j, 0] / grid.cell_x), grid.cells_x - 1)
-        iy = min(int(pile.centres[j, 1] / grid.cell_y), grid.cells_y - 1)
-        iz = int((pile.centres[j, 2] - grid.z_low) / grid.cell_z)
+        ix, iy, iz = cell_of(pile.centres[j, 0], pile.centres[j, 1], pile.centres[j, 2], pile.grid)
         pile.next_in_cell[j] = pile.head[ix, iy, iz]
         pile.head[ix, iy, iz] = j
         if iz > pile.column_top[ix, iy]:
@@ -89,31 +76,25 @@ def count_overlaps(pile, count, tolerance):
     ``|si - sj| < Ri + Rj - tolerance`` (minimum image in x, y), and their deepest overlap. A pair
     that overlaps lies in neighbouring cells (cells are at least ``2 rmax`` wide), so each sphere
     visits the 3 x 3 x 3 cells around its own (fewer distinct ones when a period holds fewer
-    than 3 cells)."""
+    than 3 cells). The walk is written out here (see `sdbd.neighbours`)."""
     grid = pile.grid
     centres, radii, head, next_in_cell = pile.centres, pile.radii, pile.head, pile.next_in_cell
     cells_x, cells_y, cells_z = grid.cells_x, grid.cells_y, head.shape[2]
-    span_x = min(3, cells_x)
-    span_y = min(3, cells_y)
     pairs = 0
     worst = 0.0
     for i in range(count):
-        ix = min(int(centres[i, 0] / grid.cell_x), cells_x - 1)
-        iy = min(int(centres[i, 1] / grid.cell_y), cells_y - 1)
-        iz = int((centres[i, 2] - grid.z_low) / grid.cell_z)
-        for ox in range(span_x):
-            cx = (ix + ox - 1 + cells_x) % cells_x if span_x == 3 else ox
-            for oy in range(span_y):
-                cy = (iy + oy - 1 + cells_y) % cells_y if span_y == 3 else oy
+        ix, iy, iz = cell_of(centres[i, 0], centres[i, 1], centres[i, 2], grid)
+        for sx in range(min(3, cells_x)):
+            cx = around(ix, sx, cells_x)
+            for sy in range(min(3, cells_y)):
+                cy = around(iy, sy, cells_y)
                 for cz in range(max(iz - 1, 0), min(iz + 2, cells_z)):
                     j = head[cx, cy, cz]
                     while j >= 0:
                         if j > i and j < count:
-                            dx = centres[j, 0] - centres[i, 0]
-                            dy = centres[j, 1] - centres[i, 1]
+                            dx = minimum_image(centres[j, 0] - centres[i, 0], grid.period_x)
+                            dy = minimum_image(centres[j, 1] - centres[i, 1], grid.period_y)
                             dz = centres[j, 2] - centres[i, 2]
-                            dx -= grid.period_x * np.rint(dx / grid.period_x)
-                            dy -= grid.period_y * np.rint(dy / grid.period_y)
                             gap = math.sqrt(dx * dx + dy * dy + dz * dz) - radii[i] - radii[j]
                             if gap < -tolerance:
                                 pairs += 1

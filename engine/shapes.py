@@ -25,6 +25,7 @@ import numpy as np
 from .config import MAX_CLUSTER_SPHERES, MAX_LENGTH, MIN_RADIUS
 from .errors import ConfigError
 from .jit import njit
+from .neighbours import near_pairs
 from .packing import Packing
 from .random_stream import symmetric, uniform
 
@@ -41,7 +42,8 @@ OVERLAP_TOLERANCE = 1e-9
 
 ALL_PAIRS_SPHERES = 1000
 """Clusters up to this size are checked pair by pair in numpy (~30 ms at 1000 spheres); larger
-ones through the analysis' cell list, whose kernel costs seconds to compile on a fresh machine."""
+ones through the cell list of `sdbd.neighbours.near_pairs`, whose kernel costs seconds to compile
+on a fresh machine."""
 
 _DIRECTIVES = {"centre_of_mass": 3, "jitter": 1}
 """Comment directives of a shape file and their number of values (`Shape.from_file`)."""
@@ -61,8 +63,9 @@ def _first_overlap(
     With jitter a pair must stay apart for every shift in the cube [-eps, eps)^3 of both centres:
     along the unit line of centres u the centres can approach by at most 2*eps*|u|_1 (exactly 2*eps
     for axis-aligned neighbours, where the reference's own shapes reach exact touching). The
-    candidates of clusters above `ALL_PAIRS_SPHERES` come from the analysis' cell list (O(K) for
-    spheres that do not overlap), so even the largest clusters are checked in well under a second.
+    candidates of clusters above `ALL_PAIRS_SPHERES` come from a cell list
+    (`sdbd.neighbours.near_pairs`: O(K) for spheres that do not overlap), so even the largest
+    clusters are checked in well under a second.
     """
     if len(radii) < 2:
         return None
@@ -74,15 +77,13 @@ def _first_overlap(
 def _first_overlap_by_cells(
     centres: np.ndarray, radii: np.ndarray, jitter: bool, jitter_size: float = EPS_SHAPE
 ) -> tuple[int, int] | None:
-    """`_first_overlap` with candidates from the analysis' cell list, each tested exactly."""
+    """`_first_overlap` with candidates from `sdbd.neighbours.near_pairs`, each tested exactly."""
     reach = 2.0 * math.sqrt(3.0) * jitter_size if jitter else 0.0  # the largest approach, |u|_1 <= sqrt(3)
     low = centres.min(axis=0)
     span = centres.max(axis=0) - low + 4.0 * float(radii.max()) + 1.0
     packing = Packing(centres - low * [1.0, 1.0, 0.0], radii, np.zeros(len(radii), np.int64),
                       (float(2.0 * span[0]), float(2.0 * span[1])))  # wide: no periodic image is near
-    from .analysis import _near_pairs  # only for big clusters: the module takes a while to import
-
-    near = _near_pairs(packing, reach - OVERLAP_TOLERANCE + 1e-9)  # a superset; checked below
+    near = near_pairs(packing, reach - OVERLAP_TOLERANCE + 1e-9)  # a superset; checked below
     if not near.listed:  # more close pairs than a valid cluster has: massive overlaps
         return _first_overlap_of_all_pairs(centres, radii, jitter, jitter_size)
     for i, j in sorted(zip(near.i.tolist(), near.j.tolist())):

@@ -15,6 +15,7 @@ import numpy as np
 from .config import Cell
 from .deposition import Config, Deposition
 from .errors import ConfigError
+from .neighbours import minimum_image_array
 from .packing import Packing
 from .shapes import Shape
 
@@ -51,10 +52,7 @@ class Verification:
 
 def deviation(a: np.ndarray, b: np.ndarray, box: tuple[float, float]) -> float:
     """Largest coordinate difference between two sets of sphere centres, minimum image in x, y."""
-    delta = a - b
-    delta[:, 0] -= box[0] * np.round(delta[:, 0] / box[0])
-    delta[:, 1] -= box[1] * np.round(delta[:, 1] / box[1])
-    return float(np.abs(delta).max())
+    return float(np.abs(minimum_image_array(a - b, box)).max())
 
 
 def verify(

@@ -74,9 +74,10 @@ def load_positions(path) -> np.ndarray:
 
 def min_image_deviation(a: np.ndarray, b: np.ndarray, period: float = PERIOD) -> np.ndarray:
     """Per-sphere largest coordinate difference of two (M, >=3) arrays, minimum image in x, y."""
+    from . import naive  # scipy: only for the tests that compare piles
+
     delta = np.array(a[:, :3], dtype=np.float64) - np.array(b[:, :3], dtype=np.float64)
-    delta[:, :2] -= period * np.round(delta[:, :2] / period)
-    return np.abs(delta).max(axis=1)
+    return np.abs(naive.minimum_image(delta, (period, period))).max(axis=1)
 
 
 def filling_height(positions: np.ndarray) -> float:

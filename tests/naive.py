@@ -11,6 +11,17 @@ from scipy.spatial.transform import Rotation
 EZ = np.array([0.0, 0.0, 1.0])
 
 
+def minimum_image(delta, box):
+    """Displacements ``(..., 3)`` (or ``(..., 2)``) with x and y replaced by the shortest of
+    ``d - L``, ``d``, ``d + L`` (each ``|d| < 1.5 L``): the engine folds with ``rint`` instead
+    (`sdbd.neighbours.fold`)."""
+    out = np.array(delta, dtype=np.float64)
+    for axis, period in enumerate(box):
+        images = out[..., axis, None] + period * np.array([-1.0, 0.0, 1.0])
+        out[..., axis] = np.take_along_axis(images, np.abs(images).argmin(axis=-1)[..., None], axis=-1)[..., 0]
+    return out
+
+
 def rotate(x, a, n, phi):
     """Rotate ``x`` by ``phi`` (a scalar or an array of angles) about the axis through ``a``
     along ``n`` (scipy's rotation vector)."""

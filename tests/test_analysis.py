@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 
 from sdbd.analysis import (
-    _near_pairs,
     bulk_phi,
     contacts,
     height_map,
@@ -23,8 +22,11 @@ from sdbd.analysis import (
 )
 from sdbd.cli import analyze as analyze_cli
 from sdbd.errors import ConfigError
+from sdbd.neighbours import near_pairs
 from sdbd.packing import Packing
 from sdbd.packing_files import read_positions
+
+from . import naive
 
 DATA = Path(__file__).parent / "data"
 R = 30.0
@@ -44,9 +46,7 @@ def cubic_lattice(n_xy: int = 10, layers: int = 20) -> Packing:
 
 def naive_pairs(packing: Packing, margin: float) -> set[tuple[int, int]]:
     """Obviously correct twin of the cell list: all pairs, minimum image."""
-    d = packing.centres[None, :, :] - packing.centres[:, None, :]
-    for axis, period in enumerate(packing.box):
-        d[..., axis] -= period * np.rint(d[..., axis] / period)
+    d = naive.minimum_image(packing.centres[None, :, :] - packing.centres[:, None, :], packing.box)
     gap = np.sqrt((d**2).sum(-1)) - packing.radii[None, :] - packing.radii[:, None]
     i, j = np.nonzero(np.triu(gap < margin, k=1))
     return set(zip(i.tolist(), j.tolist()))
@@ -172,7 +172,7 @@ def test_cell_list_matches_naive_twin(side):
     radii = rng.uniform(10, 30, n)
     packing = Packing.uniform(centres, radii, (side, side))
     for margin in (6e-7, 5.0, -2.0):
-        near = _near_pairs(packing, margin)
+        near = near_pairs(packing, margin)
         i, j, gap = near.i, near.j, near.gap
         assert near.listed and near.close == len(i)
         assert set(zip(i.tolist(), j.tolist())) == naive_pairs(packing, margin)

@@ -19,6 +19,8 @@ import pytest
 from sdbd import checkpoint
 from sdbd.cli import main
 
+from . import naive
+
 COUNT, EVERY = 600, 50
 COMMAND = ["deposit", "0.01", "1", "3", "1", str(COUNT), "1", "k"]  # spiky n = 3, seed 1
 CHECKPOINT = ["--checkpoint", "ck.npz", "--every", str(EVERY), "--quiet"]
@@ -120,8 +122,7 @@ def test_checkpoints_hold_multiples_of_every(tmp_path, monkeypatch, capsys):
     assert particles == 20  # the last multiple of 5 below 23
     written = np.loadtxt((tmp_path / "positions" / "positionse").read_text().splitlines(), ndmin=2)
     assert len(written) == 23 * 13
-    delta = centres - written[: 20 * 13, :3]
-    delta[:, :2] -= 3000.0 * np.round(delta[:, :2] / 3000.0)
+    delta = naive.minimum_image(centres - written[: 20 * 13, :3], (3000.0, 3000.0))
     assert np.abs(delta).max() < 1e-9
 
 

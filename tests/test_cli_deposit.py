@@ -18,6 +18,8 @@ import pytest
 
 from sdbd.cli import main
 
+from . import naive
+
 STATE_1000 = "  Number of complex particles:  1000  Number of intersections  0\n"
 
 
@@ -213,8 +215,7 @@ def test_custom_cluster_file(tmp_path, monkeypatch, capsys, tools):
     positions = tools.load_positions(tmp_path / "positions" / "positionsdb")
     assert positions.shape == (80, 4)
     assert np.all(positions[0::2, 3] == 30.0) and np.all(positions[1::2, 3] == 20.0)
-    delta = positions[1::2, :3] - positions[0::2, :3]
-    delta[:, :2] -= 3000.0 * np.round(delta[:, :2] / 3000.0)
+    delta = naive.minimum_image(positions[1::2, :3] - positions[0::2, :3], (3000.0, 3000.0))
     assert np.allclose(np.linalg.norm(delta, axis=1), 50.0, rtol=0, atol=1e-9)
     assert np.all(positions[:, 2] >= positions[:, 3] - 1e-9)  # nothing below the floor
 
@@ -441,8 +442,7 @@ def test_boundary_spheres_come_first_and_carry_the_pile(tmp_path, warm_numba, to
     assert np.array_equal(positions[: len(row)], np.array(row))
     dropped = positions[len(row) :]
     on_floor = dropped[dropped[:, 2] < 30 + 1e-9]
-    delta = on_floor[:, None, :3] - np.array(row)[None, :, :3]
-    delta[..., 0] -= 3000 * np.round(delta[..., 0] / 3000)
+    delta = naive.minimum_image(on_floor[:, None, :3] - np.array(row)[None, :, :3], (3000.0, 3000.0))
     nearest = np.linalg.norm(delta, axis=-1).min(axis=1)
     assert nearest.min() > 60 - 1e-6  # nothing passes through the row
     assert np.count_nonzero(nearest < 60 + 1e-6) > 10  # some rolled off it, touching it

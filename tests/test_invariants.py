@@ -23,13 +23,6 @@ SHAPES = {
 TOUCH = 1e-6  # gap below which spheres count as touching in these checks (residuals are ~1e-8)
 
 
-def minimum_image(delta, box):
-    delta = np.array(delta, dtype=float)
-    delta[..., 0] -= box[0] * np.round(delta[..., 0] / box[0])
-    delta[..., 1] -= box[1] * np.round(delta[..., 1] / box[1])
-    return delta
-
-
 @pytest.fixture(scope="module", params=sorted(SHAPES))
 def pile(request):
     shape, count = SHAPES[request.param]
@@ -43,7 +36,7 @@ def test_no_overlaps_and_nothing_below_the_floor(pile):
     packing = run.packing()
     c, r = packing.centres, packing.radii
     for i in range(len(r)):
-        gap = np.linalg.norm(minimum_image(c[i + 1 :] - c[i], packing.box), axis=1) - (r[i + 1 :] + r[i])
+        gap = np.linalg.norm(naive.minimum_image(c[i + 1 :] - c[i], packing.box), axis=1) - (r[i + 1 :] + r[i])
         assert gap.min(initial=np.inf) >= -TOLERANCES.overlap, f"sphere {i} overlaps"
     assert np.all(c[:, 2] - r >= -TOLERANCES.overlap)
 
@@ -53,7 +46,7 @@ def test_clusters_stay_rigid(pile):
     for s in settled:
         body = run.particles[s.index].offsets
         generated = np.linalg.norm(body[:, None] - body[None], axis=-1)
-        final = np.linalg.norm(minimum_image(s.centres[:, None] - s.centres[None], CELL.box), axis=-1)
+        final = np.linalg.norm(naive.minimum_image(s.centres[:, None] - s.centres[None], CELL.box), axis=-1)
         assert np.abs(final - generated).max() < 1e-8
 
 
@@ -66,8 +59,8 @@ def contacts_of(index, cm, run):
     earlier = packing.particle < index
     fixed, moving = [], []
     for centre, radius in zip(packing.centres[mine], packing.radii[mine]):
-        centre = cm + minimum_image(centre - cm, packing.box)
-        delta = minimum_image(packing.centres[earlier] - centre, packing.box)
+        centre = cm + naive.minimum_image(centre - cm, packing.box)
+        delta = naive.minimum_image(packing.centres[earlier] - centre, packing.box)
         gap = np.linalg.norm(delta, axis=1) - (packing.radii[earlier] + radius)
         for k in np.flatnonzero(gap < TOUCH):
             fixed.append(centre + delta[k])
@@ -130,7 +123,7 @@ def test_events_keep_contacts_descend_and_miss_no_collision(pile):
                 assert row["angle"] > -1e-6
             if len(pile_r):
                 for k in range(len(radii)):
-                    delta = minimum_image(pile_c - spheres[k], CELL.box)
+                    delta = naive.minimum_image(pile_c - spheres[k], CELL.box)
                     gap = np.linalg.norm(delta, axis=1) - (pile_r + radii[k])
                     assert gap.min() >= -TOLERANCES.overlap
             live = row["status"] not in (COLLAPSED, STALLED, HANGING_ONE, HANGING_TWO)
@@ -138,7 +131,7 @@ def test_events_keep_contacts_descend_and_miss_no_collision(pile):
                 d, p = row["contact_sphere"][i], row["fixed_sphere"][i]
                 if p == GROUND or p < 0:
                     continue
-                delta = minimum_image(packing.centres[p] - spheres[d], CELL.box)
+                delta = naive.minimum_image(packing.centres[p] - spheres[d], CELL.box)
                 residual = np.linalg.norm(delta) - (packing.radii[p] + radii[d])
                 assert abs(residual) < 1e-8
             cm_before = cm
@@ -178,7 +171,7 @@ def test_shifting_the_drops_shifts_the_pile(shape, count, agree):
     k = len(shape.radii)
     a = plain.packing().centres[: agree * k]
     b = moved.packing().centres[: agree * k] - (dx, 0.0, 0.0)
-    assert np.abs(minimum_image(b - a, CELL.box)).max() < 1e-7
+    assert np.abs(naive.minimum_image(b - a, CELL.box)).max() < 1e-7
 
 
 def test_turning_the_problem_turns_the_pile():
@@ -191,7 +184,7 @@ def test_turning_the_problem_turns_the_pile():
     a = plain.packing().centres
     b = turned.packing().centres
     expected = np.column_stack([CELL.lx - a[:, 1], a[:, 0], a[:, 2]])
-    assert np.abs(minimum_image(b - expected, CELL.box)).max() < 1e-7
+    assert np.abs(naive.minimum_image(b - expected, CELL.box)).max() < 1e-7
 
 
 def test_random_rotations_are_isotropic_and_proper():
@@ -228,6 +221,6 @@ def test_numpy_stream_mode_gives_its_own_valid_pile():
     assert not np.allclose(reference.packing().radii, modern.packing().radii)
     assert np.array_equal(modern.packing().centres, again.packing().centres)
     c, r = modern.packing().centres, modern.packing().radii
-    gaps = np.linalg.norm(minimum_image(c[:, None] - c[None], CELL.box), axis=-1) - (r[:, None] + r[None])
+    gaps = np.linalg.norm(naive.minimum_image(c[:, None] - c[None], CELL.box), axis=-1) - (r[:, None] + r[None])
     np.fill_diagonal(gaps, np.inf)
     assert gaps.min() >= -TOLERANCES.overlap

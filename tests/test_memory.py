@@ -19,6 +19,8 @@ from sdbd.random_stream import RandomStream
 from sdbd.shapes import Shape
 from sdbd.source import DrawnParticles, ParticleSource
 
+from . import naive
+
 CELL = Cell.square(900.0)
 SHAPES = {
     "sphere": Shape.sphere(),
@@ -125,9 +127,7 @@ def test_packing_shares_the_pile_and_never_changes():
 
 def naive_overlaps(centres, radii, box, tolerance):
     """Every pair, minimum image: (count, worst)."""
-    delta = centres[:, None, :] - centres[None, :, :]
-    for axis in (0, 1):
-        delta[..., axis] -= box[axis] * np.rint(delta[..., axis] / box[axis])
+    delta = naive.minimum_image(centres[:, None, :] - centres[None, :, :], box)
     gap = np.sqrt((delta**2).sum(-1)) - radii[:, None] - radii[None, :]
     upper = np.triu(np.ones_like(gap, dtype=bool), 1)
     bad = upper & (gap < -tolerance)

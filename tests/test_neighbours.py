@@ -1,6 +1,7 @@
-"""The grid searches against naive twins that try every fixed sphere in every periodic image:
-the collision search along an arc (dense sampling of the rotation, then bisection) and the
-free fall, on small cells so that arcs and columns cross the periodic boundary."""
+"""The periodic cell's images and the grid's cells (`sdbd.neighbours`), and the grid searches
+against naive twins that try every fixed sphere in every periodic image: the collision search
+along an arc (dense sampling of the rotation, then bisection) and the free fall, on small cells
+so that arcs and columns cross the periodic boundary."""
 
 from __future__ import annotations
 
@@ -15,13 +16,27 @@ from sdbd.descent.falling import fall
 from sdbd.descent.rolling import ClusterSpheres, Excluded, earliest_collision, no_candidate, rotation_frame
 from sdbd.descent.state import NONE, ONE_COLLISION, STATE, make_rules
 from sdbd.geometry import horizontal_axis
-from sdbd.pile import Pile
+from sdbd.neighbours import (
+    around,
+    box_cells,
+    cell_shift,
+    fold,
+    image_near,
+    minimum_image,
+    minimum_image_array,
+    nearest_image,
+    wrapped_cell,
+)
+from sdbd.pile import Grid, Pile
 
 from . import naive
 from .compiled import from_python
 
 fall, earliest_collision, no_candidate, rotation_frame, horizontal_axis = (  # inner kernels, callable here
     from_python(f) for f in (fall, earliest_collision, no_candidate, rotation_frame, horizontal_axis)
+)
+around, box_cells, cell_shift, minimum_image, nearest_image, wrapped_cell = (
+    from_python(f) for f in (around, box_cells, cell_shift, minimum_image, nearest_image, wrapped_cell)
 )
 
 BOX = 400.0
@@ -32,6 +47,60 @@ IMAGES = [np.array((BOX * i, BOX * j, 0.0)) for i, j in itertools.product((-1, 0
 
 def v(a):
     return tuple(float(x) for x in a)
+
+
+def test_minimum_images_are_the_shortest_images_in_both_forms():
+    delta = RNG.uniform(-1.4, 1.4, (500, 3)) * (BOX, 0.7 * BOX, 1000.0)
+    box = (BOX, 0.7 * BOX)
+    expected = naive.minimum_image(delta, box)
+    assert np.array_equal(minimum_image_array(delta, box), expected)
+    assert np.array_equal(fold(delta[:, 0], BOX), expected[:, 0])
+    assert all(minimum_image(float(d), BOX) == e for d, e in zip(delta[:50, 0], expected[:50, 0]))  # the kernel form
+    around_point = RNG.uniform(-0.4, 1.4, (500, 2)) * box
+    images = image_near(delta[:, :2] % box, around_point, np.array(box))
+    assert np.allclose(images, around_point + naive.minimum_image(delta[:, :2] % box - around_point, box), atol=1e-9)
+    grid = Pile(box, 30.0).grid
+    for point, centre in zip(delta[:50] % (*box, 2000.0), around_point[:50]):
+        image = nearest_image(point[None, :], 0, (centre[0], centre[1], 0.0), grid)
+        assert np.allclose(image, (*images_near(point, centre, box), point[2]), atol=1e-9)
+
+
+def images_near(point, centre, box):
+    """The image of ``point`` (x, y) nearest ``centre``, tried among the nine around the cell."""
+    tried = [point[:2] + np.multiply(shift[:2], box) / BOX for shift in IMAGES]
+    return min(tried, key=lambda image: float(np.hypot(*(image - centre))))
+
+
+def test_the_cm_shift_brings_a_coordinate_back_into_the_cell():
+    for x, shift in ((-1e-9, BOX), (0.0, 0.0), (BOX, 0.0), (BOX + 1e-9, -BOX), (BOX / 2, 0.0)):
+        assert cell_shift(x, BOX) == shift
+
+
+@pytest.mark.parametrize("cells", [1, 2, 3, 5])
+def test_around_visits_a_cell_and_its_neighbours_each_once(cells):
+    for cell in range(cells):
+        visited = [around(cell, step, cells) for step in range(min(3, cells))]
+        assert sorted(visited) == sorted({(cell + d) % cells for d in (-1, 0, 1)})
+
+
+def test_box_cells_cover_the_box_with_each_cell_once():
+    grid = Pile((BOX, 0.6 * BOX), 30.0).grid
+    assert isinstance(grid, Grid) and grid.cells_x >= 3
+    for _ in range(200):
+        lo = RNG.uniform(-BOX, 2 * BOX, 3)
+        hi = lo + RNG.uniform(0.0, 1.5 * BOX, 3)
+        ix0, ix1, iy0, iy1, iz0, iz1 = box_cells(tuple(lo), tuple(hi), grid, 8)
+        for first, last, low, high, width, cells, period in (
+            (ix0, ix1, lo[0], hi[0], grid.cell_x, grid.cells_x, grid.period_x),
+            (iy0, iy1, lo[1], hi[1], grid.cell_y, grid.cells_y, grid.period_y),
+        ):
+            assert first <= low / width < first + 1
+            assert last <= high / width < last + 1 or last - first == cells - 1  # covered, or a whole period
+            wrapped = [wrapped_cell(i, cells, period) for i in range(first, last + 1)]
+            assert len({w for w, _ in wrapped}) == last - first + 1  # each stored cell once
+            assert all(0 <= w < cells and shift == (i - w) // cells * period
+                       for i, (w, shift) in zip(range(first, last + 1), wrapped))
+        assert 0 <= iz0 and iz1 <= 7
 
 
 def random_pile(count, cluster, cluster_radii, radius=30.0):

@@ -147,6 +147,10 @@ def _helpers() -> dict[str, set[str]]:
         for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
             if isinstance(node, ast.FunctionDef) and any(ast.unparse(d) == "helper" for d in node.decorator_list):
                 found.setdefault(_module_name(path), set()).add(node.name)
+            elif (isinstance(node, ast.Assign) and isinstance(node.value, ast.Call)
+                  and ast.unparse(node.value.func) == "helper"):  # name = helper(a Python function)
+                found.setdefault(_module_name(path), set()).update(
+                    target.id for target in node.targets if isinstance(target, ast.Name))
     return found
 
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 
 from ..jit import helper
-from .neighbours import wrapped_cell
+from ..neighbours import cell_range, wrapped_cell
 from .state import FALL_ON_GROUND, FALL_ON_SPHERE, FIRST, GROUND, NONE, ON_GROUND, clear_tabu, set_contact, set_event
 
 
@@ -23,7 +23,8 @@ def _earliest_hit(world, radii, pile, tabu_sphere, tabu_fixed, eps_z, depth, bou
     """``(drop, k, j)``: the shortest fall of a cluster sphere ``k`` onto a fixed sphere ``j``
     (drop > -eps_z; the tabu pair skipped), inf and NONE for none. Each column under a sphere is
     read from its top cell down, at most ``depth`` cells, and not into cells that cannot give a drop
-    of at most ``bound`` (cells are read in a fixed order, so the first of equal drops wins)."""
+    of at most ``bound`` (cells are read in a fixed order, so the first of equal drops wins). The
+    walk is written out here for speed (see `sdbd.neighbours`)."""
     grid = pile.grid
     centres = pile.centres
     head = pile.head
@@ -34,12 +35,8 @@ def _earliest_hit(world, radii, pile, tabu_sphere, tabu_fixed, eps_z, depth, bou
     for k in range(len(radii)):
         x, y, z = world[k, 0], world[k, 1], world[k, 2]
         reach = radii[k] + grid.rmax
-        ix0 = int(math.floor((x - reach) / grid.cell_x))
-        ix1 = int(math.floor((x + reach) / grid.cell_x))
-        iy0 = int(math.floor((y - reach) / grid.cell_y))
-        iy1 = int(math.floor((y + reach) / grid.cell_y))
-        ix1 = min(ix1, ix0 + grid.cells_x - 1)
-        iy1 = min(iy1, iy0 + grid.cells_y - 1)
+        ix0, ix1 = cell_range(x - reach, x + reach, grid.cell_x, grid.cells_x)
+        iy0, iy1 = cell_range(y - reach, y + reach, grid.cell_y, grid.cells_y)
         for ix in range(ix0, ix1 + 1):
             wx, shift_x = wrapped_cell(ix, grid.cells_x, grid.period_x)
             for iy in range(iy0, iy1 + 1):

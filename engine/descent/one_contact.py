@@ -14,7 +14,7 @@ from ..geometry import ZERO, cross, dot, horizontal_axis, row, signed_angle, sub
 from ..jit import helper
 from ..random_stream import symmetric
 from .modes import adopt_mode, put_contact, select_mode
-from .neighbours import nearest_image
+from ..neighbours import nearest_image
 from .rolling import (
     NO_VARIANT,
     ClusterSpheres,

@@ -15,9 +15,11 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..geometry import ZERO, Circle, circle_frame, cross, distance_roots, dot, height_roots, point_on_circle, row, sub
+from ..geometry import (
+    ZERO, Circle, arc_box, circle_frame, cross, distance_roots, dot, height_roots, point_on_circle, row, sub,
+)
 from ..jit import helper
-from .neighbours import arc_box, box_cells, wrapped_cell
+from ..neighbours import box_cells, wrapped_cell
 from .state import NONE
 
 #: Angle added to the arc searched for collisions beyond the earliest candidate known so far, so
@@ -154,6 +156,7 @@ def earliest_collision(cluster, frame, end, excluded, pile, rules, best, kind):
     solved exactly (E-dist) and a root is accepted when the cm stays on its side, does not rise,
     and the sphere is entering the fixed one (moving into it). Along the rotation the cm only
     descends, so earlier angles win: once a candidate is known, later spheres sweep only up to it.
+    The walk over the cells is written out here for speed (see `sdbd.neighbours`).
 
     Parameters
     ----------

@@ -31,10 +31,9 @@ import numpy as np
 
 from ..geometry import turn_pose
 from ..jit import helper, njit
-from ..pile import wrap_coordinate
+from ..neighbours import box_cells, cell_shift, wrap_coordinate, wrapped_cell
 from .falling import fall
 from .modes import ContactList, adopt_mode, contact_list, put_contact, select_mode
-from .neighbours import box_cells, wrapped_cell
 from .one_contact import roll_on_one
 from .state import (
     COLLAPSED,
@@ -118,7 +117,8 @@ def redetect(world, radii, centre, pile, state, rules, contacts):
     """Contacts by proximity (gap < eps_contact), then the mode selection on all of them.
 
     Keeps the contact the last event released out (spec §11.12a); the floor counts (§11.10). A
-    fixed sphere touching two cluster spheres collapses the cluster.
+    fixed sphere touching two cluster spheres collapses the cluster. The walk over the cells is
+    written out here for speed (see `sdbd.neighbours`).
     """
     grid = pile.grid
     head = pile.head
@@ -240,16 +240,8 @@ def descend(offsets, radii, rotation, centre, single, pile, rules, rng, states, 
             window_x, window_y, window_z = centre[0] + unwrap_x, centre[1] + unwrap_y, centre[2]
         if events >= rules.max_events and state.status == MOVING:
             state.status = EVENT_LIMIT
-        shift_x = 0.0
-        shift_y = 0.0
-        if centre[0] < 0.0:
-            shift_x = grid.period_x
-        elif centre[0] > grid.period_x:
-            shift_x = -grid.period_x
-        if centre[1] < 0.0:
-            shift_y = grid.period_y
-        elif centre[1] > grid.period_y:
-            shift_y = -grid.period_y
+        shift_x = cell_shift(centre[0], grid.period_x)
+        shift_y = cell_shift(centre[1], grid.period_y)
         if shift_x != 0.0 or shift_y != 0.0:
             centre[0] += shift_x
             centre[1] += shift_y

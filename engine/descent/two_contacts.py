@@ -28,7 +28,7 @@ from ..geometry import (
 from ..jit import helper
 from ..random_stream import symmetric
 from .modes import PAIR, adopt_mode, opening_rate_one, pair_axis, put_contact, select_mode
-from .neighbours import nearest_image
+from ..neighbours import nearest_image
 from .rolling import (
     NO_VARIANT,
     ClusterSpheres,
