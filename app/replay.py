@@ -150,40 +150,41 @@ class Replay:
 
     @staticmethod
     def _contacts(row) -> list[tuple[int, int]]:
-        count = max(0, min(int(row["contacts"]), 3))
+        state = row["state"]
+        count = max(0, min(int(state["contacts"]), 3))
         return [
             (int(d), int(p))
-            for d, p in zip(row["contact_sphere"][:count], row["fixed_sphere"][:count])
+            for d, p in zip(state["contact_sphere"][:count], state["fixed_sphere"][:count])
             if p != NONE
         ]
 
     def hit(self, i: int) -> int | None:
         """Pile sphere (or GROUND) that ends event ``i`` by a collision, else None."""
-        p = int(self.events[i]["event_fixed"])
+        p = int(self.events[i]["state"]["event_fixed"])
         return None if p == NONE else p
 
     def event_name(self, i: int) -> str:
-        code = int(self.events[i]["event"])
+        code = int(self.events[i]["state"]["event"])
         return EVENT_NAMES.get(code, f"event code {code}")
 
     def describe(self, i: int) -> str:
         """One line in words, e.g. ``rolling on 2 contacts (spheres 17, 230) → collision with
         sphere 1234``."""
-        row = self.events[i]
-        code = int(row["event"])
+        state = self.events[i]["state"]
+        code = int(state["event"])
         name = self.event_name(i)
         before = self.contacts_before(i)
         if before:
             on = ", ".join(_sphere_word(p) for _, p in before)
             head, _, tail = name.partition(" → ")
             name = f"{head} ({on}) → {tail}" if tail else f"{name} ({on})"
-        p = int(row["event_fixed"])
+        p = int(state["event_fixed"])
         if p != NONE and code != FALL_ON_GROUND and name.endswith("collision"):
             name += f" with {_sphere_word(p)}"
         m = self.motion(i)
         amount = f"fall {m.drop:.4g}" if m.is_fall else f"turn {np.degrees(m.angle):.4g}°"
         words = f"{name}; {amount}"
-        status = int(row["status"])
+        status = int(state["status"])
         if status != MOVING:
             words += f"; stops: {STATUS_NAMES[status]}"
         return words

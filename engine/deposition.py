@@ -27,7 +27,7 @@ import numpy as np
 from .config import DPHI_MIN, MAX_LENGTH, MIN_RADIUS, TOLERANCES, Cell, Tolerances, check_memory
 from .descent.batch import GROW, REDROP, STOP, Dropping, Outcomes, Particles, settle_many
 from .descent.settle import settle, start_height, wrapped_positions
-from .descent.state import COLLAPSED, STALLED, STATE, STATUS_NAMES, STOPPED, TRACE_EVENT, make_rules
+from .descent.state import COLLAPSED, STALLED, STATE, STATUS_NAMES, STOPPED, TRACE_EVENT, Body, make_rules
 from .errors import ConfigError
 from .mixture import SizeDistribution, Species, check_species
 from .neighbours import near_pairs
@@ -533,12 +533,13 @@ class Deposition:
         while True:
             rotation = particle.rotation.copy()
             centre = particle.centre.copy()
-            centre[2] = start_height(particle.offsets, particle.radii, rotation, centre, self.pile.top, DROP_CLEARANCE)
+            body = Body(particle.offsets, particle.radii, rotation, centre)
+            centre[2] = start_height(body, self.pile.top, DROP_CLEARANCE)
             start_rotation, start_centre = rotation.copy(), centre.copy()
             trace_events = np.zeros(trace_rows, dtype=TRACE_EVENT)
             count = settle(
-                particle.offsets, particle.radii, rotation, centre, self._single_sphere(index), self.pile.kernel_arrays(),
-                self.rules, self.stream.state, states, trace_events, stop_flag,
+                body, self.pile.kernel_arrays(), self.rules, self.stream.state, self._single_sphere(index), states,
+                trace_events, stop_flag,
             )
             events += count
             status = int(states[0]["status"])
@@ -549,7 +550,7 @@ class Deposition:
             redrops += 1
             particle = self.source.redrop(self.particles[index])
         world = np.empty((len(particle.radii), 3))
-        wrapped_positions(particle.offsets, rotation, centre, self.pile.grid, world)
+        wrapped_positions(body, self.pile.grid, world)
         settled = Settled(
             index=index,
             centres=world,

@@ -41,9 +41,10 @@ class Trace:
     start_rotation, start_centre : (3, 3) and (3,) float64
         The pose before the first event.
     events : (E,) structured array of `sdbd.descent.state.TRACE_EVENT`
-        Row ``k``: the state after event ``k`` (``status``, ``contacts``, ``contact_sphere``,
-        ``fixed_sphere``, ``event``, ...), its motion (``axis_point``, ``axis_direction``,
-        ``angle``, ``drop``), the pose after it (``rotation``, ``centre``) and ``wrap``.
+        Row ``k``: the state after event ``k`` (``state``, a `sdbd.descent.state.STATE` record:
+        ``state["status"]``, ``["contacts"]``, ``["contact_sphere"]``, ``["fixed_sphere"]``,
+        ``["event"]``, ...), its motion (``axis_point``, ``axis_direction``, ``angle``,
+        ``drop``), the pose after it (``rotation``, ``centre``) and ``wrap``.
     total_events : int
         Events of the descent; more than ``len(events)`` when the trace buffer was too short.
     settled : Settled

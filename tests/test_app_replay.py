@@ -152,7 +152,7 @@ def test_descriptions_in_words(traces):
     assert any("rolling on 2 contacts (sphere" in w for w in words)
     assert any("→ collision with sphere" in w for w in words)
     for i, text in enumerate(words):
-        assert EVENT_NAMES[int(replay.events[i]["event"])].split(" → ")[0] in text
+        assert EVENT_NAMES[int(replay.events[i]["state"]["event"])].split(" → ")[0] in text
     assert "stops:" in words[-1]
     contacts = replay.contacts_before(replay.n_events - 1)
     assert contacts and all(isinstance(p, int) for _, p in contacts)

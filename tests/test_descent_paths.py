@@ -27,6 +27,7 @@ from sdbd.descent.state import (
     STATE,
     STOPPED,
     TRACE_EVENT,
+    Body,
     make_rules,
 )
 from sdbd.pile import Pile
@@ -48,8 +49,8 @@ def descend(offsets, radii, centre, fixed, fixed_radii, rotation=None, tolerance
     trace = np.zeros(trace_rows, TRACE_EVENT)
     stream = reference_state(1)
     events = settle(
-        np.asarray(offsets, float), np.asarray(radii, float), rotation, centre, len(radii) == 1,
-        pile.kernel_arrays(), make_rules(tolerances, 0.01), stream, states, trace,
+        Body(np.asarray(offsets, float), np.asarray(radii, float), rotation, centre), pile.kernel_arrays(),
+        make_rules(tolerances, 0.01), stream, len(radii) == 1, states, trace,
         np.ones(1, np.int64) if stop else np.zeros(1, np.int64),
     )
     return int(states[0]["status"]), events, centre, rotation, trace[: min(events, trace_rows)], stream
@@ -65,7 +66,7 @@ def test_hanging_on_one_contact():
     start = fixed[0] + (5.0, 0.0, 0.0) - offsets[0] + (0, 0, 100.0)  # sphere 0 above, 5 off
     status, events, cm, rotation, trace, _ = descend(offsets, np.full(5, 30.0), start, fixed, [30.0])
     assert status == HANGING_ONE
-    assert trace[-1]["contacts"] == 1 and trace[-1]["fixed_sphere"][0] == 0
+    assert trace[-1]["state"]["contacts"] == 1 and trace[-1]["state"]["fixed_sphere"][0] == 0
     assert np.allclose(cm[:2], fixed[0, :2], atol=1e-8)  # straight below the fixed centre
     assert cm[2] < fixed[0, 2]
     top = cm + rotation @ offsets[0]
@@ -78,7 +79,7 @@ def test_on_top_nudge_draws_and_rolls_off():
     centre is nudged (two draws, spec §7.1) and the sphere rolls off onto the floor beside it."""
     fixed = np.array([(MID, MID, 30.0)])
     status, _, cm, _, trace, stream = descend(np.zeros((1, 3)), [30.0], (MID, MID, 200.0), fixed, [30.0])
-    assert trace[1]["draws"] == 2  # the roll after the fall drew the nudge
+    assert trace[1]["state"]["draws"] == 2  # the roll after the fall drew the nudge
     assert not np.array_equal(stream, reference_state(1))
     assert status == ON_GROUND
     assert np.hypot(*(cm[:2] - fixed[0, :2])) == pytest.approx(60.0, abs=1e-6)

@@ -126,9 +126,10 @@ def test_events_keep_contacts_descend_and_miss_no_collision(pile):
                     delta = naive.minimum_image(pile_c - spheres[k], CELL.box)
                     gap = np.linalg.norm(delta, axis=1) - (pile_r + radii[k])
                     assert gap.min() >= -TOLERANCES.overlap
-            live = row["status"] not in (COLLAPSED, STALLED, HANGING_ONE, HANGING_TWO)
-            for i in range(min(row["contacts"], 2) if live else 0):
-                d, p = row["contact_sphere"][i], row["fixed_sphere"][i]
+            state = row["state"]
+            live = state["status"] not in (COLLAPSED, STALLED, HANGING_ONE, HANGING_TWO)
+            for i in range(min(state["contacts"], 2) if live else 0):
+                d, p = state["contact_sphere"][i], state["fixed_sphere"][i]
                 if p == GROUND or p < 0:
                     continue
                 delta = naive.minimum_image(packing.centres[p] - spheres[d], CELL.box)

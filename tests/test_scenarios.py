@@ -30,7 +30,7 @@ def drop_one(fixed, x, y):
 @pytest.mark.parametrize("b", [5.0, 23.7, 41.0, 59.0])
 def test_sphere_rolls_off_a_sphere_on_the_floor(b):
     settled, trace = drop_one([(MID, MID, 30.0)], MID + b, MID)
-    assert trace.events[0]["event"] == FALL_ON_SPHERE
+    assert trace.events[0]["state"]["event"] == FALL_ON_SPHERE
     first_contact_height = trace.events[0]["centre"][2]
     assert first_contact_height == pytest.approx(30 + np.sqrt(3600 - b * b), abs=1e-9)
     # rolls in the xz plane, away from the fixed sphere, down to the floor beside it

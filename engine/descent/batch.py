@@ -15,8 +15,8 @@ import numpy as np
 
 from ..jit import njit
 from ..pile import insert_spheres
-from .settle import descend, make_scratch, start_height, wrapped_positions
-from .state import COLLAPSED, STALLED, STATE, STOPPED, TRACE_EVENT
+from .settle import Descent, descend, make_scratch, start_height, wrapped_positions
+from .state import COLLAPSED, STALLED, STATE, STOPPED, TRACE_EVENT, Body
 
 DONE, REDROP, GROW, DREW, STOP = range(5)
 
@@ -93,10 +93,9 @@ def settle_many(particles, first, last, dropping, pile, pile_size, rules, rng, s
     top = pile_size[1]
     before = rng.copy()  # the stream before particle i: no earlier particle of this call drew
     world = np.empty((spheres, 3))
-    no_trace = np.zeros(0, dtype=TRACE_EVENT)
     states = np.zeros(1, dtype=STATE)
     state = states[0]
-    scratch = make_scratch(spheres)
+    descent = Descent(single, states, np.zeros(0, dtype=TRACE_EVENT), stop_flag, make_scratch(spheres))
     rotation = np.empty((3, 3))
     c = np.empty(3)
     for i in range(first, last):
@@ -109,17 +108,17 @@ def settle_many(particles, first, last, dropping, pile, pile_size, rules, rng, s
             c[a] = particles.centres[i, a]
             for b in range(3):
                 rotation[a, b] = particles.rotations[i, a, b]
-        offsets = particles.offsets[i]
         radii = particles.radii[i]
-        c[2] = start_height(offsets, radii, rotation, c, top, clearance)
-        events = descend(offsets, radii, rotation, c, single, pile, rules, rng, states, no_trace, stop_flag, scratch)
+        body = Body(particles.offsets[i], radii, rotation, c)
+        c[2] = start_height(body, top, clearance)
+        events = descend(body, pile, rules, rng, descent)
         if state.status == STOPPED or (redrop and (state.status == COLLAPSED or state.status == STALLED)):
             for s in range(len(rng)):
                 rng[s] = before[s]
             pile_size[0] = count
             pile_size[1] = top
             return i, STOP if state.status == STOPPED else REDROP
-        wrapped_positions(offsets, rotation, c, grid, world)
+        wrapped_positions(body, grid, world)
         for k in range(spheres):
             for x in range(3):
                 pile.centres[count + k, x] = world[k, x]

@@ -10,13 +10,12 @@ from __future__ import annotations
 
 import math
 
-from ..geometry import ZERO, cross, dot, horizontal_axis, row, signed_angle, sub, unit
+from ..geometry import cross, dot, horizontal_axis, row, signed_angle, sub, unit
 from ..jit import helper
+from ..neighbours import nearest_image
 from ..random_stream import symmetric
 from .modes import adopt_mode, put_contact, select_mode
-from ..neighbours import nearest_image
 from .rolling import (
-    NO_VARIANT,
     ClusterSpheres,
     Excluded,
     cm_at,
@@ -24,7 +23,7 @@ from .rolling import (
     earliest_ground,
     no_candidate,
     no_rise,
-    offer,
+    offer_event,
     point_at,
     right_side,
     rotation_frame,
@@ -93,15 +92,15 @@ def roll_on_one(world, radii, centre, pile, state, rules, rng, contacts):
     d = row(world, contact_sphere)
     if d[2] < p[2] and right_side(frame, rules.dphi):  # R1-a
         if point_at(d, frame, rules.dphi)[2] < p[2]:
-            best = offer(best, frame, rules.dphi, ONE_DPHI, contact_sphere, fixed_sphere, NO_VARIANT, NONE, NONE, ZERO)
+            best = offer_event(best, frame, rules.dphi, ONE_DPHI, contact_sphere, fixed_sphere)
     lever = sub(d, p)  # R1-c
     along = dot(lever, n)
     in_plane = (lever[0] - along * n[0], lever[1] - along * n[1], lever[2] - along * n[2])
     horizontal = unit(cross(n, (0.0, 0.0, 1.0)))
     phi = signed_angle(in_plane, horizontal, n)
     if right_side(frame, phi) and no_rise(frame, phi, rules.eps_z):
-        later = offer(later, frame, phi, ONE_HORIZONTAL, contact_sphere, fixed_sphere, NO_VARIANT, NONE, NONE, ZERO)
-    later = offer(later, frame, bottom, ONE_BOTTOM, contact_sphere, fixed_sphere, NO_VARIANT, NONE, NONE, ZERO)  # R1-d
+        later = offer_event(later, frame, phi, ONE_HORIZONTAL, contact_sphere, fixed_sphere)
+    later = offer_event(later, frame, bottom, ONE_BOTTOM, contact_sphere, fixed_sphere)  # R1-d
     cluster = ClusterSpheres(world, radii)
     later = earliest_ground(cluster, frame, rules.eps_z, later, ONE_GROUND)  # R1-e
     tabu_sphere = state.tabu_sphere if state.tabu_rolling == 1 else NONE

@@ -25,8 +25,9 @@ from .state import NONE
 #: Angle added to the arc searched for collisions beyond the earliest candidate known so far, so
 #: that a collision tying with it (which wins, being inserted first) is still found.
 ARC_SLACK = 1e-9
-#: Variant of a candidate whose kind says everything.
-NO_VARIANT = np.int64(0)
+#: `Candidate.delayed` of a release at its root, and of one delayed by a step (condition (31)).
+#: numpy booleans, not the literals False/True, for which numba would compile the offers once each.
+AT_ROOT, DELAYED = np.bool_(False), np.bool_(True)
 
 
 class Frame(NamedTuple):
@@ -44,19 +45,41 @@ class Frame(NamedTuple):
 
 class Candidate(NamedTuple):
     """An event that may end the rotation: at ``angle``, with the cm at height ``cz``; of
-    ``kind`` (an event code) for cluster sphere ``sphere`` and fixed sphere ``fixed`` (at
-    ``image``, for collisions); ``variant``, ``mode`` and ``first`` say how the contacts change
-    (see the callers)."""
+    ``kind`` (an event code) for cluster sphere ``sphere`` and fixed sphere ``fixed`` (NONE for
+    none). What else it carries depends on its kind (the other fields hold ZERO, NONE, AT_ROOT):
+
+    * a collision: ``image``, the image of the fixed centre hit;
+    * a contact released while rolling on two (``TWO_DISCONNECT``,
+      `sdbd.descent.two_contacts.offer_release`): ``sphere`` and ``fixed`` are the released
+      contact, ``released`` its slot (FIRST, SECOND), ``delayed`` whether the release waits one Δφ
+      step (condition (31)) rather than happening at the root (which makes the grazing contact
+      tabu);
+    * a contact sphere reaching the level of its fixed centre (``TWO_HORIZONTAL``): ``sphere`` and
+      ``fixed`` are that contact;
+    * the Δφ step while rolling on two (``TWO_DPHI``, `sdbd.descent.two_contacts.offer_step`):
+      ``next_mode`` and ``next_first``, the motion the mode selection chose for after the step,
+      and its contact.
+    """
 
     cz: float
     angle: float
     kind: int
     sphere: int
     fixed: int
-    variant: int
-    mode: int
-    first: int
     image: tuple
+    released: int
+    delayed: bool
+    next_mode: int
+    next_first: int
+
+
+class Contact(NamedTuple):
+    """Contact ``slot`` (FIRST, SECOND) of a rotation: cluster sphere ``sphere`` touching fixed
+    sphere ``fixed``."""
+
+    slot: int
+    sphere: int
+    fixed: int
 
 
 class ClusterSpheres(NamedTuple):
@@ -80,7 +103,7 @@ class Excluded(NamedTuple):
 
 @helper
 def no_candidate():
-    return Candidate(-math.inf, 0.0, -1, -1, -1, -1, -1, -1, ZERO)
+    return Candidate(-math.inf, 0.0, NONE, NONE, NONE, ZERO, NONE, AT_ROOT, NONE, NONE)
 
 
 @helper
@@ -121,11 +144,12 @@ def point_at(x, frame, phi):
 
 
 @helper
-def offer(best, frame, phi, kind, sphere, fixed, variant, mode, first, image):
-    """``best``, or the candidate at angle ``phi`` if its cm is strictly higher."""
+def offer_event(best, frame, phi, kind, sphere, fixed):
+    """``best``, or the event ``kind`` of cluster sphere ``sphere`` and fixed sphere ``fixed`` at
+    angle ``phi`` if its cm is strictly higher: an event that carries nothing more."""
     cz = cm_height_at(frame, phi)
     if cz > best.cz:
-        return Candidate(cz, phi, kind, sphere, fixed, variant, mode, first, image)
+        return Candidate(cz, phi, kind, sphere, fixed, ZERO, NONE, AT_ROOT, NONE, NONE)
     return best
 
 
@@ -220,7 +244,7 @@ def earliest_collision(cluster, frame, end, excluded, pile, rules, best, kind):
                                     continue
                                 x = point_on_circle(circle, phi)
                                 if dot(cross(n, sub(x, a)), sub(x, q)) < 0.0:
-                                    best = Candidate(cz, phi, kind, k, j, NO_VARIANT, NONE, NONE, q)
+                                    best = Candidate(cz, phi, kind, k, j, q, NONE, AT_ROOT, NONE, NONE)
                         j = next_in_cell[j]
     return best
 
@@ -236,5 +260,5 @@ def earliest_ground(cluster, frame, eps_z, best, kind):
         for root in range(count):
             phi = phi1 if root == 0 else phi2
             if right_side(frame, phi) and no_rise(frame, phi, eps_z):
-                best = offer(best, frame, phi, kind, k, NONE, NO_VARIANT, NONE, NONE, ZERO)
+                best = offer_event(best, frame, phi, kind, k, NONE)
     return best

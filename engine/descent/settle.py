@@ -1,8 +1,9 @@
 """The descent of one cluster (spec §6): events until it is stable.
 
-The cluster is a rigid body: body-frame sphere offsets, a rotation matrix and the centre of mass.
-Each event moves the pose (a vertical fall or a rotation about an axis); world positions are
-recomputed from the pose, so the cluster stays exactly rigid however many events it makes.
+The cluster is a rigid body (`sdbd.descent.state.Body`): body-frame sphere offsets, a rotation
+matrix and the centre of mass. Each event moves the pose (a vertical fall or a rotation about an
+axis); world positions are recomputed from the pose, so the cluster stays exactly rigid however
+many events it makes.
 
 Loop, per event::
 
@@ -61,6 +62,20 @@ class Scratch(NamedTuple):
     contacts: ContactList
 
 
+class Descent(NamedTuple):
+    """What one descent reads and writes besides the `Body`, the pile, the rules and the stream:
+    ``single``, a single sphere (no contact re-detection: it cannot collapse); ``states`` (1,)
+    STATE, which receives the final state; ``trace`` (E,) TRACE_EVENT, which receives the first E
+    events (empty: no trace); ``stop_flag`` (1,) int64, looked at every `STOP_CHECK` events (when
+    non-zero the descent returns with status STOPPED); ``scratch``, the `Scratch`."""
+
+    single: bool
+    states: np.ndarray
+    trace: np.ndarray
+    stop_flag: np.ndarray
+    scratch: Scratch
+
+
 @njit(cache=True)
 def make_scratch(spheres):
     """Scratch for clusters of ``spheres`` spheres (room for 12 contacts per sphere and more;
@@ -69,8 +84,9 @@ def make_scratch(spheres):
 
 
 @helper
-def world_positions(offsets, rotation, centre, out):
-    """Sphere centres of the pose: ``centre + rotation @ offset``."""
+def world_positions(body, out):
+    """Sphere centres of the `Body`'s pose: ``centre + rotation @ offset``."""
+    offsets, _, rotation, centre = body
     for k in range(len(offsets)):
         for i in range(3):
             out[k, i] = (
@@ -82,8 +98,10 @@ def world_positions(offsets, rotation, centre, out):
 
 
 @njit(cache=True)
-def start_height(offsets, radii, rotation, centre, top, clearance):
-    """Height of the cm at which the lowest sphere is ``clearance`` above the pile's ``top``."""
+def start_height(body, top, clearance):
+    """Height of the `Body`'s cm at which its lowest sphere is ``clearance`` above the pile's
+    ``top``."""
+    offsets, radii, rotation, centre = body
     lowest = np.inf
     for k in range(len(offsets)):
         z = centre[2] + rotation[2, 0] * offsets[k, 0] + rotation[2, 1] * offsets[k, 1] + rotation[2, 2] * offsets[k, 2]
@@ -92,10 +110,11 @@ def start_height(offsets, radii, rotation, centre, top, clearance):
 
 
 @njit(cache=True)
-def wrapped_positions(offsets, rotation, centre, grid, out):
-    """Sphere centres of the pose with x and y wrapped into the cell one by one (as stored)."""
-    world_positions(offsets, rotation, centre, out)
-    for k in range(len(offsets)):
+def wrapped_positions(body, grid, out):
+    """Sphere centres of the `Body`'s pose with x and y wrapped into the cell one by one (as
+    stored)."""
+    world_positions(body, out)
+    for k in range(len(out)):
         out[k, 0] = wrap_coordinate(out[k, 0], grid.period_x)
         out[k, 1] = wrap_coordinate(out[k, 1], grid.period_y)
 
@@ -164,25 +183,18 @@ def redetect(world, radii, centre, pile, state, rules, contacts):
 
 
 @helper
-def _record(event, state, point, direction, angle, drop, rotation, centre, shift_x, shift_y):
-    """Write one trace row (a TRACE_EVENT record)."""
-    event.status = state.status
-    event.contacts = state.contacts
+def _record(event, state, point, direction, angle, drop, body, shift_x, shift_y):
+    """Write one trace row (a TRACE_EVENT record): the state, the motion, the `Body`'s pose and
+    the shift of its wrap."""
+    rotation = body.rotation
+    centre = body.centre
+    event.state = state
     for i in range(3):
-        event.contact_sphere[i] = state.contact_sphere[i]
-        event.fixed_sphere[i] = state.fixed_sphere[i]
         event.axis_point[i] = point[i]
         event.axis_direction[i] = direction[i]
         event.centre[i] = centre[i]
         for j in range(3):
             event.rotation[i, j] = rotation[i, j]
-    event.tabu_sphere = state.tabu_sphere
-    event.tabu_fixed = state.tabu_fixed
-    event.tabu_rolling = state.tabu_rolling
-    event.event = state.event
-    event.event_sphere = state.event_sphere
-    event.event_fixed = state.event_fixed
-    event.draws = state.draws
     event.angle = angle
     event.drop = drop
     event.wrap[0] = shift_x
@@ -190,14 +202,35 @@ def _record(event, state, point, direction, angle, drop, rotation, centre, shift
 
 
 @njit(cache=True, nogil=True)
-def descend(offsets, radii, rotation, centre, single, pile, rules, rng, states, trace, stop_flag, scratch):
-    """`settle` with the caller's `Scratch` (the batch kernel makes it once for all particles)."""
+def descend(body, pile, rules, rng, descent):
+    """Let the `Body` descend until it is stable, from a fall; its pose is updated in place.
+
+    Parameters
+    ----------
+    body : Body
+        The cluster: offsets, radii, rotation and centre of mass (x, y kept in the cell).
+    pile : PileArrays
+        The fixed spheres and their grid.
+    rules : Rules
+        Step, tolerances and limits.
+    rng : (625,) uint32
+        Random stream (degeneracy nudges draw from it).
+    descent : Descent
+        Single sphere or not, the final state, the trace, the stop flag and the scratch (the batch
+        kernel makes the scratch once for all its particles).
+
+    Returns
+    -------
+    The number of events.
+    """
+    radii, rotation, centre = body.radii, body.rotation, body.centre
+    single, states, trace, stop_flag, scratch = descent
     state = states[0]
     world = scratch.world
     contacts = scratch.contacts
     grid = pile.grid
     reset_state(state)
-    world_positions(offsets, rotation, centre, world)
+    world_positions(body, world)
     window_x, window_y, window_z = centre[0], centre[1], centre[2]
     unwrap_x = 0.0
     unwrap_y = 0.0
@@ -222,7 +255,7 @@ def descend(offsets, radii, rotation, centre, single, pile, rules, rng, states, 
             else:
                 point, direction, angle = roll_on_two(world, radii, cm, pile, state, rules, rng, contacts)
             turn_pose(direction, angle, point, rotation, centre)
-        world_positions(offsets, rotation, centre, world)
+        world_positions(body, world)
         if not single and state.status == MOVING:
             moved = math.sqrt(
                 (centre[0] - previous_x) ** 2 + (centre[1] - previous_y) ** 2 + (centre[2] - previous_z) ** 2
@@ -247,48 +280,16 @@ def descend(offsets, radii, rotation, centre, single, pile, rules, rng, states, 
             centre[1] += shift_y
             unwrap_x -= shift_x
             unwrap_y -= shift_y
-            world_positions(offsets, rotation, centre, world)
+            world_positions(body, world)
         if events <= len(trace):
-            _record(trace[events - 1], state, point, direction, angle, drop, rotation, centre, shift_x, shift_y)
+            _record(trace[events - 1], state, point, direction, angle, drop, body, shift_x, shift_y)
     return events
 
 
-def settle(offsets, radii, rotation, centre, single, pile, rules, rng, states, trace, stop_flag):
-    """Let one cluster descend until it is stable, from a fall; the pose is updated in place.
-
-    Parameters
-    ----------
-    offsets : (K, 3) float64
-        Body-frame sphere centres relative to the centre of mass.
-    radii : (K,) float64
-        Sphere radii.
-    rotation : (3, 3) float64
-        Orientation (columns: body axes in the world); updated.
-    centre : (3,) float64
-        Centre of mass; updated (x, y kept in the cell).
-    single : bool
-        A single sphere (no contact re-detection: it cannot collapse).
-    pile : PileArrays
-        The fixed spheres and their grid.
-    rules : Rules
-        Step, tolerances and limits.
-    rng : (625,) uint32
-        Random stream (degeneracy nudges draw from it).
-    states : (1,) STATE
-        Receives the final status and contacts.
-    trace : (E,) TRACE_EVENT
-        Receives the first E events (pass an empty array not to trace).
-    stop_flag : (1,) int64
-        Looked at every `STOP_CHECK` events: when non-zero the descent returns with status
-        STOPPED (the caller then discards the particle).
-
-    Returns
-    -------
-    The number of events.
+def settle(body, pile, rules, rng, single, states, trace, stop_flag):
+    """Let one cluster descend until it is stable, from a fall: `descend` with a `Descent` of the
+    other arguments and a scratch of its own. Returns the number of events.
 
     A Python function: `descend` is the kernel (compiled once, for this path and the batch's).
     """
-    return descend(
-        offsets, radii, rotation, centre, single, pile, rules, rng, states, trace, stop_flag,
-        make_scratch(len(radii)),
-    )
+    return descend(body, pile, rules, rng, Descent(single, states, trace, stop_flag, make_scratch(len(body.radii))))

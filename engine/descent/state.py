@@ -1,11 +1,12 @@
 """The descent state shared by the kernels, the rules they follow, and the codes of statuses and
 events.
 
-The moving cluster's bookkeeping is one record of the structured dtype `STATE` (numba reads and
-writes its fields by name, at no cost): its status, its contacts (``contact_sphere[i]``, a
-sphere of the cluster, touching ``fixed_sphere[i]``, a sphere of the pile or `GROUND`), the
-contact it must not re-detect (tabu), and the event that ended the last motion. A trace row
-(`TRACE_EVENT`) holds the same fields after the event, the motion and the pose.
+The moving cluster is a `Body` (sphere offsets and radii, and its pose). Its bookkeeping is one
+record of the structured dtype `STATE` (numba reads and writes its fields by name, at no cost):
+its status, its contacts (``contact_sphere[i]``, a sphere of the cluster, touching
+``fixed_sphere[i]``, a sphere of the pile or `GROUND`), the contact it must not re-detect (tabu),
+and the event that ended the last motion. A trace row (`TRACE_EVENT`) holds that record after the
+event (``state``), the motion and the pose.
 """
 
 from __future__ import annotations
@@ -73,7 +74,8 @@ EVENT_NAMES = {
     TWO_GROUND: "rolling on 2 contacts → floor",
 }
 
-_STATE_FIELDS = [
+#: One cluster's descent state.
+STATE = np.dtype([
     ("status", np.int64),
     ("contacts", np.int64),  # closed contacts the motion uses: 0 fall, 1, 2; up to 3 when stable
     ("contact_sphere", np.int64, 3),  # cluster sphere of contact i
@@ -85,24 +87,31 @@ _STATE_FIELDS = [
     ("event_sphere", np.int64),  # the cluster sphere and the fixed sphere of that event
     ("event_fixed", np.int64),
     ("draws", np.int64),  # draws from the random stream during this descent (degeneracy nudges)
-]
-#: One cluster's descent state.
-STATE = np.dtype(_STATE_FIELDS)
-#: One event of a trace: the state after it, its motion (a fall by ``drop``, or a rotation by
-#: ``angle`` about the axis through ``axis_point`` along ``axis_direction``), the pose after it
-#: (with the periodic ``wrap`` of the centre of mass applied).
-TRACE_EVENT = np.dtype(
-    _STATE_FIELDS
-    + [
-        ("axis_point", np.float64, 3),
-        ("axis_direction", np.float64, 3),
-        ("angle", np.float64),
-        ("drop", np.float64),
-        ("rotation", np.float64, (3, 3)),
-        ("centre", np.float64, 3),
-        ("wrap", np.float64, 2),
-    ]
-)
+])
+#: One event of a trace: the `STATE` after it (``state``), its motion (a fall by ``drop``, or a
+#: rotation by ``angle`` about the axis through ``axis_point`` along ``axis_direction``), the pose
+#: after it (with the periodic ``wrap`` of the centre of mass applied).
+TRACE_EVENT = np.dtype([
+    ("state", STATE),
+    ("axis_point", np.float64, 3),
+    ("axis_direction", np.float64, 3),
+    ("angle", np.float64),
+    ("drop", np.float64),
+    ("rotation", np.float64, (3, 3)),
+    ("centre", np.float64, 3),
+    ("wrap", np.float64, 2),
+])
+
+
+class Body(NamedTuple):
+    """The moving cluster: body-frame sphere ``offsets`` (K, 3) from its centre of mass, sphere
+    ``radii`` (K,), and its pose, ``rotation`` (3, 3) (columns: the body axes in the world) and
+    ``centre`` (3,), the centre of mass; a descent updates the pose in place."""
+
+    offsets: np.ndarray
+    radii: np.ndarray
+    rotation: np.ndarray
+    centre: np.ndarray
 
 
 class Rules(NamedTuple):

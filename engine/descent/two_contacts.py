@@ -9,8 +9,6 @@ cm reaching the bottom (R2-e, hanging), a sphere reaching the floor (R2-f).
 
 from __future__ import annotations
 
-import numpy as np
-
 from ..geometry import (
     TANGENT_ROOTS,
     ZERO,
@@ -26,19 +24,23 @@ from ..geometry import (
     unit,
 )
 from ..jit import helper
+from ..neighbours import nearest_image
 from ..random_stream import symmetric
 from .modes import PAIR, adopt_mode, opening_rate_one, pair_axis, put_contact, select_mode
-from ..neighbours import nearest_image
 from .rolling import (
-    NO_VARIANT,
+    AT_ROOT,
+    DELAYED,
+    Candidate,
     ClusterSpheres,
+    Contact,
     Excluded,
     cm_at,
+    cm_height_at,
     earliest_collision,
     earliest_ground,
     no_candidate,
     no_rise,
-    offer,
+    offer_event,
     point_at,
     right_side,
     rotation_frame,
@@ -66,11 +68,6 @@ from .state import (
     set_event,
 )
 
-# variants of a disconnect candidate: which contact stays, and whether the release is clean
-KEEP_FIRST_CLEAN, KEEP_FIRST_DELAYED, KEEP_SECOND_CLEAN, KEEP_SECOND_DELAYED = (np.int64(v) for v in range(4))
-# variants of a horizontal candidate: which contact sphere reaches its level
-FIRST_LEVEL, SECOND_LEVEL = np.int64(0), np.int64(1)
-
 
 @helper
 def disconnect_roots(c, m, p_keep, p_lose, d_lose):
@@ -95,9 +92,31 @@ def disconnect_roots(c, m, p_keep, p_lose, d_lose):
 
 
 @helper
-def _offer_disconnect(frame, centre, p_keep, p_lose, d_lose, rules, best, variant):
-    """R2-b for losing contact (d_lose, p_lose) while keeping the rotation on p_keep; ``centre`` is
-    the cm at the start of the pair rotation `Frame`."""
+def offer_release(best, frame, phi, released, delayed):
+    """``best``, or the release of the `Contact` ``released`` (``TWO_DISCONNECT``) at angle ``phi``,
+    ``delayed`` or not, if its cm is strictly higher."""
+    cz = cm_height_at(frame, phi)
+    if cz > best.cz:
+        return Candidate(cz, phi, TWO_DISCONNECT, released.sphere, released.fixed, ZERO, released.slot, delayed,
+                         NONE, NONE)
+    return best
+
+
+@helper
+def offer_step(best, frame, phi, next_mode, next_first):
+    """``best``, or the Δφ step on two contacts (``TWO_DPHI``) to angle ``phi``, after which the
+    motion is ``next_mode`` on contact ``next_first``, if its cm is strictly higher."""
+    cz = cm_height_at(frame, phi)
+    if cz > best.cz:
+        return Candidate(cz, phi, TWO_DPHI, NONE, NONE, ZERO, NONE, AT_ROOT, next_mode, next_first)
+    return best
+
+
+@helper
+def _offer_disconnect(frame, centre, p_keep, p_lose, d_lose, rules, best, lost):
+    """R2-b for losing the `Contact` ``lost`` (sphere centre ``d_lose``, fixed centre ``p_lose``)
+    while keeping the rotation on p_keep; ``centre`` is the cm at the start of the pair rotation
+    `Frame`."""
     if not opening_rate_one(p_keep, centre, d_lose, p_lose) < 0.0:
         return best
     count, phi1, phi2 = disconnect_roots(centre, frame.n, p_keep, p_lose, d_lose)
@@ -117,20 +136,21 @@ def _offer_disconnect(frame, centre, p_keep, p_lose, d_lose, rules, best, varian
         )
         if norm(sub(d_half_turn, p_lose)) > norm(sub(d_root, p_lose)):
             if no_rise(frame, phi, rules.eps_z):  # clean release, tabu the grazing contact
-                best = offer(best, frame, phi, TWO_DISCONNECT, NONE, NONE, variant, NONE, NONE, ZERO)
+                best = offer_release(best, frame, phi, lost, AT_ROOT)
         else:  # condition (31): delay the release by one Δφ
             delayed = phi + rules.dphi
             if right_side(frame, delayed) and no_rise(frame, delayed, rules.eps_z):
                 c_later = cm_at(frame, delayed)
                 d_later = point_at(d_lose, frame, delayed)
                 if opening_rate_one(p_keep, c_later, d_later, p_lose) > rules.eps_t:
-                    best = offer(best, frame, delayed, TWO_DISCONNECT, NONE, NONE, variant + 1, NONE, NONE, ZERO)
+                    best = offer_release(best, frame, delayed, lost, DELAYED)
     return best
 
 
 @helper
-def _offer_horizontal(frame, d_up, p_up, d_other, p_other, eps_z, best, variant):
-    """R2-d: ``d_up`` (above ``p_up``) reaches its level while the other sphere is below its own."""
+def _offer_horizontal(frame, d_up, p_up, d_other, p_other, eps_z, best, up):
+    """R2-d: ``d_up`` (above ``p_up``), the sphere of the `Contact` ``up``, reaches its level while
+    the other sphere is below its own."""
     if not d_up[2] > p_up[2]:
         return best
     count, phi1, phi2 = height_roots(circle_frame(d_up, frame.a, frame.n), p_up[2])
@@ -138,7 +158,7 @@ def _offer_horizontal(frame, d_up, p_up, d_other, p_other, eps_z, best, variant)
         phi = phi1 if root == 0 else phi2
         if right_side(frame, phi) and point_at(d_other, frame, phi)[2] < p_other[2]:
             if no_rise(frame, phi, eps_z):
-                best = offer(best, frame, phi, TWO_HORIZONTAL, NONE, NONE, variant, NONE, NONE, ZERO)
+                best = offer_event(best, frame, phi, TWO_HORIZONTAL, up.sphere, up.fixed)
     return best
 
 
@@ -174,10 +194,12 @@ def roll_on_two(world, radii, centre, pile, state, rules, rng, contacts):
     bottom = signed_angle(unit(sub(centre, frame.cm.foot)), lowest, m)
     d1 = row(world, sphere_1)
     d2 = row(world, sphere_2)
+    contact_1 = Contact(FIRST, sphere_1, fixed_1)
+    contact_2 = Contact(SECOND, sphere_2, fixed_2)
     best = no_candidate()
     later = no_candidate()
-    later = _offer_disconnect(frame, centre, q1, q2, d2, rules, later, KEEP_FIRST_CLEAN)  # R2-b:
-    later = _offer_disconnect(frame, centre, q2, q1, d1, rules, later, KEEP_SECOND_CLEAN)  # lose 2, then 1
+    later = _offer_disconnect(frame, centre, q1, q2, d2, rules, later, contact_2)  # R2-b:
+    later = _offer_disconnect(frame, centre, q2, q1, d1, rules, later, contact_1)  # lose 2, then 1
     put_contact(contacts, FIRST, sphere_1, fixed_1, q1, d1)  # R2-c
     put_contact(contacts, SECOND, sphere_2, fixed_2, q2, d2)
     mode, first, second = select_mode(contacts, TWO_CONTACTS, centre, rules.eps_t)
@@ -186,10 +208,10 @@ def roll_on_two(world, radii, centre, pile, state, rules, rng, contacts):
         put_contact(contacts, SECOND, sphere_2, fixed_2, q2, point_at(d2, frame, rules.dphi))
         mode, first, second = select_mode(contacts, TWO_CONTACTS, cm_at(frame, rules.dphi), rules.eps_t)
         if mode != PAIR:
-            later = offer(later, frame, rules.dphi, TWO_DPHI, NONE, NONE, NO_VARIANT, mode, first, ZERO)
-    later = _offer_horizontal(frame, d1, q1, d2, q2, rules.eps_z, later, FIRST_LEVEL)  # R2-d
-    later = _offer_horizontal(frame, d2, q2, d1, q1, rules.eps_z, later, SECOND_LEVEL)
-    later = offer(later, frame, bottom, TWO_BOTTOM, NONE, NONE, NO_VARIANT, NONE, NONE, ZERO)  # R2-e
+            later = offer_step(later, frame, rules.dphi, mode, first)
+    later = _offer_horizontal(frame, d1, q1, d2, q2, rules.eps_z, later, contact_1)  # R2-d
+    later = _offer_horizontal(frame, d2, q2, d1, q1, rules.eps_z, later, contact_2)
+    later = offer_event(later, frame, bottom, TWO_BOTTOM, NONE, NONE)  # R2-e
     cluster = ClusterSpheres(world, radii)
     later = earliest_ground(cluster, frame, rules.eps_z, later, TWO_GROUND)  # R2-f
     excluded = Excluded(fixed_1, fixed_2, NONE, NONE)
@@ -200,7 +222,6 @@ def roll_on_two(world, radii, centre, pile, state, rules, rng, contacts):
 
     phi = best.angle
     kind = best.kind
-    variant = best.variant
     set_event(state, kind, best.sphere, best.fixed)
     clear_tabu(state)
     if kind == TWO_COLLISION:
@@ -211,24 +232,19 @@ def roll_on_two(world, radii, centre, pile, state, rules, rng, contacts):
         mode, first, second = select_mode(contacts, THREE_CONTACTS, cm_at(frame, phi), rules.eps_t)
         adopt_mode(state, mode, first, second, contacts, THREE_CONTACTS)
     elif kind == TWO_DISCONNECT:
-        keep_first = variant == KEEP_FIRST_CLEAN or variant == KEEP_FIRST_DELAYED
         state.contacts = 1
-        if not keep_first:
+        if best.released == FIRST:  # the second contact stays, as the first
             set_contact(state, FIRST, sphere_2, fixed_2)
-        state.event_sphere = sphere_2 if keep_first else sphere_1
-        state.event_fixed = fixed_2 if keep_first else fixed_1
-        if variant == KEEP_FIRST_CLEAN or variant == KEEP_SECOND_CLEAN:
-            state.tabu_sphere = state.event_sphere
-            state.tabu_fixed = state.event_fixed
+        if not best.delayed:
+            state.tabu_sphere = best.sphere
+            state.tabu_fixed = best.fixed
             state.tabu_rolling = 1
     elif kind == TWO_DPHI:
-        adopt_mode(state, best.mode, best.first, NONE, contacts, TWO_CONTACTS)
+        adopt_mode(state, best.next_mode, best.next_first, NONE, contacts, TWO_CONTACTS)
     elif kind == TWO_HORIZONTAL:
         state.contacts = 0
-        state.tabu_sphere = sphere_1 if variant == FIRST_LEVEL else sphere_2
-        state.tabu_fixed = fixed_1 if variant == FIRST_LEVEL else fixed_2
-        state.event_sphere = state.tabu_sphere
-        state.event_fixed = state.tabu_fixed
+        state.tabu_sphere = best.sphere
+        state.tabu_fixed = best.fixed
     elif kind == TWO_BOTTOM:
         state.status = HANGING_TWO
     else:  # TWO_GROUND
