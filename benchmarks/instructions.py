@@ -1,6 +1,6 @@
 """Instructions the descent kernels execute on a small fixed deposition, counted by valgrind.
 
-    python benchmarks/instructions.py [--spheres 3000] [--spiky 400] [--repeats 1]
+    python benchmarks/instructions.py [--spheres 3000] [--spiky 400] [--repeats 1] [--compile]
 
 Instruction counts do not depend on the machine's load, so two versions of the engine can be
 compared on a busy machine, where CPU seconds cannot: run this script from each version's venv.
@@ -15,6 +15,10 @@ valgrind reports a CPU of its own (fewer features than the host's), for which nu
 every kernel again inside valgrind (an hour). So the script asks for that CPU once, under
 valgrind, and has the kernels compiled for it (``NUMBA_CPU_NAME``, ``NUMBA_CPU_FEATURES``) outside
 valgrind, into a numba cache of its own named by the digest of the engine's sources.
+
+``--compile`` counts instead what numba's cold compile costs (as `benchmarks/jit.py` times it): the
+first deposition of 20 particles of each shape with an empty numba cache, ``import sdbd`` included,
+with the instrumentation on from the start (an hour or more under valgrind).
 """
 
 from __future__ import annotations
@@ -51,8 +55,14 @@ def instrument(state: str) -> None:
     subprocess.run(["callgrind_control", "-i", state, str(os.getpid())], check=True, capture_output=True)
 
 
-def child(spheres: int, spiky: int, measured: bool) -> None:
-    """The measured process: load the kernels, then deposit with the instrumentation on."""
+def child(spheres: int, spiky: int, measured: bool, cold: bool) -> None:
+    """The measured process: load the kernels, then deposit with the instrumentation on (``cold``:
+    compile the kernels with the instrumentation on, and stop)."""
+    if cold:
+        instrument("on")
+        deposit(20, 20)
+        instrument("off")
+        return
     deposit(20, 20)  # loads (or compiles) every kernel the deposition calls
     if measured:
         instrument("on")
@@ -74,13 +84,13 @@ def environment() -> dict:
             "PYTHONHASHSEED": "0"}
 
 
-def counted(spheres: int, spiky: int, env: dict) -> tuple[int, str]:
+def counted(spheres: int, spiky: int, env: dict, cold: bool = False) -> tuple[int, str]:
     """Instructions callgrind counted with the instrumentation on, and the child's output."""
     out = Path(tempfile.gettempdir()) / f"callgrind.sdbd.{os.getpid()}"
     command = [
         "valgrind", "--tool=callgrind", "--instr-atstart=no", f"--callgrind-out-file={out}",
         sys.executable, __file__, "--child", "--measured", "--spheres", str(spheres), "--spiky", str(spiky),
-    ]
+    ] + (["--cold"] if cold else [])
     done = subprocess.run(command, capture_output=True, text=True, check=True, env=env)
     out.unlink(missing_ok=True)
     found = re.search(r"Collected\s*:\s*(\d+)", done.stderr)
@@ -95,15 +105,23 @@ def main() -> None:
     parser.add_argument("--spiky", type=int, default=400)
     parser.add_argument("--repeats", type=int, default=1)
     parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
+    parser.add_argument("--compile", action="store_true", help="count numba's cold compile instead")
     parser.add_argument("--measured", action="store_true", help=argparse.SUPPRESS)
+    parser.add_argument("--cold", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
-        child(args.spheres, args.spiky, args.measured)
+        child(args.spheres, args.spiky, args.measured, args.cold)
         return
     import sdbd
 
     print(f"engine {Path(sdbd.__file__).parent}")
     env = environment()
+    if args.compile:
+        for _ in range(args.repeats):
+            with tempfile.TemporaryDirectory() as empty:
+                instructions, _ = counted(0, 0, {**env, "NUMBA_CACHE_DIR": empty}, cold=True)
+            print(f"cold compile (20 + 20 particles, empty numba cache): {instructions} instructions")
+        return
     # compile the kernels for valgrind's CPU, outside valgrind
     subprocess.run([sys.executable, __file__, "--child", "--spheres", "0", "--spiky", "0"], env=env, check=True,
                    capture_output=True)
