@@ -365,19 +365,14 @@ class Deposition:
                     np.empty((size, 3)), np.empty((size, 3, 3)),
                 )
             out_events, out_status, out_contacts, out_centre, out_rotation = self._batch_out
-            pile_size = np.array([self.pile.count, self.pile.top], dtype=np.float64)
-            first, base = self.settled, self.pile.count
-            pile = self.pile.kernel_arrays()
+            first = self.settled
             local, reason = settle_many(
-                Particles(block.offsets, block.radii, block.rotations, block.centres),
+                Particles(block.offsets, block.radii, block.rotations, block.centres, block.start),
                 first - block.start, min(stop, block.stop) - block.start,
                 Dropping(bool(self._single), bool(self.config.redrop), float(self.config.extent),
                          float(DROP_CLEARANCE)),
-                pile, pile_size, self.rules, self.stream.state, self.stop_flag, Outcomes(*self._batch_out),
+                self.pile.kernel_arrays(), self.rules, self.stream.state, self.stop_flag, Outcomes(*self._batch_out),
             )
-            self.pile.count = int(pile_size[0])
-            self.pile.top = float(pile_size[1])
-            pile.particle[base : self.pile.count] += block.start  # the kernel numbers them within the block
             upto = block.start + local
             mine = slice(first - block.start, local)
             self._events[first:upto] = out_events[mine]

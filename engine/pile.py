@@ -16,7 +16,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .errors import ConfigError
-from .jit import njit
+from .jit import helper, njit
 from .neighbours import around, cell_of, minimum_image, wrap_coordinate
 from .packing import Packing
 
@@ -40,7 +40,10 @@ class Grid(NamedTuple):
 class PileArrays(NamedTuple):
     """What the kernels read and fill: fixed sphere centres (M, 3), radii (M,), particle of each
     (M,), the next sphere of the same cell (M,), the first sphere of each cell (X, Y, Z), the top
-    occupied layer of each column (X, Y), all at full capacity, and the `Grid`."""
+    occupied layer of each column (X, Y), all at full capacity, the `Grid`, and ``size`` (1,)
+    int64, the spheres in use, and ``top`` (1,) float64, the highest sphere top (z + R, 0 for an
+    empty pile). The `Pile` that hands them out reads its size and top from them; only `Pile.add`
+    and `append_spheres` change them."""
 
     centres: np.ndarray
     radii: np.ndarray
@@ -49,6 +52,8 @@ class PileArrays(NamedTuple):
     head: np.ndarray
     column_top: np.ndarray
     grid: Grid
+    size: np.ndarray
+    top: np.ndarray
 
 
 @njit(cache=True)
@@ -68,6 +73,24 @@ def insert_spheres(pile, start, stop):
         pile.head[ix, iy, iz] = j
         if iz > pile.column_top[ix, iy]:
             pile.column_top[ix, iy] = iz
+
+
+@helper
+def append_spheres(pile, centres, radii, particle):
+    """Add spheres at ``centres`` (K, 3), x and y in the cell, with ``radii`` (K,), all of
+    ``particle``, after the ``size`` spheres of `PileArrays` ``pile`` (which has room for them):
+    their arrays, their cells, the pile's size and top."""
+    start = pile.size[0]
+    top = pile.top[0]
+    for k in range(len(radii)):
+        for x in range(3):
+            pile.centres[start + k, x] = centres[k, x]
+        pile.radii[start + k] = radii[k]
+        pile.particle[start + k] = particle
+        top = max(top, centres[k, 2] + radii[k])
+    insert_spheres(pile, start, start + len(radii))
+    pile.size[0] = start + len(radii)
+    pile.top[0] = top
 
 
 @njit(cache=True)
@@ -129,8 +152,18 @@ class Pile:
         self._radii = np.zeros(0)
         self._particle = np.zeros(0, dtype=np.int64)
         self._next = np.zeros(0, dtype=np.int64)
-        self.count = 0
-        self.top = 0.0  # highest sphere top (z + R), 0 for an empty pile
+        self._size = np.zeros(1, dtype=np.int64)  # written by `add` and the kernels (`append_spheres`)
+        self._top = np.zeros(1)
+
+    @property
+    def count(self) -> int:
+        """Spheres in the pile."""
+        return int(self._size[0])
+
+    @property
+    def top(self) -> float:
+        """Highest sphere top (z + R), 0 for an empty pile."""
+        return float(self._top[0])
 
     @property
     def centres(self) -> np.ndarray:
@@ -146,7 +179,8 @@ class Pile:
 
     def kernel_arrays(self) -> PileArrays:
         """The buffers the kernels read and fill (full capacity; ``count`` spheres are in use)."""
-        return PileArrays(self._centres, self._radii, self._particle, self._next, self.head, self.column_top, self.grid)
+        return PileArrays(self._centres, self._radii, self._particle, self._next, self.head, self.column_top, self.grid,
+                          self._size, self._top)
 
     def add(self, centres: np.ndarray, radii: np.ndarray, particle) -> None:
         """Append spheres (any x, y; they are wrapped into the cell) as fixed, of ``particle``
@@ -168,8 +202,8 @@ class Pile:
         self._radii[start:stop] = radii
         self._particle[start:stop] = particle
         insert_spheres(self.kernel_arrays(), start, stop)
-        self.count = stop
-        self.top = max(self.top, float(np.max(centres[:, 2] + radii)))
+        self._size[0] = stop
+        self._top[0] = max(self.top, float(np.max(centres[:, 2] + radii)))
 
     def packing(self) -> Packing:
         """The pile as a `Packing`, sharing its memory (no copy): the pile only appends, so the

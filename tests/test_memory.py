@@ -125,6 +125,25 @@ def test_packing_shares_the_pile_and_never_changes():
     assert not packing.centres.flags.writeable
 
 
+def test_the_pile_keeps_its_own_size_and_top(monkeypatch):
+    """The batch kernel adds each particle to the pile through the pile's own arrays (blocks of 11
+    particles here): the pile's size, top and particle numbers are what it holds, and nothing else
+    can set them."""
+    monkeypatch.setattr(sdbd.source, "BLOCK_SPHERES", 11 * 13)
+    run = Deposition(Config(shape=Shape.spiky(3), count=40, cell=CELL, seed=2))
+    run.run(25)
+    run.run()
+    pile = run.pile
+    assert run.particles.block_size == 11
+    assert pile.count == 40 * 13 == len(pile.packing().radii)
+    assert pile.top == float(np.max(pile.centres[:, 2] + pile.radii))
+    assert np.array_equal(pile.particle, np.repeat(np.arange(40), 13))
+    with pytest.raises(AttributeError):
+        pile.count = 0
+    with pytest.raises(AttributeError):
+        pile.top = 0.0
+
+
 def naive_overlaps(centres, radii, box, tolerance):
     """Every pair, minimum image: (count, worst)."""
     delta = naive.minimum_image(centres[:, None, :] - centres[None, :, :], box)

@@ -14,7 +14,8 @@ from typing import NamedTuple
 import numpy as np
 
 from ..jit import njit
-from ..pile import insert_spheres
+from ..neighbours import layer_of
+from ..pile import append_spheres
 from .settle import Descent, descend, make_scratch, start_height, wrapped_positions
 from .state import COLLAPSED, STALLED, STATE, STOPPED, TRACE_EVENT, Body
 
@@ -23,12 +24,14 @@ DONE, REDROP, GROW, DREW, STOP = range(5)
 
 class Particles(NamedTuple):
     """The drawn particles, stacked: body offsets (N, K, 3), radii (N, K), rotations (N, 3, 3),
-    drop centres (N, 3) (x, y of the centre of mass; z is set at the drop)."""
+    drop centres (N, 3) (x, y of the centre of mass; z is set at the drop), and ``start``, the
+    run's index of particle 0 of them (the pile records each sphere's particle by that index)."""
 
     offsets: np.ndarray
     radii: np.ndarray
     rotations: np.ndarray
     centres: np.ndarray
+    start: int
 
 
 class Dropping(NamedTuple):
@@ -55,7 +58,7 @@ class Outcomes(NamedTuple):
 
 
 @njit(cache=True, nogil=True)
-def settle_many(particles, first, last, dropping, pile, pile_size, rules, rng, stop_flag, out):
+def settle_many(particles, first, last, dropping, pile, rules, rng, stop_flag, out):
     """Settle particles ``first .. last-1`` onto the pile in order and add them to it.
 
     Parameters
@@ -67,9 +70,8 @@ def settle_many(particles, first, last, dropping, pile, pile_size, rules, rng, s
     dropping : Dropping
         Single spheres or clusters, redrop or freeze, the particles' reach and drop clearance.
     pile : PileArrays
-        The pile, with room for all the particles' spheres.
-    pile_size : (2,) float64
-        ``[spheres in the pile, pile top (highest z + R)]``, updated on return.
+        The pile, with room for all the particles' spheres; each settled particle is added to it
+        (`sdbd.pile.append_spheres`: its arrays, grid, size and top).
     rules : Rules
         Step, tolerances and limits.
     rng : (625,) uint32
@@ -89,8 +91,6 @@ def settle_many(particles, first, last, dropping, pile, pile_size, rules, rng, s
     single, redrop, reach, clearance = dropping
     grid = pile.grid
     spheres = particles.offsets.shape[1]
-    count = int(pile_size[0])
-    top = pile_size[1]
     before = rng.copy()  # the stream before particle i: no earlier particle of this call drew
     world = np.empty((spheres, 3))
     states = np.zeros(1, dtype=STATE)
@@ -99,10 +99,8 @@ def settle_many(particles, first, last, dropping, pile, pile_size, rules, rng, s
     rotation = np.empty((3, 3))
     c = np.empty(3)
     for i in range(first, last):
-        highest = top + clearance + 2.0 * reach + grid.rmax
-        if int((highest - grid.z_low) / grid.cell_z) >= pile.head.shape[2]:
-            pile_size[0] = count
-            pile_size[1] = top
+        top = pile.top[0]
+        if layer_of(top + clearance + 2.0 * reach + grid.rmax, grid) >= pile.head.shape[2]:
             return i, GROW
         for a in range(3):  # element by element: array-slice assignment costs seconds to compile
             c[a] = particles.centres[i, a]
@@ -115,18 +113,9 @@ def settle_many(particles, first, last, dropping, pile, pile_size, rules, rng, s
         if state.status == STOPPED or (redrop and (state.status == COLLAPSED or state.status == STALLED)):
             for s in range(len(rng)):
                 rng[s] = before[s]
-            pile_size[0] = count
-            pile_size[1] = top
             return i, STOP if state.status == STOPPED else REDROP
         wrapped_positions(body, grid, world)
-        for k in range(spheres):
-            for x in range(3):
-                pile.centres[count + k, x] = world[k, x]
-            pile.radii[count + k] = radii[k]
-            pile.particle[count + k] = i
-            top = max(top, world[k, 2] + radii[k])
-        insert_spheres(pile, count, count + spheres)
-        count += spheres
+        append_spheres(pile, world, radii, particles.start + i)
         out.events[i] = events
         out.status[i] = state.status
         out.contacts[i] = state.contacts
@@ -135,9 +124,5 @@ def settle_many(particles, first, last, dropping, pile, pile_size, rules, rng, s
             for b in range(3):
                 out.rotation[i, a, b] = rotation[a, b]
         if state.draws > 0:
-            pile_size[0] = count
-            pile_size[1] = top
             return i + 1, DREW
-    pile_size[0] = count
-    pile_size[1] = top
     return last, DONE
