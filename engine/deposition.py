@@ -2,7 +2,9 @@
 
 `Deposition` is the engine's public face for scripts and the app::
 
-    run = Deposition(Config(shape=Shape.spiky(3), count=1000, dphi=0.01, seed=1))
+    from sdbd.shape_library import spiky
+
+    run = Deposition(Config(shape=spiky(3), count=1000, dphi=0.01, seed=1))
     for particle in run:              # or run.step(), run.run(k)
         print(particle.index, particle.events, particle.status_name)
     packing = run.packing()           # spheres so far, as a Packing
@@ -12,29 +14,26 @@ and redrops then draw from the same stream); they are kept as one stream state p
 redrawn when needed (`sdbd.source.DrawnParticles`). What a run keeps per particle is its spheres
 in the pile and its outcome in arrays (`Deposition.outcomes`). A run can be stopped after any particle and
 continued; `trace_next` re-simulates the next particle with every event recorded, without
-changing the run.
+changing the run. What a run gives back (`Settled`, `SettledParticles`, `ParticleOutcomes`) and
+`RunStopped` are in `sdbd.results`.
 """
 
 from __future__ import annotations
 
 import bisect
-import math
-from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Iterator
 
 import numpy as np
 
-from .config import DPHI_MIN, MAX_LENGTH, MIN_RADIUS, TOLERANCES, Cell, Tolerances, check_memory
+from .config import Config
 from .descent.batch import GROW, REDROP, STOP, Dropping, Outcomes, Particles, settle_many
 from .descent.settle import settle, start_height, wrapped_positions
-from .descent.state import COLLAPSED, STALLED, STATE, STATUS_NAMES, STOPPED, TRACE_EVENT, Body, make_rules
+from .descent.state import COLLAPSED, STALLED, STATE, STOPPED, TRACE_EVENT, Body, make_rules
 from .errors import ConfigError
-from .mixture import SizeDistribution, Species, check_species
-from .neighbours import near_pairs
 from .packing import Packing
 from .pile import Pile
 from .random_stream import RandomStream
-from .shapes import Shape
+from .results import ParticleOutcomes, RunStopped, Settled, SettledParticles
 from .source import DrawnParticles, Particle, ParticleSource
 from .trace import Trace
 
@@ -43,231 +42,6 @@ DROP_CLEARANCE = 10.0
 #: Redrops of one particle after which it is left where its last descent stopped (a particle that
 #: collapses or stalls wherever it lands must not loop forever).
 REDROP_LIMIT = 1000
-
-
-@dataclass(frozen=True)
-class Config:
-    """A deposition, validated; names as on the original's command line.
-
-    Parameters
-    ----------
-    shape : Shape
-        The particle template (``Shape.sphere()``, ``Shape.spiky(n)``, ``Shape.cube(n)``, custom).
-    count : int
-        Number of particles to deposit (all are drawn up front).
-    dphi : float
-        The Δφ step in radians, in [`sdbd.config.DPHI_MIN`, π/2) (the lower bound keeps the
-        events of a roll within the slow-progress window).
-    seed : int
-        Seed of the random stream.
-    redrop : bool
-        Redrop a collapsed particle (True) or freeze it where it stopped.
-    cell : Cell
-        The periodic cell (default: the original's 3000 x 3000).
-    rng : str
-        ``"reference"`` (the original's stream) or ``"numpy"``.
-    boundary : (M, 3) and (M,) arrays, optional
-        Fixed spheres placed before deposition (a rough floor, walls).
-    drop_position : callable, optional
-        ``(stream, (Lx, Ly)) -> (x, y)`` replacing the uniform drop position.
-    size : SizeDistribution, optional
-        Scale factor of each particle of ``shape`` (polydispersity).
-    species : tuple of Species, optional
-        A mixture (shapes, number fractions, size distributions); replaces ``shape`` and ``size``.
-        The draw order of species and sizes is in `sdbd.mixture`.
-    """
-
-    shape: Shape = field(default_factory=lambda: Shape.spiky(3))
-    count: int = 1000
-    dphi: float = 0.01
-    seed: int = 1
-    redrop: bool = True
-    cell: Cell = field(default_factory=Cell)
-    rng: str = "reference"
-    boundary: tuple[np.ndarray, np.ndarray] | None = None
-    drop_position: Callable | None = None
-    tolerances: Tolerances = TOLERANCES
-    size: SizeDistribution | None = None
-    species: tuple[Species, ...] = ()
-
-    def __post_init__(self) -> None:
-        if not isinstance(self.shape, Shape):
-            raise ConfigError("shape", self.shape, "a Shape (sphere, spiky, cube or custom)")
-        if self.size is not None and not isinstance(self.size, SizeDistribution):
-            raise ConfigError("size", self.size, "a SizeDistribution")
-        object.__setattr__(self, "species", tuple(self.species))
-        if self.species:
-            if self.size is not None:
-                raise ConfigError("size", self.size.describe(), "a size per species (size=...) in a mixture")
-            check_species(self.species)
-        if not _is_int(self.count) or self.count < 1:
-            raise ConfigError("count", self.count, "a whole number >= 1 is allowed")
-        if not (_is_real(self.dphi) and DPHI_MIN <= self.dphi < math.pi / 2):
-            raise ConfigError(
-                "dphi", self.dphi,
-                f"a number in [{DPHI_MIN:.3g}, pi/2) radians is allowed (below pi/1e6 a roll "
-                "outlasts the slow-progress window of 1e6 events)",
-            )
-        if not _is_int(self.seed) or not 0 <= self.seed < 2**32:
-            raise ConfigError("seed", self.seed, "a whole number in [0, 2**32) is allowed")
-        if self.redrop not in (0, 1):
-            raise ConfigError("redrop", self.redrop, "0 (freeze) or 1 (redrop) is allowed")
-        if self.rng not in ("reference", "numpy"):
-            raise ConfigError("rng", self.rng, "'reference' or 'numpy' is allowed")
-        if self.boundary is not None:
-            _check_boundary(self.boundary, self.rmax)
-        fixed = 0 if self.boundary is None else np.asarray(self.boundary[1]).size
-        shapes = [self.shape] if self.mixture is None else [s.shape for s in self.mixture]
-        check_memory(self.count, max(len(s.radii) for s in shapes), self.cell.box, self.rmax, fixed)
-        needed = 2.0 * (2.0 * self.extent + 3.0 * self.rmax)
-        side = min(self.cell.lx, self.cell.ly)
-        if side <= needed:
-            raise ConfigError(
-                "cell",
-                f"{self.cell.lx:g} x {self.cell.ly:g}",
-                f"a cell wider than {needed:g} for this particle (periodic images need twice "
-                f"(2 x extent {self.extent:g} + 3 x search margin {self.rmax:g}))",
-            )
-
-    @property
-    def mixture(self) -> tuple[Species, ...] | None:
-        """The species drawn per particle, or None for one shape at its own size (the original's
-        draws only)."""
-        if self.species:
-            return self.species
-        if self.size is not None:
-            return (Species(self.shape, 1.0, self.size),)
-        return None
-
-    @property
-    def extent(self) -> float:
-        """Largest distance of a sphere surface from its particle's centre of mass, over all
-        species and sizes."""
-        if self.mixture is None:
-            return self.shape.extent
-        return max(s.shape.extent * s.largest_factor for s in self.mixture)
-
-    @property
-    def rmax(self) -> float:
-        """Search margin: the largest radius of any fixed sphere (derived from the data)."""
-        radius = self.shape.max_radius
-        if self.mixture is not None:
-            radius = max(s.shape.max_radius * s.largest_factor for s in self.mixture)
-        if self.boundary is not None and len(self.boundary[1]):
-            radius = max(radius, float(np.max(self.boundary[1])))
-        return radius
-
-
-def _is_int(value) -> bool:
-    return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
-
-
-def _is_real(value) -> bool:
-    return isinstance(value, (int, float, np.floating)) and not isinstance(value, bool) and math.isfinite(value)
-
-
-def _check_boundary(boundary, rmax) -> None:
-    centres = np.asarray(boundary[0], dtype=np.float64).reshape(-1, 3)
-    radii = np.asarray(boundary[1], dtype=np.float64).reshape(-1)
-    if len(centres) != len(radii):
-        raise ConfigError("boundary", f"{len(centres)} centres, {len(radii)} radii", "equal counts")
-    if not (np.all(np.isfinite(centres)) and np.all(np.isfinite(radii)) and np.all(radii > 0)):
-        raise ConfigError("boundary", "non-finite or non-positive values", "finite centres, radii > 0")
-    if np.any(radii < MIN_RADIUS) or np.any(radii > MAX_LENGTH) or np.any(np.abs(centres) > MAX_LENGTH):
-        raise ConfigError("boundary", "a sphere out of range",
-                          f"radii in [{MIN_RADIUS:g}, {MAX_LENGTH:g}], coordinates up to {MAX_LENGTH:g}")
-    if np.any(centres[:, 2] < radii - TOLERANCES.overlap):
-        raise ConfigError("boundary", "a sphere below the floor", "every sphere with z >= R")
-    # overlap audit of the boundary itself, with the bounded pair search (no periodic images
-    # here: the box is made wide enough that none can be nearer)
-    span = np.ptp(centres[:, :2], axis=0) + 4.0 * float(radii.max()) + 1.0
-    packing = Packing(centres - centres.min(axis=0) * [1, 1, 0], radii, np.full(len(radii), -1),
-                      (float(2 * span[0]), float(2 * span[1])))
-    near = near_pairs(packing, -TOLERANCES.overlap)
-    if near.close:
-        where = f"spheres {near.i[0]} and {near.j[0]}" if len(near.i) else f"{near.close} pairs of spheres"
-        raise ConfigError("boundary", f"{where} overlap", "non-overlapping fixed spheres")
-
-
-@dataclass(frozen=True)
-class Settled:
-    """One settled particle: where it ended and how it got there."""
-
-    index: int
-    centres: np.ndarray  # (K, 3), x and y wrapped into the cell sphere by sphere
-    radii: np.ndarray  # (K,)
-    centre_of_mass: np.ndarray  # (3,), in the cell
-    rotation: np.ndarray  # (3, 3) final orientation (columns: body axes in the world)
-    events: int  # settle-loop iterations, all drops of this particle included
-    status: int  # see sdbd.descent.state
-    contacts: int
-    redrops: int
-    species: int = 0  # index into the configuration's species (0 without a mixture)
-
-    @property
-    def status_name(self) -> str:
-        return STATUS_NAMES[self.status]
-
-
-@dataclass(frozen=True)
-class ParticleOutcomes:
-    """How each settled particle ended, one entry per particle (read-only views of the run's own
-    arrays). Particles this engine did not settle itself (restored from a checkpoint, or put
-    with `Deposition.place_next`) have -1 everywhere.
-
-    Attributes
-    ----------
-    events : (P,) int64, settle-loop iterations, all drops included.
-    status : (P,) int8, the final status (`sdbd.descent.state.STATUS_NAMES`).
-    contacts : (P,) int8, contacts at the end.
-    redrops : (P,) int32, redrops after collapses.
-    """
-
-    events: np.ndarray
-    status: np.ndarray
-    contacts: np.ndarray
-    redrops: np.ndarray
-
-
-class SettledParticles(Sequence):
-    """The particles one `Deposition.run` call settled, as `Settled` objects made when asked
-    for: their spheres come from the pile, their outcomes from the run's arrays, and only their
-    final poses are kept here (a run of millions of particles makes no millions of objects)."""
-
-    def __init__(self, run: "Deposition", start: int, centres_of_mass: np.ndarray, rotations: np.ndarray) -> None:
-        self._run = run
-        self._start = start
-        self._centres_of_mass = centres_of_mass
-        self._rotations = rotations
-
-    def __len__(self) -> int:
-        return len(self._rotations)
-
-    def __getitem__(self, i):
-        if isinstance(i, slice):
-            return [self[k] for k in range(*i.indices(len(self)))]
-        k = int(i) + len(self) if int(i) < 0 else int(i)
-        if not 0 <= k < len(self):
-            raise IndexError(f"settled particle {i} of {len(self)}")
-        run, index = self._run, self._start + k
-        spheres = run._spheres_of(index)
-        return Settled(
-            index=index,
-            centres=run.pile.centres[spheres].copy(),
-            radii=run.pile.radii[spheres].copy(),
-            centre_of_mass=self._centres_of_mass[k].copy(),
-            rotation=self._rotations[k].copy(),
-            events=int(run._events[index]),
-            status=int(run._status[index]),
-            contacts=int(run._contacts[index]),
-            redrops=int(run._redrops[index]),
-            species=int(run.species[index]),
-        )
-
-
-class RunStopped(Exception):
-    """`Deposition.request_stop` was called while a particle descended: it was not placed (the
-    stream is as before it), so the run holds whole particles and can go on."""
 
 
 class Deposition:
@@ -408,7 +182,7 @@ class Deposition:
         if not np.array_equal(self._stream_marks[-1][1], self.stream.state):
             self._stream_marks.append((self.settled, self.stream.get_state()))
 
-    def _spheres_of(self, index: int) -> slice:
+    def spheres_of(self, index: int) -> slice:
         """Where the spheres of particle ``index`` are in the pile (boundary first, then each
         particle's in order: K each for one shape, counted for a mixture)."""
         if self._sphere_starts is None:

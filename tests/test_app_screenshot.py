@@ -29,6 +29,7 @@ def _not_blank(image: np.ndarray) -> float:
     return float((np.abs(image.astype(int) - background).sum(axis=2) > 40).mean())
 
 
+@pytest.mark.slow  # a deposition and a render, 13 s; the loaded pile's render stays quick
 def test_screenshot_of_a_deposited_pile(tmp_path, capsys):
     out = tmp_path / "pile.png"
     code = sdbd(["screenshot", "--out", str(out), "--shape", "spiky", "--n", "3", "--count", "200",
@@ -43,11 +44,12 @@ def test_screenshot_of_a_deposited_pile(tmp_path, capsys):
 
 
 def test_screenshot_of_a_loaded_pile_with_camera_and_colour(tmp_path, capsys):
-    from sdbd.deposition import Config, Deposition
+    from sdbd.config import Config
+    from sdbd.deposition import Deposition
     from sdbd.packing_files import save_pile
-    from sdbd.shapes import Shape
+    from sdbd.shape_library import sphere
 
-    deposition = Deposition(Config(shape=Shape.sphere(), count=300, seed=2))
+    deposition = Deposition(Config(shape=sphere(), count=300, seed=2))
     deposition.run()
     pile = tmp_path / "pile.npz"
     save_pile(pile, deposition.packing(), {"shape": "sphere"})

@@ -12,13 +12,12 @@ import trimesh
 
 from sdbd.cli import main
 from sdbd.errors import ConfigError
-from sdbd.mesh import convert, mesh_available, write_cluster
+from sdbd.mesh import MeshOptions, convert, mesh_available, write_cluster
 from sdbd.shapes import Shape
 from sdbd.voxels import union_properties
 
 if not mesh_available():
     pytest.skip("the optional multisphere package is not installed", allow_module_level=True)
-pytestmark = pytest.mark.slow  # conversions take seconds
 
 
 def ellipsoid(subdivisions: int = 4) -> trimesh.Trimesh:
@@ -32,6 +31,7 @@ def ellipsoid_fit():
     return convert(ellipsoid())
 
 
+@pytest.mark.slow  # a conversion takes seconds
 def test_a_sphere_mesh_becomes_one_sphere_of_its_radius():
     mesh = trimesh.creation.icosphere(subdivisions=3, radius=30.0)
     fit = convert(mesh)
@@ -44,6 +44,7 @@ def test_a_sphere_mesh_becomes_one_sphere_of_its_radius():
     assert 0 < raw - equivalent <= 1.5 * fit.report.voxel_size + 1e-9
 
 
+@pytest.mark.slow  # a conversion takes seconds
 def test_ellipsoid_default_volume_moments_and_dice(ellipsoid_fit):
     report = ellipsoid_fit.report
     mesh = ellipsoid()
@@ -57,12 +58,14 @@ def test_ellipsoid_default_volume_moments_and_dice(ellipsoid_fit):
     np.testing.assert_allclose(report.mesh_moments, np.linalg.eigvalsh(mesh.moment_inertia))
 
 
+@pytest.mark.slow  # a conversion takes seconds
 def test_the_cluster_is_in_its_centre_of_mass_frame_and_jittered(ellipsoid_fit):
     shape = ellipsoid_fit.shape
     np.testing.assert_allclose(union_properties(shape.centres, shape.radii, 240).centre_of_mass, 0, atol=0.05)
     assert shape.jitter and shape.jitter_size == pytest.approx(2e-4 * shape.radii.min())
 
 
+@pytest.mark.slow  # a conversion takes seconds
 def test_cluster_file_round_trip(ellipsoid_fit, tmp_path):
     path = tmp_path / "grain.txt"
     write_cluster(path, ellipsoid_fit.shape, ["a header"])
@@ -73,24 +76,28 @@ def test_cluster_file_round_trip(ellipsoid_fit, tmp_path):
     np.testing.assert_allclose(read.centre_of_mass, 0)
 
 
+@pytest.mark.slow  # a conversion takes seconds
 def test_size_is_the_volume_equivalent_diameter():
-    fit = convert(ellipsoid(3), size=60.0, resolution=40)
+    fit = convert(ellipsoid(3), MeshOptions(size=60.0, resolution=40))
     assert fit.report.volume == pytest.approx(math.pi / 6 * 60.0**3, rel=0.01)
     assert fit.report.scale == pytest.approx(60.0 / (6 * ellipsoid(3).volume / math.pi) ** (1 / 3))
 
 
+@pytest.mark.slow  # a conversion takes seconds
 def test_capsule_at_low_resolution():
     capsule = trimesh.creation.capsule(height=120.0, radius=30.0)
-    fit = convert(capsule, resolution=30)
+    fit = convert(capsule, MeshOptions(resolution=30))
     assert np.abs(fit.report.moment_errors).max() < 0.1
     assert fit.report.dice > 0.9
 
 
+@pytest.mark.slow  # a conversion takes seconds
 def test_spheres_caps_the_count():
-    fit = convert(ellipsoid(3), spheres=3, resolution=40)
+    fit = convert(ellipsoid(3), MeshOptions(spheres=3, resolution=40))
     assert fit.report.spheres <= 3
 
 
+@pytest.mark.slow  # a conversion takes seconds
 def test_bad_meshes_and_options(tmp_path):
     box = trimesh.creation.box((10, 10, 10))
     box.faces = box.faces[:-2]
@@ -102,7 +109,7 @@ def test_bad_meshes_and_options(tmp_path):
         assert error.value.parameter == "mesh" and words in error.value.allowed
     for option in ({"size": 0.0}, {"size": -1.0}, {"scale": -2.0}, {"spheres": 0}, {"precision": 1.5}):
         with pytest.raises(ConfigError) as error:
-            convert(ellipsoid(2), **option)
+            convert(ellipsoid(2), MeshOptions(**option))
         assert error.value.parameter == next(iter(option))
 
 
@@ -119,6 +126,7 @@ def test_missing_multisphere_says_how_to_install():
     assert "pip install 'sdbd[mesh]'" in out
 
 
+@pytest.mark.slow  # a conversion takes seconds
 def test_shape_command_writes_the_cluster_and_the_report(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     ellipsoid(3).export("ell.stl")
@@ -130,3 +138,50 @@ def test_shape_command_writes_the_cluster_and_the_report(tmp_path, monkeypatch, 
     assert main(["shape", "ell.stl", "--size", "-1", "--out", "x.txt"]) == 2
     _, err = capsys.readouterr()
     assert err.count("\n") == 2 and "Traceback" not in err
+
+
+# ---- multisphere loaded past its __init__ (which imports pyvista) -------------------------------
+
+#: the keywords `convert` passes to multisphere_from_mesh
+KEYWORDS = {"mesh", "div", "padding", "min_radius_vox", "precision", "min_center_distance_vox", "max_spheres",
+            "confine_mesh"}
+
+
+def test_multisphere_s_layout_is_the_one_sdbd_loads():
+    """Fails when multisphere's modules or its function's keywords change (then `_multisphere`
+    and `convert` need a look); the load leaves nothing of multisphere in sys.modules."""
+    import inspect
+
+    from sdbd.mesh import MULTISPHERE_MODULE, _multisphere
+
+    code = (
+        "import json, sys\nfrom sdbd.mesh import _multisphere\nbefore = set(sys.modules)\n"
+        "module = _multisphere()\n"
+        "print(json.dumps(sorted(n for n in set(sys.modules) - before if 'multisphere' in n)))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["[]"]
+    module = _multisphere()
+    assert module.__name__ == f"sdbd._multisphere.{MULTISPHERE_MODULE}"
+    assert KEYWORDS <= set(inspect.signature(module.multisphere_from_mesh).parameters)
+    assert "sdbd._multisphere" not in sys.modules
+
+
+def test_a_multisphere_of_another_layout_is_a_clear_error(tmp_path):
+    """A multisphere whose reconstruction module moved (its __init__ still importing pyvista)."""
+    package = tmp_path / "multisphere"
+    package.mkdir()
+    (package / "__init__.py").write_text("import pyvista\n")
+    (package / "reconstruction.py").write_text("def multisphere_from_mesh(mesh):\n    pass\n")
+    code = (
+        f"import sys; sys.path.insert(0, {str(tmp_path)!r})\n"
+        "from sdbd.mesh import _multisphere\nfrom sdbd.errors import ConfigError\n"
+        "try:\n    _multisphere()\nexcept ConfigError as e:\n    print(e)\n"
+        "print(sorted(n for n in sys.modules if 'multisphere' in n))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    first, second = out.stdout.strip().splitlines()
+    assert "mesh" in first and "multisphere_reconstruction" in first and "pip install 'sdbd[mesh]'" in first
+    assert second == "[]"

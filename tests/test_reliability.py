@@ -27,6 +27,7 @@ from sdbd.analysis import analyse
 from sdbd.cli import main
 from sdbd.config import DPHI_MIN, MAX_CLUSTER_SPHERES, memory_limit
 from sdbd.descent import batch
+from sdbd.errors import ConfigError
 from sdbd.packing_files import read_packing
 
 GOOD = ["0.01", "1", "3", "1", "4", "1", "t"]
@@ -53,6 +54,7 @@ def identical_spheres(path, count: int = 20_000) -> None:
 # ---- 1. a degenerate pile: overlaps counted, memory bounded -------------------------------------
 
 
+@pytest.mark.slow  # 20 000 spheres analysed
 def test_identical_spheres_are_counted_not_listed(tmp_path, monkeypatch, capsys):
     path = tmp_path / "same.gz"
     identical_spheres(path)
@@ -66,6 +68,7 @@ def test_identical_spheres_are_counted_not_listed(tmp_path, monkeypatch, capsys)
     assert summary["mean_contacts"] is None and "degenerate pile" in summary["pair_search_note"]
 
 
+@pytest.mark.slow  # 20 000 spheres analysed in a fresh process
 def test_identical_spheres_analysis_memory_is_bounded(tmp_path):
     """tracemalloc sees numpy's buffers: listing the 2e8 pairs took 4.8 GB, counting them takes
     a few MB (the limit here, 64 MB, is ~3 kB per sphere)."""
@@ -418,6 +421,7 @@ def test_cluster_overlap_check_by_cell_list_matches_all_pairs():
     """The template check (cell-list candidates, exact test) against the all-pairs twin, on random
     clusters: spread, on the 60-lattice (touching, where the jitter rule decides), mixed radii."""
     from sdbd import shapes
+    from sdbd.shape_library import R_P
 
     rng = np.random.default_rng(3)
     found = 0
@@ -426,7 +430,7 @@ def test_cluster_overlap_check_by_cell_list_matches_all_pairs():
         centres = rng.uniform(-150, 150, (k, 3)) * rng.choice([0.2, 1.0, 3.0])
         if rng.random() < 0.3:
             centres = np.round(centres / 60) * 60
-        radii = np.full(k, shapes.R_P) if rng.random() < 0.3 else rng.uniform(5, 35, k)
+        radii = np.full(k, R_P) if rng.random() < 0.3 else rng.uniform(5, 35, k)
         jitter = bool(rng.random() < 0.5)
         expected = shapes._first_overlap_of_all_pairs(centres, radii, jitter)
         assert shapes._first_overlap_by_cells(centres, radii, jitter) == expected
@@ -436,8 +440,78 @@ def test_cluster_overlap_check_by_cell_list_matches_all_pairs():
 
 
 def test_the_largest_clusters_are_checked_fast():
-    from sdbd.shapes import Shape
+    from sdbd.shape_library import spiky
 
     started = time.perf_counter()
-    assert len(Shape.spiky(1667).radii) == 9997  # all-pairs took ~12 s on a busy machine
+    assert len(spiky(1667).radii) == 9997  # all-pairs took ~12 s on a busy machine
     assert time.perf_counter() - started < 10
+
+
+# ---- 11. numbers from every source: finite and in range, one line naming the parameter ------------
+
+
+@pytest.mark.parametrize("line", ["100 100 1e300 30", "100 100 30 1e300", "1e7 100 30 30", "100 100 -2e6 30"])
+@pytest.mark.parametrize("command", ["analyze", "verify", "export"])
+def test_positions_beyond_the_lengths_limit(tmp_path, monkeypatch, capsys, tools, command, line):
+    """A sphere at z = 1e300 made the analysis allocate past numpy's limit (ValueError), one of
+    R = 1e300 printed a JSON NaN; every coordinate and radius is now held to 1e6 as read."""
+    (tmp_path / "p.txt").write_text("100 100 30 30\n" + line + "\n")
+    args = {"analyze": ["--json"], "verify": ["0.01", "1", "1", "0"], "export": ["--out", "o.csv"]}[command]
+    refused(sdbd(tmp_path, monkeypatch, capsys, command, "p.txt", *args), tools, "p.txt line 2", "1e+06")
+
+
+def test_a_pile_file_beyond_the_lengths_limit(tmp_path, monkeypatch, capsys, tools):
+    _pile(tmp_path, centres=np.array([[100.0, 100.0, 5e6]]))
+    refused(sdbd(tmp_path, monkeypatch, capsys, "analyze", "p.npz", "--json"), tools, "p.npz", "1e+06")
+
+
+@pytest.mark.parametrize("size, name", [
+    ("normal(1e-320,0)", "size-distribution"),  # an OverflowError in the grid's columns
+    ("normal(1e-4,0)", "size-distribution"),  # R = 0.003, below the radius floor
+    ("uniform(1e300,1e299)", "size-distribution"),
+    ("lognormal(1,1e200)", "size-distribution"),
+])
+def test_size_factors_keep_radii_in_range(tmp_path, monkeypatch, capsys, tools, size, name):
+    (tmp_path / "input").write_text("nx: 4\nny: 4\n")  # a small cell: the grid's memory check says nothing
+    line = refused(sdbd(tmp_path, monkeypatch, capsys, "deposit", *GOOD, "--size-distribution", size), tools,
+                   name, "0.03")
+    assert "scale factors in" in line
+    assert not (tmp_path / "positions").exists()
+
+
+def test_species_sizes_keep_radii_in_range(tmp_path, monkeypatch, capsys, tools):
+    refused(sdbd(tmp_path, monkeypatch, capsys, "deposit", *GOOD, "--species", "spiky:size=normal(1e-4,0)", "1"),
+            tools, "species size", "0.03")
+
+
+def test_a_size_table_of_tiny_factors(tmp_path, monkeypatch, capsys, tools):
+    (tmp_path / "s.txt").write_text("1e-300 1\n")
+    refused(sdbd(tmp_path, monkeypatch, capsys, "deposit", *GOOD, "--size-distribution", "table(s.txt)"),
+            tools, "size-distribution", "1e-300")
+
+
+@pytest.mark.parametrize("value", ["inf", "nan", "1e400", "2.5"])
+def test_mesh_species_numbers(tmp_path, monkeypatch, capsys, tools, value):
+    """``spheres=inf`` was int(inf): an OverflowError (nan: a ValueError)."""
+    refused(sdbd(tmp_path, monkeypatch, capsys, "deposit", *GOOD, "--species", f"mesh:path=m.stl,spheres={value}",
+                 "1"), tools, "spheres")
+
+
+def test_a_sweep_array_nested_thousands_deep(tmp_path, monkeypatch, capsys, tools):
+    (tmp_path / "s.toml").write_text('[grid]\nshape = "sphere"\nseed = ' + "[" * 5000 + "1" + "]" * 5000 + "\n")
+    refused(sdbd(tmp_path, monkeypatch, capsys, "sweep", "s.toml", "--out", "o"), tools, "s.toml", "nested")
+    from sdbd.sweep.spec import expand
+
+    deep = 1
+    for _ in range(5000):
+        deep = [deep]
+    with pytest.raises(ConfigError, match="nested"):
+        expand({"grid": {"shape": "sphere", "seed": deep}})
+
+
+@pytest.mark.parametrize("address", ["nothing:xx", "127.0.0.1:99999", ":8787", "8787", "127.0.0.1:-1"])
+def test_a_dashboard_address_is_checked_before_the_cluster(tmp_path, monkeypatch, capsys, tools, address):
+    (tmp_path / "s.toml").write_text('[grid]\nshape = "sphere"\ncount = 2\n')
+    refused(sdbd(tmp_path, monkeypatch, capsys, "sweep", "s.toml", "--out", "o", "--dashboard", address),
+            tools, "dashboard", "65535")
+    assert not (tmp_path / "o").exists()

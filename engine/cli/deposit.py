@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import hashlib
 import signal
 import sys
 import threading
@@ -23,13 +22,13 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from ..atomic import append_line
 from ..checkpoint import load_checkpoint, save_checkpoint
-from ..config import default_input, parse_number
-from ..deposition import Config, Deposition
+from ..config import CLUSTER_FILE_BYTES, MESH_FILE_BYTES, Config, default_input, parse_number, positions_text_limit
+from ..deposition import Deposition
 from ..errors import ConfigError
-from ..mesh import conversion_options as mesh_options
-from ..mesh import convert
+from ..mesh import MeshOptions, convert
 from ..mixture import parse_size, parse_species
 from ..packing_files import read_positions, save_pile, write_positions
+from ..reading import file_digest
 from ..shapes import Shape
 from . import outputs
 
@@ -74,6 +73,15 @@ def add_parser(subparsers) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
 
 
+MESH_FLAGS = ("size", "scale", "spheres", "precision", "resolution")
+"""The mesh conversion options given as numbers (`add_mesh_arguments`), as `MeshOptions` names them."""
+
+
+def mesh_options(args: argparse.Namespace) -> MeshOptions:
+    """The `MeshOptions` of the mesh conversion flags (`add_mesh_arguments`), checked."""
+    return MeshOptions.parse(**{name: getattr(args, name) for name in MESH_FLAGS}, match_volume=not args.no_volume_match)
+
+
 def add_mesh_arguments(parser, flag: str, text: str) -> None:
     """The mesh and its conversion options (shared by ``deposit --mesh`` and ``shape``)."""
     parser.add_argument(flag, metavar="MESH", help=text)
@@ -86,35 +94,28 @@ def add_mesh_arguments(parser, flag: str, text: str) -> None:
     group.add_argument("--no-volume-match", action="store_true", help="keep multisphere's radii (by default they are offset so the union has the mesh's volume)")
 
 
-def _digest(path: str) -> str:
-    try:
-        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
-    except OSError as error:
-        raise ConfigError("file", path, f"a readable file ({error.strerror})") from None
-
-
 def particle_configuration(args) -> tuple[dict, str]:
     """The shape keywords of `Config` (shape, size, species) and an id for checkpoints."""
     options = mesh_options(args)
     chosen = [flag for flag, value in (("--custom", args.custom), ("--mesh", args.mesh), ("--species", args.species)) if value]
     if len(chosen) > 1:
         raise ConfigError(chosen[1], "given with " + chosen[0], "one of --custom, --mesh, --species")
-    if options and not args.mesh:
-        raise ConfigError(next(iter(options)).replace("_", "-"), "without --mesh", "mesh conversion options only with --mesh")
+    if options.given() and not args.mesh:
+        raise ConfigError(next(iter(options.given())).replace("_", "-"), "without --mesh", "mesh conversion options only with --mesh")
     keywords: dict = {}
     if args.species:
         n = parse_number("n", args.n, int)
         keywords["species"] = tuple(parse_species(spec, fraction, n) for spec, fraction in args.species)
         shape_id = "species:" + ";".join(f"{spec}@{fraction}" for spec, fraction in args.species)
     elif args.mesh:
-        fit = convert(args.mesh, **options)
+        fit = convert(args.mesh, options)
         keywords["shape"] = fit.shape
-        shape_id = "mesh:" + _digest(args.mesh) + ":" + json_options(options)
+        shape_id = "mesh:" + file_digest(args.mesh, "mesh", MESH_FILE_BYTES) + ":" + options.text()
         if not args.quiet:
             print("\n".join(f"mesh {args.mesh}: {line}" for line in fit.report.lines()), file=sys.stderr)
     elif args.custom:
         keywords["shape"] = Shape.from_file(args.custom)
-        shape_id = "custom:" + _digest(args.custom)
+        shape_id = "custom:" + file_digest(args.custom, "custom", CLUSTER_FILE_BYTES)
     else:
         n = parse_number("n", args.n, int)
         text = str(args.particle).strip()
@@ -135,10 +136,6 @@ def particle_configuration(args) -> tuple[dict, str]:
         keywords["size"] = size
         shape_id += "|size:" + size.describe()
     return keywords, shape_id
-
-
-def json_options(options: dict) -> str:
-    return ",".join(f"{key}={options[key]}" for key in sorted(options))
 
 
 @contextlib.contextmanager
@@ -239,13 +236,15 @@ def configuration(args: argparse.Namespace) -> tuple[Config, dict, object]:
     if args.boundary:
         fixed = read_positions(args.boundary, 1, inputs.cell.box)
         boundary = (fixed.centres, fixed.radii)
-        boundary_id = hashlib.sha256(Path(args.boundary).read_bytes()).hexdigest()
+        boundary_id = file_digest(args.boundary, "boundary", positions_text_limit())
     try:
         config = Config(
             count=count, dphi=dphi, seed=seed, redrop=bool(redrop), cell=inputs.cell,
             rng=args.rng, boundary=boundary, **keywords,
         )
     except ConfigError as error:
+        if error.parameter == "size":
+            raise ConfigError("size-distribution", args.size_distribution, error.allowed) from None
         if error.parameter != "cell":
             raise
         if Path("input").is_file():

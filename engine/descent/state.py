@@ -74,8 +74,10 @@ EVENT_NAMES = {
     TWO_GROUND: "rolling on 2 contacts → floor",
 }
 
-#: One cluster's descent state.
-STATE = np.dtype([
+#: One cluster's descent state. A record dtype: numpy reads and writes its fields as attributes
+#: too, as numba does (the same numba type as the plain structured dtype), so that the kernels also
+#: run as Python under ``NUMBA_DISABLE_JIT``.
+STATE = np.dtype((np.record, [
     ("status", np.int64),
     ("contacts", np.int64),  # closed contacts the motion uses: 0 fall, 1, 2; up to 3 when stable
     ("contact_sphere", np.int64, 3),  # cluster sphere of contact i
@@ -87,11 +89,11 @@ STATE = np.dtype([
     ("event_sphere", np.int64),  # the cluster sphere and the fixed sphere of that event
     ("event_fixed", np.int64),
     ("draws", np.int64),  # draws from the random stream during this descent (degeneracy nudges)
-])
-#: One event of a trace: the `STATE` after it (``state``), its motion (a fall by ``drop``, or a
-#: rotation by ``angle`` about the axis through ``axis_point`` along ``axis_direction``), the pose
-#: after it (with the periodic ``wrap`` of the centre of mass applied).
-TRACE_EVENT = np.dtype([
+]))
+#: One event of a trace (a record dtype too): the `STATE` after it (``state``), its motion (a fall
+#: by ``drop``, or a rotation by ``angle`` about the axis through ``axis_point`` along
+#: ``axis_direction``), the pose after it (with the periodic ``wrap`` of the centre of mass applied).
+TRACE_EVENT = np.dtype((np.record, [
     ("state", STATE),
     ("axis_point", np.float64, 3),
     ("axis_direction", np.float64, 3),
@@ -100,7 +102,7 @@ TRACE_EVENT = np.dtype([
     ("rotation", np.float64, (3, 3)),
     ("centre", np.float64, 3),
     ("wrap", np.float64, 2),
-])
+]))
 
 
 class Body(NamedTuple):
