@@ -15,7 +15,8 @@ from sdbd.mixture import SizeDistribution, Species
 from sdbd.shape_library import cube, sphere, spiky
 from sdbd.shapes import Shape
 
-from .test_invariants import contacts_of, is_stable, minimum_image
+from . import naive
+from .test_invariants import contacts_of, is_stable
 
 LIBRARY_SHAPES = ("rod", "disc", "prolate", "oblate", "tetrapod", "helix", "dimer", "trimer", "trimer:angle=90")
 
@@ -26,7 +27,7 @@ def brute_force_overlaps(packing) -> list[tuple[int, int, float]]:
     c, r, p = packing.centres, packing.radii, packing.particle
     bad = []
     for i in range(len(r) - 1):
-        gap = np.linalg.norm(minimum_image(c[i + 1 :] - c[i], packing.box), axis=1) - (r[i + 1 :] + r[i])
+        gap = np.linalg.norm(naive.minimum_image(c[i + 1 :] - c[i], packing.box), axis=1) - (r[i + 1 :] + r[i])
         other = (p[i + 1 :] != p[i]) | (p[i] < 0)
         for j in np.flatnonzero((gap < -TOLERANCES.overlap) & other):
             bad.append((i, i + 1 + int(j), float(-gap[j])))
