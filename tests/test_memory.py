@@ -131,7 +131,7 @@ def test_the_pile_keeps_its_own_size_and_top(monkeypatch):
     particles here): the pile's size, top and particle numbers are what it holds, and nothing else
     can set them."""
     monkeypatch.setattr(sdbd.source, "BLOCK_SPHERES", 11 * 13)
-    run = Deposition(Config(shape=Shape.spiky(3), count=40, cell=CELL, seed=2))
+    run = Deposition(Config(shape=spiky(3), count=40, cell=CELL, seed=2))
     run.run(25)
     run.run()
     pile = run.pile
