@@ -22,9 +22,7 @@ DEFERRED = {
     ("sdbd.config", "sdbd.shapes"): "Config checks its shape; sdbd.config is imported before numpy",
     ("sdbd.config", "sdbd.shape_library"): "Config's default shape, spiky n = 3",
     ("sdbd.config", "sdbd.mixture"): "Config checks its size distribution and species",
-    ("sdbd.config", "sdbd.analysis"): "Config's boundary audit uses the analysis' pair search",
     ("sdbd.config", "sdbd.reading"): "the input file is read by sdbd.reading, which takes its limits from here",
-    ("sdbd.shapes", "sdbd.analysis"): "the overlap check of clusters above 1000 spheres",
     ("sdbd.shapes", "sdbd.shape_library"): "Shape.from_name: the library builds on sdbd.shapes",
 }
 """Imports inside functions that close a circle with the module-level ones, and why each is one."""
