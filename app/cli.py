@@ -115,7 +115,32 @@ def run_serve(args: argparse.Namespace) -> int:
     from .server import serve
 
     config = config_from_args(args)
-    return serve(args.host, args.port, config, pile_from_args(args))
+    port = listening_port(args.host, args.port)
+    return serve(args.host, port, config, pile_from_args(args))
+
+
+def listening_port(host: str, port: int) -> int:
+    """The port to serve on: ``port`` checked (0 .. 65535, 0: a free one) and bound once on
+    ``host`` first, so that an address not of this machine or a port in use is one error at once,
+    not a wait without end or a silent move to the next port (what the server does)."""
+    import errno
+    import socket
+
+    if not 0 <= port <= 65535:
+        raise ConfigError("port", port, "a whole number in [0, 65535] (0: a free one)")
+    try:
+        family, _, _, _, address = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM, flags=socket.AI_PASSIVE)[0]
+    except (OSError, UnicodeError) as error:
+        raise ConfigError("host", host, f"an address of this machine to listen on ({error})") from None
+    with socket.socket(family, socket.SOCK_STREAM) as probe:
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as the server binds
+        try:
+            probe.bind(address)
+        except OSError as error:
+            if error.errno == errno.EADDRINUSE:
+                raise ConfigError("port", port, f"a port free on {host} (this one is in use; --port 0 picks a free one)") from None
+            raise ConfigError("host", host, f"an address of this machine to listen on ({error.strerror})") from None
+        return probe.getsockname()[1]
 
 
 # ---- screenshot -------------------------------------------------------------------------------

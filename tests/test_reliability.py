@@ -684,3 +684,37 @@ def test_serve_with_stderr_closed_or_full(tmp_path, warm_numba, tools, stderr):
             process.kill()
             process.communicate()
     assert process.returncode == 0
+
+
+# ---- serve: an address it cannot bind, a port in use -------------------------------------------
+
+
+@pytest.mark.parametrize("options, named", [
+    (["--port", "99999"], "port"), (["--port", "-1"], "port"), (["--host", "10.99.99.99"], "host"),
+    (["--host", "nothing.invalid"], "host"), (["--host", "256.1.1.1"], "host"), ("in use", "in use"),
+])
+def test_serve_refuses_an_address_it_cannot_bind_at_once(options, named, capsys, tools):
+    """One line, exit 2, before the app starts: a port out of range was a traceback, an address
+    not of this machine waited without end, a port in use moved silently to the next one."""
+    import socket
+
+    from sdbd.app.cli import main as app_main
+
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        if options == "in use":
+            options = ["--port", str(taken.getsockname()[1])]
+        assert app_main(["serve", *options]) == 2
+    tools.assert_clean_error(capsys.readouterr().err, named)
+
+
+def test_serve_port_0_is_a_free_port_of_the_host():
+    import socket
+
+    from sdbd.app.cli import listening_port
+
+    port = listening_port("127.0.0.1", 0)
+    assert 0 < port <= 65535
+    with socket.socket() as again:
+        again.bind(("127.0.0.1", port))  # free: nothing holds it
