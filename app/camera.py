@@ -13,31 +13,14 @@ from __future__ import annotations
 import logging
 import math
 import threading
-from typing import TYPE_CHECKING
+from collections.abc import Callable
 
 import numpy as np
 
-from .scene import CameraView, frame_pile
-
-if TYPE_CHECKING:  # pragma: no cover
-    from .server import App
+from .framing import PRESETS, TITLEBAR_MARGIN, CameraView, frame_pile, panel_fraction
 
 log = logging.getLogger("sdbd.app")
 
-#: Pixels at the right of the window that viser's control panel covers (``control_width``
-#: "medium": 20 em of 16 px, and its margin).
-PANEL_PIXELS = 336
-#: Margin of the framed pile (a fraction of the half-size): room for the title bar at the top.
-TITLEBAR_MARGIN = 0.12
-#: Window width assumed before a browser reports its own.
-DEFAULT_WIDTH = 1280
-
-
-def panel_fraction(width: float | None) -> float:
-    """Fraction of a window ``width`` pixels wide that the control panel covers."""
-    return min(0.45, PANEL_PIXELS / float(width or DEFAULT_WIDTH))
-#: (azimuth, elevation) in degrees of the presets; "follow" is the isometric view that follows.
-PRESETS = {"top": (0.0, 89.0), "side": (0.0, 4.0), "isometric": (35.0, 22.0), "follow": (35.0, 22.0)}
 #: The pile's top must grow by this factor before following cameras are re-framed.
 REFRAME_GROWTH = 1.25
 #: Scene-unit distance below which a reported camera pose is the one we set.
@@ -45,15 +28,31 @@ SAME_POSE = 1e-3
 
 
 class CameraControl:
-    """Camera handling for every connected browser (thread-safe)."""
+    """Camera handling for every connected browser (thread-safe).
 
-    def __init__(self, app: App) -> None:
-        self.app = app
+    Parameters
+    ----------
+    initial_camera : the server's camera for browsers that connect later (``server.initial_camera``).
+    pile : the `sdbd.app.pile_view.PileView` shown (its cell and top).
+    clients : ``() -> list`` of the connected browsers (viser client handles).
+    replay_shown : ``() -> bool``: a replay places the cameras itself.
+    also_frame : ``() -> (M, 3) array or None``: more points to keep in the framed views (an
+        uploaded particle's preview beside the cell).
+    """
+
+    def __init__(self, initial_camera, pile, clients: Callable[[], list], replay_shown: Callable[[], bool],
+                 also_frame: Callable[[], np.ndarray | None] = lambda: None) -> None:
+        self.initial_camera = initial_camera
+        self.pile = pile
+        self.clients = clients
+        self.replay_shown = replay_shown
+        self.also_frame = also_frame
         self._lock = threading.Lock()
         self._set: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # the pose we last set per client
         self._synced: dict[int, bool] = {}  # the client has reported that pose since
         self._following: dict[int, bool] = {}
         self._preset: dict[int, str] = {}
+        self._saved: dict[int, tuple[np.ndarray, np.ndarray, bool]] = {}  # poses before a replay
         self._framed_top = 0.0
 
     # ---- what to look at ----------------------------------------------------------------------
@@ -62,10 +61,10 @@ class CameraControl:
         """The preset's view of the whole pile in a window of (aspect, width in pixels), the
         pile centred in the part the control panel leaves free."""
         azimuth, elevation = PRESETS[preset]
-        top = max(self.app.top if top is None else top, 1.0)
+        top = max(self.pile.top if top is None else top, 1.0)
         aspect, width = window
-        return frame_pile(self.app.box, top, aspect=aspect, azimuth=azimuth, elevation=elevation,
-                          offset=panel_fraction(width), margin=TITLEBAR_MARGIN)
+        return frame_pile(self.pile.box, top, aspect=aspect, azimuth=azimuth, elevation=elevation,
+                          offset=panel_fraction(width), margin=TITLEBAR_MARGIN, include=self.also_frame())
 
     @staticmethod
     def window(client) -> tuple[float, float | None]:
@@ -86,7 +85,7 @@ class CameraControl:
         with self._lock:
             self._following[cid] = True
             self._preset[cid] = "follow"
-            initial = self.app.server.initial_camera
+            initial = self.initial_camera
             self._set[cid] = (np.asarray(initial.position, dtype=np.float64),
                               np.asarray(initial.look_at, dtype=np.float64))
         try:
@@ -98,7 +97,7 @@ class CameraControl:
 
     def disconnected(self, client) -> None:
         with self._lock:
-            for table in (self._set, self._synced, self._following, self._preset):
+            for table in (self._set, self._synced, self._following, self._preset, self._saved):
                 table.pop(client.client_id, None)
 
     def _camera_moved(self, camera) -> None:
@@ -165,8 +164,8 @@ class CameraControl:
     def frame_all(self) -> None:
         """Frame every browser (a new pile: the column the initial camera shows; a file opened:
         the whole pile)."""
-        top = self.app.top if self.app.top > 0 else self._framed_top
-        for client in self.app.clients():
+        top = self.pile.top if self.pile.top > 0 else self._framed_top
+        for client in self.clients():
             with self._lock:
                 self._preset[client.client_id] = "follow"
             self.frame(client, top)
@@ -175,13 +174,13 @@ class CameraControl:
 
     def reset(self) -> None:
         """A new, empty pile: frame a short column of the new cell for browsers connecting now."""
-        self._framed_top = 0.4 * min(self.app.box)
+        self._framed_top = 0.4 * min(self.pile.box)
         self.update_initial(self._framed_top)
 
     def update_initial(self, top: float) -> None:
         """The camera of browsers that connect from now on."""
         view = self.view("isometric", (16 / 10, None), top)
-        camera = self.app.server.initial_camera
+        camera = self.initial_camera
         camera.near, camera.far = 0.05, 20_000.0
         camera.up = (0.0, 0.0, 1.0)
         camera.position = view.position
@@ -203,11 +202,40 @@ class CameraControl:
             height = REFRAME_GROWTH * top
         self._framed_top = height
         self.update_initial(height)
-        if self.app.replays.state is not None:
+        if self.replay_shown():
             return
-        for client in self.app.clients():
+        for client in self.clients():
             if self.following(client):
                 with self._lock:
                     name = self._preset.get(client.client_id, "follow")
                 view = self.view(name if name != "top" else "follow", self.window(client), height)
                 self.move(client, view.position, view.look_at)
+
+    # ---- around a replay ----------------------------------------------------------------------
+
+    def remember(self) -> None:
+        """Keep every browser's pose (a replay is about to move the cameras); a second call
+        before `restore` keeps the first poses."""
+        for client in self.clients():
+            with self._lock:
+                if client.client_id in self._saved:
+                    continue
+                try:
+                    pose = (np.asarray(client.camera.position, dtype=np.float64),
+                            np.asarray(client.camera.look_at, dtype=np.float64))
+                except Exception:  # a client that just left
+                    continue
+                self._saved[client.client_id] = (*pose, self._following.get(client.client_id, True))
+
+    def restore(self) -> None:
+        """Put every browser's camera back where `remember` found it (a replay closed)."""
+        with self._lock:
+            saved, self._saved = self._saved, {}
+        for client in self.clients():
+            pose = saved.get(client.client_id)
+            if pose is None:
+                continue
+            position, look_at, following = pose
+            self.move(client, position, look_at)
+            with self._lock:
+                self._following[client.client_id] = following

@@ -16,30 +16,19 @@ import sys
 import time
 from typing import TYPE_CHECKING
 
-from sdbd.config import Cell, parse_number
 from sdbd.errors import ConfigError
 
 # numpy and numba (sdbd.deposition, sdbd.shapes, sdbd.packing_files) are imported where
 # used: ``sdbd`` handles Ctrl-C from its first line on (sdbd.cli.dispatch)
 if TYPE_CHECKING:  # pragma: no cover
-    from sdbd.deposition import Config
+    from .pile_view import OpenedPile
+    from .settings import RunSettings
 
-    from .server import OpenedPile
 
+def _pile_arguments(parser: argparse.ArgumentParser, count: int) -> None:
+    from .settings import add_run_arguments
 
-def _add_pile_arguments(parser: argparse.ArgumentParser, count: int) -> None:
-    group = parser.add_argument_group("the pile")
-    group.add_argument("--shape", default="spiky", help="sphere, spiky (default) or cube")
-    group.add_argument("--n", default="3", help="size parameter of spiky and cube particles (default 3)")
-    group.add_argument("--custom", metavar="FILE", help="cluster file of 'x y z R' lines (replaces --shape)")
-    group.add_argument("--count", default=str(count), help=f"number of particles (default {count})")
-    group.add_argument("--seed", default="1", help="seed of the random stream (default 1)")
-    group.add_argument("--dphi", default="0.01", help="Δφ step in radians (default 0.01)")
-    group.add_argument(
-        "--cell", nargs="+", metavar=("LX", "LY"),
-        help="side of the square periodic cell (default 3000); with --load, the periods LX LY of a "
-        "positions file's cell (one value: square; default: the input file here, else 3000 3000)")
-    group.add_argument("--no-redrop", action="store_true", help="freeze collapsed particles")
+    add_run_arguments(parser, count)
 
 
 def _load_arguments(parser: argparse.ArgumentParser, what: str) -> None:
@@ -47,37 +36,22 @@ def _load_arguments(parser: argparse.ArgumentParser, what: str) -> None:
     parser.add_argument("--per-particle", type=int, metavar="K", help="spheres per particle of a positions file (--load; default 1)")
 
 
-def cell_from_args(args: argparse.Namespace) -> tuple[float, float] | None:
-    """The periods given with ``--cell`` (one side: a square), or None."""
-    if args.cell is None:
-        return None
-    if len(args.cell) > 2:
-        raise ConfigError("cell", " ".join(args.cell), "one side, or the two periods LX LY")
-    values = [parse_number("cell", value, float) for value in args.cell]
-    return values[0], values[-1]
+def settings_from_args(args: argparse.Namespace) -> RunSettings:
+    """The run settings of the pile options (those of ``sdbd deposit``), validated: a bad one is
+    the engine's `ConfigError` now, before a server or a browser starts."""
+    from .settings import RunSettings
 
-
-def config_from_args(args: argparse.Namespace) -> Config:
-    """The validated `Config` of the pile options (a new pile deposits in a square cell of side
-    LX)."""
-    box = cell_from_args(args)
-    from sdbd.deposition import Config
-    from sdbd.shapes import Shape
-
-    if box is not None and box[0] != box[1] and not args.load:
-        raise ConfigError("cell", box, "one side: a pile is deposited in a square cell (LX LY only with --load)")
-    if args.custom:
-        shape = Shape.from_file(args.custom)
-    else:
-        shape = Shape.from_name(args.shape, parse_number("n", args.n, int))
-    return Config(
-        shape=shape,
-        count=parse_number("count", args.count, int),
-        dphi=parse_number("dphi", args.dphi, float),
-        seed=parse_number("seed", args.seed, int),
-        redrop=not args.no_redrop,
-        cell=Cell.square(3000.0 if box is None else box[0]),
-    )
+    if args.load:  # --cell gives the file's periods then, not a square side
+        cell = args.cell
+        args.cell = None
+        try:
+            settings = RunSettings.from_arguments(args)
+        finally:
+            args.cell = cell
+        return settings
+    settings = RunSettings.from_arguments(args)
+    settings.config()
+    return settings
 
 
 def pile_from_args(args: argparse.Namespace) -> OpenedPile | None:
@@ -86,12 +60,13 @@ def pile_from_args(args: argparse.Namespace) -> OpenedPile | None:
         return None
     from sdbd.packing_files import read_packing
 
-    from .gui import pile_file_species
-    from .server import OpenedPile
+    from .pile_view import OpenedPile
+    from .settings import cell_periods
+    from .upload_files import pile_file_metadata, pile_file_species
 
-    packing = read_packing(args.load, args.per_particle, cell_from_args(args))
+    packing = read_packing(args.load, args.per_particle, cell_periods(args))
     species, names = pile_file_species(args.load) or (None, ())
-    return OpenedPile(args.load, packing, species, names)
+    return OpenedPile(args.load, packing, species, names, pile_file_metadata(args.load))
 
 
 # ---- serve ------------------------------------------------------------------------------------
@@ -110,15 +85,15 @@ def add_serve_parser(subparsers) -> None:
     parser.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1; 0.0.0.0 for all)")
     parser.add_argument("--port", type=int, default=8080, help="port (default 8080; 0 picks a free one)")
     _load_arguments(parser, "show")
-    _add_pile_arguments(parser, count=4_000)
+    _pile_arguments(parser, count=4_000)
     parser.set_defaults(func=run_serve)
 
 
 def run_serve(args: argparse.Namespace) -> int:
     from .server import serve
 
-    config = config_from_args(args)
-    return serve(args.host, args.port, config, pile_from_args(args))
+    settings = settings_from_args(args)
+    return serve(args.host, args.port, settings, pile_from_args(args))
 
 
 # ---- screenshot -------------------------------------------------------------------------------
@@ -146,7 +121,7 @@ def add_screenshot_parser(subparsers) -> None:
         help="colour mode (default particle; species: of a mixture's pile file, --load)",
     )
     _load_arguments(parser, "render")
-    _add_pile_arguments(parser, count=1500)
+    _pile_arguments(parser, count=1500)
     parser.set_defaults(func=run_screenshot)
 
 
@@ -163,18 +138,18 @@ def run_screenshot(args: argparse.Namespace) -> int:
     outputs.probe("out", args.out)  # before the pile and the browser: they may take minutes
     t0 = time.monotonic()
     if args.load:
-        from sdbd.packing_files import read_packing
-
-        packing = read_packing(args.load, args.per_particle, cell_from_args(args))
+        packing = pile_from_args(args).packing
         what = f"{args.load}: {packing.n_particles} particles"
     else:
-        from sdbd.deposition import Deposition
+        from sdbd import Deposition
 
-        config = config_from_args(args)
+        from .settings import describe_config
+
+        config = settings_from_args(args).config()
         deposition = Deposition(config)
         deposition.run()
         packing = deposition.packing()
-        what = f"{config.shape.name}, {config.count} particles, seed {config.seed}"
+        what = describe_config(config)
     t1 = time.monotonic()
     contacts = None
     if args.colour == "contacts":

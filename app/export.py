@@ -29,7 +29,8 @@ from pathlib import Path
 import numpy as np
 
 from . import assets
-from .scene import UNIT, CameraView, CellOutline, SphereStreamer, frame_pile
+from .framing import UNIT, CameraView, frame_pile, frame_points
+from .scene import CellOutline, SphereStreamer
 
 log = logging.getLogger("sdbd.app")
 
@@ -385,7 +386,6 @@ def replay_html(replay, pile_centres, pile_radii, box, *, frames_per_event: int 
     centre-of-mass path, and the event text beside the particle; the camera frames the path."""
     from .replay_control import moment
     from .replay_scene import ReplayScene
-    from .scene import frame_points
 
     server = _private_server()
     try:
@@ -422,10 +422,24 @@ def replay_html(replay, pile_centres, pile_radii, box, *, frames_per_event: int 
 class Exports:
     """The app's one-click downloads: the 3D view as PNG, the pile as offline HTML or as an sdbd
     pile file, the replay shown as offline HTML. Each file is sent to the browser that asked and
-    saved at once (no toast with a link); a failure shows one toast in that browser."""
+    saved at once, named by the pile's parameters (`download_stem`); a failure shows one toast
+    in that browser.
 
-    def __init__(self, app) -> None:
-        self.app = app
+    Parameters
+    ----------
+    pile : the `sdbd.app.pile_view.PileView` shown.
+    worker : the engine thread (the deposition's own pile file).
+    gui : the panels (``notify``, ``show_message``, ``replay_timing``, ``png_caption``).
+    replay_state : ``() -> ReplayState | None``: the replay shown.
+    names : the user's name of a kept upload from its path (the pile file's metadata).
+    """
+
+    def __init__(self, pile, worker, gui, replay_state, names=lambda path: path) -> None:
+        self.names = names  # the user's name of a kept upload, from its path
+        self.pile = pile
+        self.worker = worker
+        self.gui = gui
+        self.replay_state = replay_state
 
     def _send(self, client, name: str, data: bytes) -> None:
         if client is not None:
@@ -433,86 +447,108 @@ class Exports:
 
     def _failed(self, client, title: str, error: Exception) -> None:
         log.exception(title)
-        self.app.gui.show_message(f"{title}: {type(error).__name__}: {error}", "error")
-        self.app.gui.notify(client, title, str(error), "error")
+        self.gui.show_message(f"{title}: {type(error).__name__}: {error}", "error")
+        self.gui.notify(client, title, str(error), "error")
+
+    def download_stem(self) -> str:
+        """The name of the pile's downloads, from its parameters: ``spiky-n3-dphi0.01-seed1-4000``
+        (a deposition: shape, n, Δφ, seed, particles settled), or the opened file's stem."""
+        from .settings import file_name_stem
+
+        pile = self.pile
+        if pile.opened is not None:
+            return Path(pile.opened.name).name.split(".")[0] or "pile"
+        stem = file_name_stem(pile.config)
+        settled = pile.particles_shown
+        if settled != pile.config.count:  # a pile still growing, paused or stopped
+            stem += f"-at{settled}"
+        return stem
+
+    def caption(self) -> str:
+        """What the pile shown is, in a line (the PNG's and the HTML page's caption)."""
+        pile = self.pile
+        if pile.opened is not None:
+            return f"{pile.opened.name}; {pile.opened.packing.n_particles:,} particles"
+        from .settings import describe_config
+
+        return describe_config(pile.config) + f"; {pile.particles_shown:,} settled"
 
     def save_view_png(self, client, width: int | None = None, height: int | None = None) -> bytes | None:
         """Render ``client``'s current view of the 3D scene and download it as PNG: the part of
         the canvas the control panel does not cover (the views the app sets put the pile in its
         middle), composited on the background."""
-        from .camera import panel_fraction
+        from .framing import panel_fraction
 
         if client is None:
             return None
         try:
             width = width or int(client.camera.image_width or 1280)
             height = height or int(client.camera.image_height or 960)
-            self.app.gui.notify(client, "Saving the view", "rendering the PNG…")
+            self.gui.notify(client, "Saving the view", "rendering the PNG…")
             rgba = np.asarray(client.get_render(height, width, transport_format="png", timeout=300))
             keep = max(1, int(round(width * (1.0 - panel_fraction(width)))))
             image = composite(rgba[:, :keep])
             data = png_bytes(image)
-            self._send(client, "sdbd-view.png", data)
-            self.app.gui.notify(client, "Saved the view", f"sdbd-view.png, {keep} x {height} pixels")
+            name = f"{self.download_stem()}-view.png"
+            self._send(client, name, data)
+            self.gui.notify(client, "Saved the view", f"{name}, {keep} x {height} pixels")
             return data
         except Exception as error:
             self._failed(client, "Saving the view failed", error)
             return None
 
     def pile_html(self, client) -> str | None:
-        app = self.app
+        pile = self.pile
         try:
-            centres, radii, particle, colours = app.streamer.arrays()
-            if app.replays.state is not None:  # the pile's own colours, not the replay's dimming
-                colours = app.streamer.colouring.colours(centres, radii, particle)
-            if app.opened is not None:
-                caption = f"{app.opened.name}; {app.opened.packing.n_particles:,} particles"
-            else:
-                from .gui import describe_config
-
-                settled = int(particle.max()) + 1 if len(particle) else 0
-                caption = describe_config(app.config) + f"; {settled:,} settled"
-            page = pile_html(centres, radii, particle, app.box, colours=colours, caption=caption)
-            self._send(client, "sdbd-pile.html", page.encode("utf-8"))
+            centres, radii, particle, colours = pile.streamer.arrays()
+            if self.replay_state() is not None:  # the pile's own colours, not the replay's dimming
+                colours = pile.streamer.colouring.colours(centres, radii, particle)
+            page = pile_html(centres, radii, particle, pile.box, colours=colours, caption=self.caption())
+            self._send(client, f"{self.download_stem()}.html", page.encode("utf-8"))
             return page
         except Exception as error:
             self._failed(client, "HTML export failed", error)
             return None
 
     def pile_file(self, client) -> bytes | None:
+        """The pile as an sdbd pile file, with its run's parameters as metadata (opening it
+        again sets the page's fields to them)."""
         from sdbd.packing_files import save_pile
 
-        app = self.app
+        from .settings import settings_metadata
+
+        pile = self.pile
         try:
-            if app.opened is not None:
-                packing = app.opened.packing
-                metadata = {"source": app.opened.name, "settled": packing.n_particles}
+            if pile.opened is not None:
+                packing = pile.opened.packing
+                metadata = {**pile.opened.metadata, "source": pile.opened.name, "settled": packing.n_particles}
             else:
-                packing = app.worker.with_deposition(lambda d: d.packing())
-                config = app.config
+                packing = self.worker.with_deposition(lambda d: d.packing())
+                config = pile.config
                 metadata = {"shape": config.shape.name, "spheres_per_particle": len(config.shape.radii),
                             "count": config.count, "dphi": config.dphi, "seed": config.seed,
-                            "settled": packing.n_particles}
+                            "settled": packing.n_particles,
+                            "settings": settings_metadata(pile.settings, self.names)}
             with tempfile.TemporaryDirectory(prefix="sdbd-") as folder:
                 path = Path(folder) / "pile.npz"
                 save_pile(path, packing, metadata)
                 data = path.read_bytes()
-            self._send(client, "sdbd-pile.npz", data)
+            self._send(client, f"{self.download_stem()}.npz", data)
             return data
         except Exception as error:
             self._failed(client, "Pile download failed", error)
             return None
 
     def replay_html(self, client) -> str | None:
-        app = self.app
-        state = app.replays.state
+        state = self.replay_state()
         if state is None:
             return None
         try:
-            fps, per_event = app.gui.replay_timing()
-            page = replay_html(state.replay, state.pile_centres, state.pile_radii, app.config.cell.box,
+            fps, per_event = self.gui.replay_timing()
+            page = replay_html(state.replay, state.pile_centres, state.pile_radii, self.pile.config.cell.box,
                                frames_per_event=per_event, fps=fps, caption=state.replay.summary())
-            self._send(client, f"sdbd-replay-{state.replay.trace.settled.index}.html", page.encode("utf-8"))
+            name = f"{self.download_stem()}-replay-{state.replay.trace.settled.index}.html"
+            self._send(client, name, page.encode("utf-8"))
             return page
         except Exception as error:
             self._failed(client, "Replay export failed", error)

@@ -1,11 +1,11 @@
 """The GUI panels: deposition settings and controls, opening a pile file, live figures, view and
 camera, exports, the selected particle, the descent replay, help.
 
-`Gui` owns every handle: the rest of the app reads the settings and shows its results through
-the methods below (``read_config``, ``show_status``, ``show_replay_position``, ...) and never
-touches a handle. Each callback delegates to one of the app's controllers (``sdbd.app.run``,
-``sdbd.app.camera``, ``app.exports``, ``app.replays``, ``sdbd.app.selection``). Callbacks run on viser's
-thread pool; a value the app sets here never calls the app back (`_quietly`).
+`Gui` owns every handle: the controllers read the settings and show their results through the
+methods below (``read_settings``, ``show_status``, ``show_replay_position``, ...) and never touch
+a handle. The deposition's fields are a `sdbd.app.settings_form.SettingsForm`. Each callback
+delegates to one of the controllers it is given (``Actions``). Callbacks run on viser's thread
+pool; a value the app sets here never calls the app back (`_quietly`).
 """
 
 from __future__ import annotations
@@ -13,37 +13,20 @@ from __future__ import annotations
 import contextlib
 import json
 import logging
-import re
-import tempfile
 import threading
-from collections.abc import Iterator
 from dataclasses import dataclass
-from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import Any
 
 import numpy as np
 
-from sdbd.config import Cell
-from sdbd.deposition import Config
-from sdbd.errors import ConfigError
-from sdbd.packing import Packing
-from sdbd.packing_files import load_pile, read_packing
-from sdbd.shape_library import LIBRARY
-from sdbd.shapes import Shape
-
 from . import assets
-from .scene import COLOUR_LABELS, COLOUR_MODES, SPHERE_BUDGET
-
-if TYPE_CHECKING:  # pragma: no cover
-    from .server import App
+from .colours import COLOUR_LABELS, COLOUR_MODES
+from .scene import SPHERE_BUDGET
+from .settings import RunSettings
+from .settings_form import SettingsForm
 
 log = logging.getLogger("sdbd.app")
 
-BUILT_IN = tuple(LIBRARY)
-"""The library's shapes (sdbd.shape_library), chosen by name with their default parameters."""
-SHAPES = BUILT_IN + ("custom",)
-MESH_SUFFIXES = (".stl", ".obj", ".ply", ".off", ".glb", ".gltf")
-"""Uploads with these suffixes are meshes, converted to clusters by sdbd.mesh (sdbd[mesh])."""
 PAPER_URL = "https://doi.org/10.1016/j.jcp.2015.12.031"
 _COLOUR_BY_LABEL = {label: mode for mode, label in COLOUR_LABELS.items()}
 CAMERA_PRESETS = ("Top", "Side", "Isometric", "Follow")
@@ -56,142 +39,25 @@ REPLAY_PILE = {
 _REPLAY_PILE_BY_LABEL = {label: mode for mode, label in REPLAY_PILE.items()}
 
 
-def _number(value):
-    """A GUI number as the engine expects it: integral floats become ints (the engine then
-    rejects 2.5 particles with its own message)."""
-    if isinstance(value, float) and value.is_integer():
-        return int(value)
-    return value
+@dataclass
+class Actions:
+    """The controllers the panels call (`sdbd.app.run.RunControl`, ``CameraControl``,
+    ``ReplayControl``, ``Selection``, ``Exports``) and the guard that shows their errors."""
 
-
-@dataclass(frozen=True)
-class Settings:
-    """What the deposition folder says, before validation."""
-
-    shape: str
-    n: object
-    dphi: object
-    seed: object
-    count: object
-    cell: object
-    redrop: bool
-
-
-def config_from_settings(settings: Settings, custom: Shape | None) -> Config:
-    """Build and validate a `Config`; raises `ConfigError` with the engine's message."""
-    n = _number(settings.n)
-    if settings.shape == "custom":
-        if custom is None:
-            raise ConfigError("shape", "custom", "upload a cluster file (lines 'x y z R') first")
-        shape = custom
-    else:
-        shape = Shape.from_name(settings.shape, n)
-    side = _number(settings.cell)
-    if not isinstance(side, (int, float)) or isinstance(side, bool):
-        raise ConfigError("cell", side, "a number > 0")
-    cell = Cell.square(float(side))
-    return Config(
-        shape=shape, count=_number(settings.count), dphi=float(settings.dphi) if isinstance(settings.dphi, (int, float)) else settings.dphi,
-        seed=_number(settings.seed), redrop=bool(settings.redrop), cell=cell,
-    )
-
-
-def upload_name(name: str, default: str) -> str:
-    """The file name of an upload, safe to use as a file name and to show."""
-    safe = re.sub(r"[^A-Za-z0-9._-]+", "_", Path(name or default).name)
-    return safe if safe.strip(".") else default
-
-
-@contextlib.contextmanager
-def _uploaded(name: str, content: bytes, default: str) -> Iterator[Path]:
-    """A temporary copy of an upload under its own name; errors name the file as the user knows
-    it (not the temporary copy)."""
-    safe = upload_name(name, default)
-    with tempfile.TemporaryDirectory(prefix="sdbd-upload-") as folder:
-        path = Path(folder) / safe
-        path.write_bytes(content)
-        try:
-            yield path
-        except ConfigError as error:
-            def rename(text):
-                return text.replace(str(path), safe) if isinstance(text, str) else text
-
-            raise ConfigError(rename(str(error.parameter)), rename(error.value), rename(error.allowed)) from None
-
-
-def custom_from_upload(name: str, content: bytes):
-    """A custom shape from an uploaded file of lines ``x y z R``, or from a mesh (STL, OBJ, PLY,
-    ...; converted in its own units with the default settings of `sdbd.mesh.convert`):
-    ``(shape, fit)``, with ``fit`` the `sdbd.mesh.MeshFit` of a mesh (its report and the scaled
-    mesh, for the preview) or None."""
-    with _uploaded(name, content, "cluster.txt") as path:
-        if path.suffix.lower() in MESH_SUFFIXES:
-            from sdbd.mesh import convert
-
-            fit = convert(path)
-            return fit.shape, fit
-        return Shape.from_file(path), None
-
-
-def shape_from_upload(name: str, content: bytes) -> Shape:
-    """The shape of `custom_from_upload`."""
-    return custom_from_upload(name, content)[0]
-
-
-def _library_shape(shape: Shape) -> bool:
-    """Whether ``shape`` is a library shape with its default parameters (spiky and cube: any n),
-    i.e. one the shape dropdown can make again."""
-    if shape.name not in BUILT_IN:
-        return False
-    if shape.name in ("spiky", "cube", "sphere"):
-        return True
-    default = Shape.from_name(shape.name)
-    return default.centres.shape == shape.centres.shape and np.allclose(default.centres, shape.centres)
-
-
-def packing_from_upload(name: str, content: bytes, per_particle: object) -> Packing:
-    """A finished pile from an uploaded sdbd pile file (``.npz``) or positions file (lines
-    ``x y z R``, ``.gz`` ok), read as ``sdbd analyze`` reads it; ``per_particle`` groups the
-    spheres of a positions file only (a pile file has its own particles)."""
-    with _uploaded(name, content, "pile.txt") as path:
-        pile_file = content[:4] == b"PK\x03\x04" or path.suffix == ".npz"  # as read_packing tells
-        return read_packing(path, None if pile_file else _number(per_particle))
-
-
-def pile_file_species(path) -> tuple[np.ndarray, tuple[str, ...]] | None:
-    """The species index of each particle and the species' names recorded in a pile file by
-    ``sdbd deposit --pile`` (a mixture or a size distribution), or None (none recorded, or a
-    positions file)."""
-    with open(path, "rb") as handle:
-        if handle.read(4) != b"PK\x03\x04":
-            return None
-    _, metadata = load_pile(path)
-    if "particle_species" not in metadata or "species" not in metadata:
-        return None
-    return (np.asarray(metadata["particle_species"], dtype=np.int64),
-            tuple(str(n) for n in metadata["species"]))
-
-
-def species_from_upload(name: str, content: bytes) -> tuple[np.ndarray, tuple[str, ...]] | None:
-    """`pile_file_species` of an uploaded file."""
-    with _uploaded(name, content, "pile.npz") as path:
-        return pile_file_species(path)
-
-
-def describe_config(config: Config) -> str:
-    shape = config.shape
-    spheres = len(shape.radii)
-    return (f"{shape.name} ({spheres} sphere{'s' if spheres != 1 else ''}), {config.count:,} particles, "
-            f"cell {config.cell.lx:g} x {config.cell.ly:g}, Δφ {config.dphi:g}, seed {config.seed}")
+    run: Any
+    camera: Any
+    replays: Any
+    selection: Any
+    exports: Any
+    guard: Any  # (what, action, *args)
 
 
 class Gui:
-    """All panels of the app; ``app``'s controllers receive the actions."""
+    """All panels of the app; ``actions`` (set by `connect`) receive what the user does."""
 
-    def __init__(self, app: App, config: Config) -> None:
-        self.app = app
-        self.server = server = app.server
-        self.custom_shape: Shape | None = None if _library_shape(config.shape) else config.shape
+    def __init__(self, server, settings: RunSettings, names=lambda path: path) -> None:
+        self.server = server
+        self.actions: Actions | None = None
         self._quiet = threading.local()  # set while the app changes a value (no callback then)
         self._toasts: dict[int, object] = {}  # one notification per client, replaced
         self._configure_theme()
@@ -199,26 +65,18 @@ class Gui:
         # ---- deposition ----
         with server.gui.add_folder("Deposition"):
             self.gui_message = server.gui.add_markdown("")
-            shape_name = config.shape.name if _library_shape(config.shape) else "custom"
-            self.gui_shape = server.gui.add_dropdown("Shape", SHAPES, initial_value=shape_name,
-                                                     hint="particle: the original's sphere, spiky hexapod, hollow cube, a library shape (docs/shapes.md), or a cluster or mesh you upload")
-            n = _infer_n(config.shape)
-            self.gui_n = server.gui.add_number("n", n, step=1, hint="spheres per half-axis (spiky) or per edge (cube)")
-            self.gui_upload = server.gui.add_upload_button(
-                "Upload cluster file", icon=None,
-                hint="text file, one sphere per line: x y z R ('#' comments), or a mesh (STL, OBJ, PLY; needs sdbd[mesh])")
-            self.gui_dphi = server.gui.add_number("Δφ (rad)", float(config.dphi), step=0.001,
-                                                  hint="finite rotation step, 0 < Δφ < π/2")
-            self.gui_seed = server.gui.add_number("Seed", int(config.seed), step=1)
-            self.gui_count = server.gui.add_number("Particles", int(config.count), step=100)
-            self.gui_cell = server.gui.add_number("Cell side", float(config.cell.lx), step=60.0,
-                                                  hint="side of the square periodic cell (sphere radius is 30)")
-            self.gui_redrop = server.gui.add_checkbox("Redrop collapsed", bool(config.redrop))
+            self.form = SettingsForm(
+                server.gui, guard=self._guard,
+                on_upload_particle=lambda name, content: self.actions.run.load_custom_shape(name, content),
+                on_mesh_options=lambda: self.actions.run.convert_mesh_again(),
+                on_upload_boundary=lambda name, content: self.actions.run.load_boundary(name, content),
+                on_upload_sizes=lambda name, content: self.actions.run.load_size_table(name, content))
             self.gui_start = server.gui.add_button("Start new pile", color="blue",
                                                    hint="apply the settings above and deposit a new pile")
             self.gui_controls = server.gui.add_button_group("Run", ("Pause", "Resume", "Reset"))
             self.gui_speed = server.gui.add_number("Speed limit (particles/s)", 0, min=0, step=10,
-                                                   hint="0: as fast as the engine goes")
+                                                   hint="0: as fast as the engine goes; e.g. 20 to watch the pile grow")
+        self.form.show(settings, names)
 
         # ---- a finished pile from a file ----
         with server.gui.add_folder("Open a pile", expand_by_default=False):
@@ -274,7 +132,7 @@ class Gui:
         # ---- replay ----
         with server.gui.add_folder("Descent replay", expand_by_default=False):
             self.gui_trace_next = server.gui.add_button("Trace the next particle")
-            self.gui_particle = server.gui.add_number("Particle #", 0, min=0, step=1)
+            self.gui_trace_index = server.gui.add_number("Particle #", 0, min=0, step=1)
             self.gui_trace_particle = server.gui.add_button("Trace this particle",
                                                             hint="re-simulate an earlier particle on the pile it found")
             self.gui_replay_info = server.gui.add_markdown("No replay: trace a particle.")
@@ -305,7 +163,6 @@ class Gui:
         with server.gui.add_folder("Help", expand_by_default=False):
             server.gui.add_markdown(assets.read_text("help.md"))
 
-        self._wire()
         run_javascript(server, assets.read_text("renderer.js").replace("__UUID__", self.gui_renderer._impl.uuid))
 
     # ---- look --------------------------------------------------------------------------------
@@ -329,44 +186,51 @@ class Gui:
 
     # ---- callbacks ------------------------------------------------------------------------------
 
-    def _wire(self) -> None:
-        app = self.app
+    def _guard(self, what: str, action, *args):
+        if self.actions is None:
+            return None
+        return self.actions.guard(what, action, *args)
+
+    def connect(self, actions: Actions) -> None:
+        """Send what the user does to ``actions``."""
+        self.actions = actions
+        run, camera, replays, selection, exports = (actions.run, actions.camera, actions.replays,
+                                                    actions.selection, actions.exports)
 
         def on(handle, action, kind: str = "on_update"):
             """Call ``action(event)`` when the user acts on ``handle`` (not when the app sets
             it); an exception is shown in the GUI, not raised into viser."""
             def callback(event) -> None:
                 if not getattr(self._quiet, "on", False):
-                    app.guarded(handle.label or "action", action, event)
+                    actions.guard(handle.label or "action", action, event)
 
             getattr(handle, kind)(callback)
 
-        on(self.gui_start, lambda e: app.run.start_from_gui(), "on_click")
-        on(self.gui_controls, lambda e: {"Pause": app.run.pause, "Resume": app.run.resume,
-                                         "Reset": app.run.reset}[e.target.value](), "on_click")
-        on(self.gui_speed, lambda e: app.run.set_speed_limit(self.gui_speed.value))
-        on(self.gui_upload, lambda e: app.run.load_custom_shape(self.gui_upload.value.name, self.gui_upload.value.content), "on_upload")
-        on(self.gui_open, lambda e: app.run.open_upload(self.gui_open.value.name, self.gui_open.value.content,
-                                                         self.gui_per_particle.value), "on_upload")
-        on(self.gui_colour, lambda e: app.run.set_colour_mode(_COLOUR_BY_LABEL[self.gui_colour.value]))
-        on(self.gui_camera, lambda e: app.camera.preset(e.client, e.target.value.lower()), "on_click")
-        on(self.gui_frame, lambda e: app.camera.frame(e.client), "on_click")
-        on(self.gui_budget, lambda e: app.run.set_sphere_budget(self.gui_budget.value))
-        on(self.gui_renderer, lambda e: app.run.browser_renderer(self.gui_renderer.value, e.client))
-        on(self.gui_save_png, lambda e: app.exports.save_view_png(e.client), "on_click")
-        on(self.gui_save_html, lambda e: app.exports.pile_html(e.client), "on_click")
-        on(self.gui_save_pile, lambda e: app.exports.pile_file(e.client), "on_click")
-        on(self.gui_replay_selected, lambda e: app.selection.replay(e.client), "on_click")
-        on(self.gui_trace_next, lambda e: app.replays.trace_next(e.client), "on_click")
-        on(self.gui_trace_particle, lambda e: app.replays.trace_particle(self.gui_particle.value, e.client), "on_click")
-        on(self.gui_event, lambda e: app.replays.seek(self.gui_event.value))
-        on(self.gui_previous, lambda e: app.replays.step(-1), "on_click")
-        on(self.gui_next, lambda e: app.replays.step(1), "on_click")
-        on(self.gui_playing, lambda e: app.replays.play(self.gui_playing.value))
-        on(self.gui_replay_pile, lambda e: app.replays.set_pile_mode(self.pile_mode()))
-        on(self.gui_follow, lambda e: app.replays.refresh())
-        on(self.gui_replay_html, lambda e: app.exports.replay_html(e.client), "on_click")
-        on(self.gui_close_replay, lambda e: app.replays.close(), "on_click")
+        on(self.gui_start, lambda e: run.start_from_gui(), "on_click")
+        on(self.gui_controls, lambda e: {"Pause": run.pause, "Resume": run.resume,
+                                         "Reset": run.reset}[e.target.value](), "on_click")
+        on(self.gui_speed, lambda e: run.set_speed_limit(self.gui_speed.value))
+        on(self.gui_open, lambda e: run.open_upload(self.gui_open.value.name, self.gui_open.value.content,
+                                                     self.gui_per_particle.value), "on_upload")
+        on(self.gui_colour, lambda e: run.set_colour_mode(_COLOUR_BY_LABEL[self.gui_colour.value]))
+        on(self.gui_camera, lambda e: camera.preset(e.client, e.target.value.lower()), "on_click")
+        on(self.gui_frame, lambda e: camera.frame(e.client), "on_click")
+        on(self.gui_budget, lambda e: run.set_sphere_budget(self.gui_budget.value))
+        on(self.gui_renderer, lambda e: run.browser_renderer(self.gui_renderer.value, e.client))
+        on(self.gui_save_png, lambda e: exports.save_view_png(e.client), "on_click")
+        on(self.gui_save_html, lambda e: exports.pile_html(e.client), "on_click")
+        on(self.gui_save_pile, lambda e: exports.pile_file(e.client), "on_click")
+        on(self.gui_replay_selected, lambda e: selection.replay(e.client), "on_click")
+        on(self.gui_trace_next, lambda e: replays.trace_next(e.client), "on_click")
+        on(self.gui_trace_particle, lambda e: replays.trace_particle(self.gui_trace_index.value, e.client), "on_click")
+        on(self.gui_event, lambda e: replays.seek(self.gui_event.value))
+        on(self.gui_previous, lambda e: replays.step(-1), "on_click")
+        on(self.gui_next, lambda e: replays.step(1), "on_click")
+        on(self.gui_playing, lambda e: replays.play(self.gui_playing.value))
+        on(self.gui_replay_pile, lambda e: replays.set_pile_mode(self.pile_mode()))
+        on(self.gui_follow, lambda e: replays.refresh())
+        on(self.gui_replay_html, lambda e: exports.replay_html(e.client), "on_click")
+        on(self.gui_close_replay, lambda e: replays.close(), "on_click")
 
     @contextlib.contextmanager
     def _quietly(self):
@@ -381,15 +245,13 @@ class Gui:
 
     # ---- reading --------------------------------------------------------------------------------
 
-    def settings(self) -> Settings:
-        return Settings(
-            shape=self.gui_shape.value, n=self.gui_n.value, dphi=self.gui_dphi.value,
-            seed=self.gui_seed.value, count=self.gui_count.value, cell=self.gui_cell.value,
-            redrop=self.gui_redrop.value,
-        )
+    def read_settings(self) -> RunSettings:
+        """The deposition's settings as the fields say them (validated by `RunSettings.config`)."""
+        return self.form.read()
 
-    def read_config(self) -> Config:
-        return config_from_settings(self.settings(), self.custom_shape)
+    def mesh_options(self) -> dict:
+        """The mesh conversion options of the form (`RunSettings` fields, ``sdbd deposit``'s texts)."""
+        return self.form.mesh_options()
 
     def replay_timing(self) -> tuple[float, int]:
         """Frames per second and frames per event of replay playback."""
@@ -445,10 +307,32 @@ class Gui:
         with self._quietly():
             self.gui_budget.value = int(value)
 
-    def set_custom_shape(self, shape: Shape) -> None:
-        self.custom_shape = shape
-        with self._quietly():
-            self.gui_shape.value = "custom"
+    def set_particle_file(self, kept, mesh: bool) -> None:
+        """An uploaded cluster file or mesh is the particle now."""
+        self.form.set_particle_file(kept, mesh)
+
+    def particle_file(self):
+        """The uploaded cluster or mesh the form holds (`sdbd.app.upload_files.Kept`), or None."""
+        return self.form.particle_file
+
+    def set_boundary_file(self, kept) -> None:
+        self.form.set_boundary(kept)
+
+    def set_size_table(self, kept) -> None:
+        self.form.set_size_table(kept)
+
+    def show_opened_parameters(self, metadata: dict, packing) -> None:
+        """A pile file was opened: its run's parameters go into the deposition's fields (when
+        it records them), so that *Start new pile* makes such a pile again."""
+        from .settings import settings_of_pile
+
+        settings = settings_of_pile(metadata, packing.n_particles)
+        if settings is not None:
+            self.form.show(settings.with_changes(cell=repr(float(packing.box[0]))))
+
+    def show_settings(self, settings: RunSettings, uploads=None) -> None:
+        """Fill the deposition's fields from ``settings`` (a pile started or opened)."""
+        self.form.show(settings, (lambda p: p) if uploads is None else uploads.name_of)
 
     def show_selection(self, markdown: str, replayable: bool) -> None:
         self.gui_selection.content = markdown
@@ -490,19 +374,7 @@ class Gui:
     def set_particle_to_trace(self, particle: int) -> None:
         """Put ``particle`` into the *Particle #* field (a click in the view chose it)."""
         with self._quietly():
-            self.gui_particle.value = int(particle)
-
-
-def _infer_n(shape: Shape) -> int:
-    """The size parameter of a built-in shape (spiky: 6n - 5 spheres; cube: n^3 - (n-2)^3)."""
-    k = len(shape.radii)
-    if shape.name == "spiky":
-        return (k + 5) // 6
-    if shape.name == "cube":
-        for n in range(2, 200):
-            if n**3 - max(n - 2, 0) ** 3 == k:
-                return n
-    return 3
+            self.gui_trace_index.value = int(particle)
 
 
 def run_javascript(server, source: str) -> None:

@@ -4,7 +4,7 @@ close; and what a timeline position means in words (`moment`).
 Timeline position ``k`` (a whole number) is the particle *after event k* (0: as dropped);
 ``k + t`` with 0 < t < 1 is *during event k + 1*. The slider shows whole positions, playback
 moves through the fractions. The pile is hidden while a replay is shown and the pile near the
-particle's path is drawn ghosted around it (`app.scene.ReplayScene`), so the particle stays
+particle's path is drawn ghosted around it (`sdbd.app.replay_scene.ReplayScene`), so the particle stays
 visible; the *Pile* setting can show the whole pile ghosted or solid instead.
 """
 
@@ -14,22 +14,18 @@ import logging
 import math
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
 
 import numpy as np
 
-from sdbd.descent.state import GROUND
-from sdbd.errors import ConfigError
+from sdbd import ConfigError
+from sdbd.trace import GROUND
 
-from .camera import panel_fraction
+from .framing import UNIT, frame_points, panel_fraction
 from .replay import Replay
 from .replay_scene import Moment, ReplayScene
-from .scene import UNIT, frame_points
 from .worker import RUNNING, STARTING
-
-if TYPE_CHECKING:  # pragma: no cover
-    from .server import App
 
 log = logging.getLogger("sdbd.app")
 
@@ -103,10 +99,35 @@ class ReplayState:
 
 
 class ReplayControl:
-    """Traces and shows descents; ``app.replays.state`` is the replay shown, or None."""
+    """Traces and shows descents; ``state`` is the replay shown, or None.
 
-    def __init__(self, app: App) -> None:
-        self.app = app
+    Parameters
+    ----------
+    worker : the engine thread (`sdbd.app.worker.Worker`): paused to trace, resumed after.
+    pile : the `sdbd.app.pile_view.PileView` shown (the cell, its spheres).
+    server : where the replay is drawn (a viser server: its scene and ``atomic``).
+    gui : the panels (replay controls and texts, ``pile_mode``, ``replay_timing``, ...).
+    camera : the `sdbd.app.camera.CameraControl` (moves, remembers and restores the cameras).
+    lock : the app's lock.
+    guard : ``(what, action, *args)``: runs ``action`` and shows an error instead of raising.
+    hide_selection : removes the selected particle's highlight (the replay shows it).
+    on_change : called after a replay was shown or closed (the status line says so).
+    stopping : ``() -> bool``: the app is closing (playback stops).
+    """
+
+    def __init__(self, *, worker, pile, server, gui, camera, lock, guard: Callable,
+                 hide_selection: Callable[[], None], on_change: Callable[[], None],
+                 stopping: Callable[[], bool]) -> None:
+        self.worker = worker
+        self.pile = pile
+        self.server = server
+        self.gui = gui
+        self.camera = camera
+        self.lock = lock
+        self._guard = guard
+        self._hide_selection = hide_selection
+        self._on_change = on_change
+        self._stopping = stopping
         self.state: ReplayState | None = None
         self._camera_cm: dict[int, np.ndarray] = {}  # last cm each following camera was moved to
 
@@ -114,7 +135,7 @@ class ReplayControl:
 
     def trace_next(self, client=None) -> Replay | None:
         """Pause, re-simulate the next particle with every event, and show its descent."""
-        return self.app.guarded("trace the next particle", self._traced, None, client)
+        return self._guard("trace the next particle", self._traced, None, client)
 
     def trace_particle(self, index, client=None) -> Replay | None:
         """Pause, re-simulate particle ``index`` on the pile it found, and show its descent."""
@@ -123,7 +144,7 @@ class ReplayControl:
         if not isinstance(index, int) or isinstance(index, bool):
             self._tell(f"Not replayed: {ConfigError('particle', index, 'a whole number')}", client)
             return None
-        return self.app.guarded("trace this particle", self._traced, index, client)
+        return self._guard("trace this particle", self._traced, index, client)
 
     def _traced(self, index: int | None, client) -> Replay | None:
         try:
@@ -134,21 +155,21 @@ class ReplayControl:
 
     def _tell(self, text: str, client, kind: str = "error") -> None:
         """Say why nothing is replayed: in the replay panel, the status line and a toast."""
-        gui = self.app.gui
+        gui = self.gui
         gui.show_replay_text(("⚠️ " if kind == "error" else "") + text)
         gui.show_message(text, kind)
         gui.notify(client, "Descent replay", text, kind)
 
     def _trace(self, index: int | None, client) -> Replay | None:
-        app = self.app
-        with app.lock:
-            if app.opened is not None:
+        pile = self.pile
+        with self.lock:
+            if pile.opened is not None:
                 self._tell(
-                    f"Not replayed: **{app.opened.name}** was read from a file and has no descents to "
+                    f"Not replayed: **{pile.opened.name}** was read from a file and has no descents to "
                     "replay (the engine replays only particles it deposited); press **Start new pile** "
                     "to deposit a pile.", client)
                 return None
-            worker = app.worker
+            worker = self.worker
             status = worker.status()
             was_running = self.state.was_running if self.state is not None else status.state in (RUNNING, STARTING)
 
@@ -177,7 +198,7 @@ class ReplayControl:
             if found is None:
                 if was_running:
                     worker.resume()
-                count = app.config.count
+                count = pile.config.count
                 self._tell(
                     f"Not replayed: the pile is finished (all {count:,} particles deposited), so there "
                     f"is no next particle. Trace an earlier one: enter 0 to {count - 1:,} in "
@@ -186,42 +207,41 @@ class ReplayControl:
                 return None
             trace_result, centres, radii, particle = found
             self._end(resume=False)
-            app.selection.hide_outline()
-            replay = Replay(trace_result, app.config.cell.box)
-            mode = app.gui.pile_mode()
-            scene = ReplayScene(app.server, replay, centres, radii, near=mode == "near")
+            self._hide_selection()
+            replay = Replay(trace_result, pile.config.cell.box)
+            mode = self.gui.pile_mode()
+            scene = ReplayScene(self.server, replay, centres, radii, near=mode == "near")
             self.state = ReplayState(replay, scene, centres, radii, particle, was_running)
             self._show_pile(mode)
-            app.gui.show_replay_started(replay.n_events, replay.cm_heights())
+            self.gui.show_replay_started(replay.n_events, replay.cm_heights())
             self._camera_cm.clear()
             self._show(0.0)
-            app.gui.show_message(f"Replay of {replay.summary()}. Press **Resume** or **Close replay** to go on.")
-        app.streamer.flush()
+            self.gui.show_message(f"Replay of {replay.summary()}. Press **Resume** or **Close replay** to go on.")
+        pile.streamer.flush()
         self._focus(replay)
-        app.refresh_status(force=True)
+        self._on_change()
         return replay
 
     def _show_pile(self, mode: str) -> None:
         """The app's pile during the replay: hidden ("near": the replay draws the pile near the
         path), ghosted ("ghost") or dimmed ("solid"); always as the traced particle found it."""
-        streamer, state = self.app.streamer, self.state
+        streamer, state = self.pile.streamer, self.state
         streamer.show_prefix(0 if mode == "near" else len(state.pile_radii))
         streamer.set_opacity(WHOLE_PILE_OPACITY if mode == "ghost" else None)
         streamer.set_dimmed(REPLAY_DIM if mode == "solid" else 0.0)
 
     def set_pile_mode(self, mode: str) -> None:
         """Change how the pile is drawn during the replay shown (rebuilds its scene nodes)."""
-        app = self.app
-        with app.lock:
+        with self.lock:
             state = self.state
             if state is None:
                 return
             state.scene.remove()
-            state.scene = ReplayScene(app.server, state.replay, state.pile_centres, state.pile_radii,
+            state.scene = ReplayScene(self.server, state.replay, state.pile_centres, state.pile_radii,
                                       near=mode == "near")
             self._show_pile(mode)
             self._show(state.position, move_slider=False)
-        app.streamer.flush()
+        self.pile.streamer.flush()
 
     # ---- showing -------------------------------------------------------------------------------
 
@@ -231,11 +251,12 @@ class ReplayControl:
         points = np.concatenate([replay.spheres_at(0), replay.spheres_at(replay.n_events)])
         size = float(np.ptp(points, axis=0).max()) + 2 * float(replay.radii.max())
         extent = self.state.scene.extent if self.state is not None else size
-        for client in self.app.clients():
-            aspect, width = self.app.camera.window(client)
+        self.camera.remember()
+        for client in self.camera.clients():
+            aspect, width = self.camera.window(client)
             view = frame_points(points, distance=max(2.5 * size, 12.0 * extent, 600.0), aspect=aspect,
                                 offset=panel_fraction(width))
-            self.app.camera.move(client, view.position, view.look_at)
+            self.camera.move(client, view.position, view.look_at)
 
     def _show(self, position: float, move_slider: bool = True) -> None:
         state = self.state
@@ -246,17 +267,17 @@ class ReplayControl:
         state.position = position
         words, now = moment(replay, position)
         state.scene.show(position, now)
-        self.app.gui.show_replay_text(f"**{replay.summary()}**\n\n{words}")
+        self.gui.show_replay_text(f"**{replay.summary()}**\n\n{words}")
         if move_slider:
-            self.app.gui.show_replay_position(math.floor(position))
-        if self.app.gui.follow_particle():
+            self.gui.show_replay_position(math.floor(position))
+        if self.gui.follow_particle():
             self._follow(replay, position)
 
     def _follow(self, replay: Replay, position: float) -> None:
         """Move each camera by the particle's displacement since the last frame (keeps the
         user's angle and distance)."""
         cm = replay.spheres_at(position).mean(axis=0)
-        for client in self.app.clients():
+        for client in self.camera.clients():
             last = self._camera_cm.get(client.client_id)
             self._camera_cm[client.client_id] = cm
             if last is None:
@@ -265,24 +286,24 @@ class ReplayControl:
             if not np.any(np.abs(shift) > 1e-9):
                 continue
             try:
-                self.app.camera.move(client, np.asarray(client.camera.position) + shift,
+                self.camera.move(client, np.asarray(client.camera.position) + shift,
                                      np.asarray(client.camera.look_at) + shift)
             except Exception:  # a client that just left
                 log.debug("camera follow skipped", exc_info=True)
 
     def refresh(self) -> None:
-        with self.app.lock:
+        with self.lock:
             if self.state is not None:
                 self._camera_cm.clear()
                 self._show(self.state.position, move_slider=False)
 
     def seek(self, value) -> None:
-        with self.app.lock:
+        with self.lock:
             if self.state is not None:
                 self._show(float(value), move_slider=False)
 
     def step(self, direction: int) -> None:
-        with self.app.lock:
+        with self.lock:
             if self.state is None:
                 return
             position = self.state.position
@@ -290,7 +311,7 @@ class ReplayControl:
             self._show(float(target))
 
     def play(self, playing: bool) -> None:
-        with self.app.lock:
+        with self.lock:
             state = self.state
             if state is None:
                 return
@@ -306,10 +327,10 @@ class ReplayControl:
 
     def _play(self, state: ReplayState) -> None:
         try:
-            while not state.stop.is_set() and not self.app.stopping:
-                fps, per_event = self.app.gui.replay_timing()
+            while not state.stop.is_set() and not self._stopping():
+                fps, per_event = self.gui.replay_timing()
                 t0 = time.monotonic()
-                with self.app.lock:
+                with self.lock:
                     if self.state is not state:
                         return
                     position = min(state.position + 1.0 / per_event, float(state.replay.n_events))
@@ -322,18 +343,18 @@ class ReplayControl:
         finally:
             state.playing = False
             if self.state is state:
-                self.app.gui.show_replay_stopped()
+                self.gui.show_replay_stopped()
 
     # ---- closing -------------------------------------------------------------------------------
 
     def close(self) -> None:
-        with self.app.lock:
+        with self.lock:
             self._end(resume=True)
-        self.app.streamer.flush()
-        self.app.refresh_status(force=True)
+        self.pile.streamer.flush()
+        self._on_change()
 
     def end(self, resume: bool = False) -> None:
-        """Close the replay shown, if any (``app.lock`` held); resume the run when asked and it
+        """Close the replay shown, if any (the lock held); resume the run when asked and it
         ran before the trace."""
         self._end(resume)
 
@@ -344,10 +365,17 @@ class ReplayControl:
         state.stop.set()
         self.state = None
         state.scene.remove()
-        streamer = self.app.streamer
+        streamer = self.pile.streamer
         streamer.show_prefix(None)
         streamer.set_opacity(None)
         streamer.set_dimmed(0.0)
-        self.app.gui.show_replay_closed(self.app.replay_hint())
+        self.gui.show_replay_closed(self.hint())
+        self.camera.restore()
         if resume and state.was_running:
-            self.app.worker.resume()
+            self.worker.resume()
+
+    def hint(self) -> str:
+        """What the replay panel says when no replay is shown."""
+        if self.pile.opened is not None:
+            return "No replay: a pile read from a file has no descents to replay."
+        return "No replay: trace a particle, or click one in the view."

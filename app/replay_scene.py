@@ -11,7 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .scene import UNIT, unit_sphere
+from .framing import UNIT
+from .scene import unit_sphere
 
 
 PARTICLE_COLOUR = (24, 64, 200)

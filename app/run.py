@@ -1,5 +1,6 @@
-"""Run control: start, pause, resume, reset, a pile read from a file, the colour mode; the
-publisher that moves settled particles into the scene; the status panel.
+"""Run control: start, pause, resume, reset, a pile read from a file, an uploaded particle, the
+colour mode and the sphere budget; the publisher that moves settled particles into the scene;
+the status panel.
 
 *Pause* asks the worker to stop between two particles; the status says "pausing" until the
 worker stands between two particles and every particle it settled is shown, then "paused after
@@ -11,19 +12,19 @@ from __future__ import annotations
 import logging
 import math
 import re
-from typing import TYPE_CHECKING
+import threading
+import time
+from collections.abc import Callable
 
 import numpy as np
 
-from sdbd.deposition import Config
-from sdbd.errors import ConfigError
+from sdbd import Config, ConfigError, Shape
 
-from .figures import Figures, RunLine, status_markdown
-from .gui import custom_from_upload, describe_config, packing_from_upload, species_from_upload, upload_name
+from .figures import RunLine, status_markdown
+from .pile_view import OpenedPile
+from .settings import RunSettings, describe_config, mesh_keywords
+from .upload_files import convert_mesh, is_mesh, packing_from_upload, upload_metadata, upload_name
 from .worker import DONE, ERROR, IDLE, PAUSED, PAUSING, RUNNING, STARTING, STOPPED
-
-if TYPE_CHECKING:  # pragma: no cover
-    from .server import App, OpenedPile
 
 log = logging.getLogger("sdbd.app")
 
@@ -33,6 +34,8 @@ SOFTWARE_RENDERER = re.compile(r"swiftshader|llvmpipe|softpipe|software", re.IGN
 #: benchmarks/app_scale.py: SwiftShader draws 10^6 spheres as points in 18 s, with 50 000 of
 #: them as meshes in 43 s).
 SOFTWARE_SPHERE_BUDGET = 12_000
+#: At most this many status refreshes a second (unless forced).
+STATUS_RATE = 4.0
 
 _WORDS = {
     IDLE: "idle", STARTING: "starting the engine… (the first start compiles it, ~35 s)",
@@ -42,217 +45,280 @@ _WORDS = {
 
 
 class RunControl:
-    """What the *Deposition* and *Open a pile* panels do, and what the status panel says."""
+    """What the *Deposition* and *Open a pile* panels do, and what the status panel says.
 
-    def __init__(self, app: App) -> None:
-        self.app = app
+    Parameters
+    ----------
+    worker : the engine thread (`sdbd.app.worker.Worker`).
+    pile : the `sdbd.app.pile_view.PileView` shown.
+    gui : the panels (messages, status, settings shown).
+    camera : the `sdbd.app.camera.CameraControl` (framing a new pile).
+    replays : the `sdbd.app.replay_control.ReplayControl` (closed when the pile changes).
+    preview : the `sdbd.app.scene.ParticlePreview` of an uploaded particle.
+    uploads : the `sdbd.app.upload_files.UploadFolder` that keeps uploaded files for the runs.
+    lock : the app's lock.
+    clients : ``() -> list`` of the connected browsers (to notify them).
+    """
+
+    def __init__(self, *, worker, pile, gui, camera, replays, preview, uploads, lock,
+                 clients: Callable[[], list]) -> None:
+        self.worker = worker
+        self.pile = pile
+        self.gui = gui
+        self.camera = camera
+        self.replays = replays
+        self.preview = preview
+        self.uploads = uploads
+        self.lock = lock
+        self.clients = clients
         self.run_id = 0
         self._error_shown: int | None = None
+        self._last_status = 0.0
+        self._stop = threading.Event()
+        self._publisher: threading.Thread | None = None
 
     # ---- actions ------------------------------------------------------------------------------
 
-    def start(self, config: Config) -> None:
-        """Drop the current pile and deposit ``config`` (validated already)."""
-        app = self.app
-        with app.lock:
-            app.replays.end(resume=False)
-            app.worker.stop()
-            app.config = config
-            app.opened = None
-            app.preview.clear()
-            app.new_scene(config.cell.box, config.count)
+    def start(self, settings: RunSettings, config: Config | None = None) -> None:
+        """Drop the current pile and deposit ``settings`` (``config``: its `Config`, made already)."""
+        config = settings.config() if config is None else config
+        pile = self.pile
+        with self.lock:
+            self.replays.end(resume=False)
+            self.worker.stop()
+            pile.settings, pile.config = settings, config
+            pile.opened = None
+            self.preview.clear()
+            pile.new_scene(config.cell.box, config.count)
             mixture = config.mixture
             names = tuple(s.name for s in mixture) if mixture is not None else ()
-            app.streamer.set_colouring(species=np.zeros(0, dtype=np.int64) if names else None, species_names=names)
+            pile.streamer.set_colouring(species=np.zeros(0, dtype=np.int64) if names else None,
+                                        species_names=names)
             self._error_shown = None
-            self.run_id = app.worker.start(config)
-            app.gui.show_message(f"Depositing {describe_config(config)}.")
-        app.camera.frame_all()
+            self.run_id = self.worker.start(config)
+            self.gui.show_message(f"Depositing {describe_config(config)}.")
+            self.gui.show_settings(settings, self.uploads)
+        self.camera.frame_all()
         self.refresh_status(force=True)
 
     def start_from_gui(self) -> bool:
-        """Start with the GUI's settings; on a bad value show the engine's message and change
+        """Start with the page's settings; on a bad value show the engine's message and change
         nothing."""
         try:
-            config = self.app.gui.read_config()
+            settings = self.gui.read_settings()
+            config = settings.config()
         except ConfigError as error:
-            self.app.gui.show_message(f"Not started: {error}", "error")
+            self.gui.show_message(f"Not started: {error}", "error")
             return False
-        self.start(config)
+        self.start(settings, config)
         return True
 
-    def view(self, pile: OpenedPile) -> None:
-        """Stop depositing and show the finished pile ``pile`` (read already)."""
-        app = self.app
-        packing = pile.packing
-        with app.lock:
-            app.replays.end(resume=False)
-            app.worker.stop()
+    def view(self, opened: OpenedPile) -> None:
+        """Stop depositing and show the finished pile ``opened`` (read already)."""
+        pile = self.pile
+        packing = opened.packing
+        with self.lock:
+            self.replays.end(resume=False)
+            self.worker.stop()
             self.run_id = -1
-            app.opened = pile
-            app.preview.clear()
-            app.new_scene(packing.box, max(packing.n_particles, 1))
-            app.streamer.set_colouring(species=pile.species, species_names=pile.species_names)
-            app.add_spheres(packing.centres, packing.radii, packing.particle)
-            if app.streamer.colouring.mode == "height":
-                app.streamer.set_colouring(height_scale=max(app.top, 1.0))
-            app.gui.show_message(
-                f"Viewing **{pile.name}**: {packing.n_particles:,} particles, {packing.n_spheres:,} spheres. "
+            pile.opened = opened
+            self.preview.clear()
+            pile.new_scene(packing.box, max(packing.n_particles, 1))
+            pile.streamer.set_colouring(species=opened.species, species_names=opened.species_names)
+            pile.add_spheres(packing.centres, packing.radii, packing.particle)
+            pile.fit_height_scale()
+            self.gui.show_message(
+                f"Viewing **{opened.name}**: {packing.n_particles:,} particles, {packing.n_spheres:,} spheres. "
                 "Press **Start new pile** to deposit.")
-        app.streamer.flush()
-        app.show_legend()
+            self.gui.show_opened_parameters(opened.metadata, packing)
+        pile.streamer.flush()
+        pile.show_legend()
         self.refresh_status(force=True)
-        app.camera.frame_all()  # the cell and the pile's height may differ from the last
+        self.camera.frame_all()  # the cell and the pile's height may differ from the last
 
     def open_upload(self, name: str, content: bytes, per_particle: object) -> bool:
         """Show an uploaded pile or positions file; a malformed one shows the engine's message
         and changes nothing."""
         try:
             packing = packing_from_upload(name, content, per_particle)
+            metadata, species = upload_metadata(name, content)
         except ConfigError as error:
-            self.app.gui.show_message(f"Not opened: {error}", "error")
+            self.gui.show_message(f"Not opened: {error}", "error")
             return False
-        from .server import OpenedPile
-
-        species, names = species_from_upload(name, content) or (None, ())
-        self.view(OpenedPile(upload_name(name, "pile.txt"), packing, species, names))
+        species, names = species or (None, ())
+        self.view(OpenedPile(upload_name(name, "pile.txt"), packing, species, names, metadata))
         return True
 
     def _note_viewing(self) -> None:
         """Pause and Resume while a file is shown: say why nothing happens."""
-        self.app.gui.show_message(
-            f"**{self.app.opened.name}** was read from a file and does not grow: press **Start new pile** to deposit.")
+        self.gui.show_message(
+            f"**{self.pile.opened.name}** was read from a file and does not grow: press **Start new pile** to deposit.")
 
     def pause(self) -> None:
-        if self.app.opened is not None:
+        if self.pile.opened is not None:
             self._note_viewing()
             return
-        self.app.worker.pause()
+        self.worker.pause()
         self.refresh_status(force=True)
 
     def resume(self) -> None:
-        app = self.app
-        if app.opened is not None:
+        if self.pile.opened is not None:
             self._note_viewing()
             return
-        with app.lock:
-            app.replays.end(resume=False)
-            app.worker.resume()
-        app.streamer.flush()
+        with self.lock:
+            self.replays.end(resume=False)
+            self.worker.resume()
+        self.pile.streamer.flush()
         self.refresh_status(force=True)
 
     def reset(self) -> None:
         """Stop the run and empty the pile; Start begins again."""
-        app = self.app
-        with app.lock:
-            app.replays.end(resume=False)
-            app.worker.stop()
+        pile = self.pile
+        with self.lock:
+            self.replays.end(resume=False)
+            self.worker.stop()
             self.run_id = -1
-            app.opened = None
-            app.new_scene(app.config.cell.box, app.config.count)
-            app.gui.show_message("Reset: the pile is empty. Press **Start new pile**.")
-        app.streamer.flush()
+            pile.opened = None
+            pile.new_scene(pile.config.cell.box, pile.config.count)
+            self.gui.show_message("Reset: the pile is empty. Press **Start new pile**.")
+        pile.streamer.flush()
         self.refresh_status(force=True)
 
     def set_speed_limit(self, value) -> None:
         value = float(value or 0)
-        self.app.worker.speed_limit = max(0.0, value) if math.isfinite(value) else 0.0
+        self.worker.speed_limit = max(0.0, value) if math.isfinite(value) else 0.0
 
     def set_sphere_budget(self, value) -> None:
-        """Spheres drawn as meshes at most; the oldest chunks beyond are drawn as points."""
+        """Spheres drawn in full detail at most; older chunks are drawn coarser."""
         value = float(value or 0)
-        self.app.streamer.sphere_budget = max(0, int(value)) if math.isfinite(value) else None
-        self.app.streamer.flush()
+        self.pile.streamer.sphere_budget = max(0, int(value)) if math.isfinite(value) else None
+        self.pile.streamer.flush()
 
     def browser_renderer(self, renderer: str, client=None) -> None:
         """A browser said which WebGL renderer it draws with: without a GPU, draw at most
-        `SOFTWARE_SPHERE_BUDGET` spheres as meshes (the scene is shared: for every browser)."""
+        `SOFTWARE_SPHERE_BUDGET` spheres in full detail (the scene is shared: for every browser)."""
         log.info("browser %s renders with %s", getattr(client, "client_id", "?"), renderer)
-        streamer = self.app.streamer
+        streamer = self.pile.streamer
         budget = streamer.sphere_budget
         if not SOFTWARE_RENDERER.search(renderer or "") or (budget is not None and budget <= SOFTWARE_SPHERE_BUDGET):
             return
         streamer.sphere_budget = SOFTWARE_SPHERE_BUDGET
-        self.app.gui.set_sphere_budget(SOFTWARE_SPHERE_BUDGET)
+        self.gui.set_sphere_budget(SOFTWARE_SPHERE_BUDGET)
         streamer.flush()
-        self.app.gui.notify(
+        self.gui.notify(
             client, "No GPU", f"This browser draws in software: at most {SOFTWARE_SPHERE_BUDGET:,} "
-            "spheres are drawn as spheres, older ones as points (View and export).")
+            "spheres are drawn in full detail, older ones coarser (View and export).")
 
     def load_custom_shape(self, name: str, content: bytes) -> None:
-        """A cluster file or a mesh becomes the custom shape; it is shown beside the cell (a
-        mesh: its spheres inside the translucent mesh, and the fit report) until a pile starts."""
+        """A cluster file or a mesh becomes the particle; it is shown beside the cell (a mesh:
+        its spheres inside the mesh, and the fit report) until a pile starts."""
+        self._show_particle_file(self.uploads.keep(name, content, "cluster.txt"))
+
+    def convert_mesh_again(self) -> None:
+        """The mesh conversion options changed: convert the uploaded mesh again and show it."""
+        kept = self.gui.particle_file()
+        if kept is not None and is_mesh(kept.name):
+            self._show_particle_file(kept)
+
+    def _show_particle_file(self, kept) -> None:
         try:
-            shape, fit = custom_from_upload(name, content)
+            if is_mesh(kept.name):
+                self.gui.show_message(f"Converting the mesh **{kept.name}**…")
+                with self.uploads.named(kept) as path:
+                    fit = convert_mesh(path, mesh_keywords(self.gui.mesh_options()))
+                shape, mesh = fit.shape, fit.mesh
+            else:
+                with self.uploads.named(kept) as path:
+                    shape = Shape.from_file(path)
+                fit = mesh = None
         except ConfigError as error:  # the engine's message, nothing changes
-            self.app.gui.show_message(str(error), "error")
+            self.gui.show_message(str(error), "error")
             return
-        app = self.app
-        with app.lock:
-            app.gui.set_custom_shape(shape)
-            mesh = None if fit is None else fit.mesh
-            scale = app.preview.show(shape.centres, shape.radii, app.box,
-                                     None if mesh is None else mesh.vertices, None if mesh is None else mesh.faces)
-        report = "" if fit is None else "\n\nConverted from the mesh: " + "; ".join(fit.report.lines()[:5]) + "."
-        app.gui.show_message(
-            f"Loaded cluster **{shape.name}**: {len(shape.radii)} spheres, extent {shape.extent:.4g} "
-            f"(shown left of the cell, magnified x{scale:.3g}).{report}\n\nPress **Start new pile** to deposit it.")
+        with self.lock:
+            self.gui.set_particle_file(kept, mesh=fit is not None)
+            scale = self.preview.show(shape.centres, shape.radii, self.pile.box, self.pile.top,
+                                      None if mesh is None else mesh.vertices, None if mesh is None else mesh.faces)
+        report = "" if fit is None else "\n\nConverted from the mesh:\n\n" + "\n".join(f"- {line}" for line in fit.report.lines())
+        self.gui.show_message(
+            f"Loaded **{kept.name}**: {len(shape.radii)} spheres, extent {shape.extent:.4g} "
+            f"(shown at the front left of the cell, magnified x{scale:.3g}).{report}\n\n"
+            "Press **Start new pile** to deposit it.")
+        self.camera.frame_all()
+
+    def load_boundary(self, name: str, content: bytes) -> None:
+        """Fixed spheres placed before deposition (``--boundary``): kept for the next pile."""
+        from sdbd.config import MAX_LENGTH
+        from sdbd.packing_files import read_positions
+
+        kept = self.uploads.keep(name, content, "boundary.txt")
+        try:
+            with self.uploads.named(kept) as path:
+                spheres = read_positions(path, 1, (MAX_LENGTH, MAX_LENGTH)).n_spheres
+        except ConfigError as error:
+            self.gui.show_message(f"Not used: {error}", "error")
+            return
+        self.gui.set_boundary_file(kept)
+        self.gui.show_message(f"Boundary spheres **{kept.name}**: {spheres:,} fixed spheres, placed "
+                              "before the next pile. Press **Start new pile** to deposit on them.")
+
+    def load_size_table(self, name: str, content: bytes) -> None:
+        """A size table (lines ``size fraction``) for ``table(FILE)`` sizes."""
+        from sdbd.mixture import read_size_table
+
+        kept = self.uploads.keep(name, content, "sizes.txt")
+        try:
+            with self.uploads.named(kept) as path:
+                table = read_size_table(path)
+        except ConfigError as error:
+            self.gui.show_message(f"Not used: {error}", "error")
+            return
+        self.gui.set_size_table(kept)
+        self.gui.show_message(f"Size table **{kept.name}**: {len(table.sizes)} sizes from "
+                              f"{table.lower:g} to {table.upper:g}.")
 
     def set_colour_mode(self, mode: str) -> None:
-        app = self.app
-        with app.lock:
-            changes = {"mode": mode}
-            if mode == "height":
-                changes["height_scale"] = max(app.top, 1.0)
-            app.streamer.set_colouring(**changes)
-        if mode == "contacts" and app.streamer.colouring.contacts is None:
-            app.analyst_wanted()  # contact numbers now
-        app.streamer.flush()
-        app.show_legend()
+        with self.lock:
+            self.pile.set_colour_mode(mode)
+        self.pile.streamer.flush()
 
     def worker_failed(self, message: str) -> None:
-        app = self.app
-        app.gui.show_message(
+        self.gui.show_message(
             f"Engine error: {message}. The server keeps running: change the settings and press "
             "**Start new pile**.", "error")
-        for client in app.clients():
-            app.gui.notify(client, "Engine error", message, "error")
+        for client in self.clients():
+            self.gui.notify(client, "Engine error", message, "error")
 
     # ---- publishing ---------------------------------------------------------------------------
 
     def publish(self) -> int:
         """Move settled particles into the scene and send what changed; returns the number of
         particles moved."""
-        app = self.app
-        with app.lock:
-            run_id, items = app.worker.drain()
+        pile = self.pile
+        with self.lock:
+            run_id, items = self.worker.drain()
             if run_id != self.run_id:
                 items = []
             if items:
                 for settled in items:
-                    app.records.add(settled)
+                    pile.records.add(settled)
                 self._record_species(items)
                 centres = np.concatenate([s.centres for s in items])
                 radii = np.concatenate([s.radii for s in items])
                 particle = np.concatenate([np.full(len(s.radii), s.index, dtype=np.int64) for s in items])
-                app.add_spheres(centres, radii, particle)
-            status = app.worker.status()
-            colouring = app.streamer.colouring
+                pile.add_spheres(centres, radii, particle)
+            status = self.worker.status()
             if status.state == DONE and status.run_id == self.run_id and not items:
-                app.camera.pile_grew(app.top, final=True)
-            if status.state == DONE and colouring.mode == "height" \
-                    and colouring.height_scale != max(app.top, 1.0) and not items:
-                app.streamer.set_colouring(height_scale=max(app.top, 1.0))
-                app.show_legend()
-        app.streamer.flush()
+                self.camera.pile_grew(pile.top, final=True)
+                pile.fit_height_scale()
+        pile.streamer.flush()
         self.refresh_status()
         return len(items)
 
     def _record_species(self, items) -> None:
         """Keep the species of the settled particles of a mixture for the species colour mode
         (before their spheres reach the streamer, which colours them)."""
-        colouring = self.app.streamer.colouring
-        if colouring.species is None or self.app.opened is not None:
+        colouring = self.pile.streamer.colouring
+        if colouring.species is None or self.pile.opened is not None:
             return
         top = max(s.index for s in items) + 1
         if top > len(colouring.species):
@@ -262,46 +328,69 @@ class RunControl:
         for settled in items:
             colouring.species[settled.index] = settled.species
 
+    def start_publishing(self, tick: float) -> None:
+        """Publish every ``tick`` seconds in a thread of its own, until `stop_publishing`."""
+        def loop() -> None:
+            while not self._stop.wait(tick):
+                try:
+                    self.publish()
+                except Exception:  # never let the publisher die
+                    log.exception("publisher tick failed")
+
+        self._publisher = threading.Thread(target=loop, name="sdbd-publisher", daemon=True)
+        self._publisher.start()
+
+    def stop_publishing(self) -> None:
+        self._stop.set()
+        if self._publisher is not None:
+            self._publisher.join(timeout=5)
+
     # ---- the status panel ---------------------------------------------------------------------
 
     def run_line(self) -> RunLine:
-        app = self.app
-        opened = app.opened
+        pile = self.pile
+        opened = pile.opened
         if opened is not None:
             n = opened.packing.n_particles
             return RunLine(f"viewing {opened.name}", n, n, source=opened.name, box=opened.packing.box)
-        status = app.worker.status()
+        status = self.worker.status()
         ours = status.run_id == self.run_id
         state = status.state if ours else IDLE
         settled = status.settled if ours else 0
         words = _WORDS[state]
         if state == PAUSED:
-            if app.particles_shown < settled:  # still on the way to the scene
+            if pile.particles_shown < settled:  # still on the way to the scene
                 words = _WORDS[PAUSING]
             else:
                 words = (f"paused after {settled:,} particles (the next is #{settled:,})" if settled
                          else "paused before the first particle")
-        return RunLine(words, settled, status.count or app.config.count, rate=status.rate if state == RUNNING else 0.0,
+        return RunLine(words, settled, status.count or pile.config.count, rate=status.rate if state == RUNNING else 0.0,
                        total_events=status.total_events, first_step_seconds=status.first_step_seconds if ours else None)
 
+    def _status_due(self, force: bool) -> bool:
+        now = time.monotonic()
+        if not force and now - self._last_status < 1.0 / STATUS_RATE:
+            return False
+        self._last_status = now
+        return True
+
     def refresh_status(self, force: bool = False) -> None:
-        app = self.app
-        if not app.status_due(force):
+        if not self._status_due(force):
             return
+        pile = self.pile
         line = self.run_line()
-        if app.replays.state is not None:
+        if self.replays.state is not None:
             line = RunLine(line.words + " · replay shown", line.settled, line.count, line.rate,
                            line.total_events, line.first_step_seconds, line.source, line.box)
-        figures: Figures = app.figures
-        text = status_markdown(line, figures, app.particles_shown, app.streamer.count, app.streamer.n_chunks)
-        status = app.worker.status()
+        text = status_markdown(line, pile.figures, pile.particles_shown, pile.streamer.count, pile.streamer.n_chunks)
+        status = self.worker.status()
         animated = status.run_id == self.run_id and status.state in (RUNNING, STARTING)
         try:
-            app.gui.show_status(text, 100.0 * line.settled / max(line.count, 1), animated)
+            self.gui.show_status(text, 100.0 * line.settled / max(line.count, 1), animated)
         except Exception:
             log.debug("status refresh skipped", exc_info=True)
         if status.state == ERROR and status.error and status.run_id == self.run_id and self._error_shown != status.run_id:
             self._error_shown = status.run_id
-            app.gui.show_message(
+            self.gui.show_message(
                 f"Engine error: {status.error}. The server keeps running: change the settings "
                 "and press **Start new pile**.", "error")

@@ -1,15 +1,12 @@
-"""The 3D scene: a growing pile of spheres streamed in fixed-size chunks, colour maps, the cell.
+"""The 3D scene: a growing pile of spheres streamed in fixed-size chunks, the cell, an uploaded
+particle's preview.
 
 Knows arrays, not the engine. A pile is drawn as batched instances of one unit icosphere
 (``add_batched_meshes_simple``), per-instance position, radius (``batched_scales``) and colour.
 Spheres go into chunks of ``chunk_size`` (separate scene nodes ``/pile/chunk_0000``, ...): a new
 sphere only changes the chunk that is filling, so an update resends that chunk and nothing else;
-all per-instance arrays of one chunk change inside one ``server.atomic()`` block.
-
-Colour modes (`COLOUR_MODES`): by particle (a categorical palette), by height (a colour map over
-``[0, height_scale]``), by number of contacts (per particle, given by the caller), by deposition
-order (particle index over the run's particle count), by species (a mixture's species index of
-each particle, given by the caller, with the species' names for the legend).
+all per-instance arrays of one chunk change inside one ``server.atomic()`` block. The colours
+come from `sdbd.app.colours`, the camera framing from `sdbd.app.framing`.
 
 `ParticlePreview` shows an uploaded particle (its spheres, and the mesh it came from) beside the
 cell before it is deposited.
@@ -17,33 +14,19 @@ cell before it is deposited.
 
 from __future__ import annotations
 
-import html
-import math
 import threading
 from dataclasses import dataclass, field
 
 import numpy as np
 
-COLOUR_MODES = ("particle", "height", "contacts", "order", "species")
-COLOUR_LABELS = {
-    "particle": "by particle",
-    "height": "by height",
-    "contacts": "by number of contacts",
-    "order": "by deposition order",
-    "species": "by species",
-}
+from .colours import PALETTE, Colouring, dimmed
+from .framing import UNIT
+
 DEFAULT_CHUNK = 4096
 #: Spheres drawn as meshes (80 triangles each) at most: beyond, the oldest chunks (the bottom of
 #: the pile, buried under what came later) are drawn as point clouds, one round point per sphere
 #: (15 bytes per sphere sent instead of 35, one draw call, no triangles).
 SPHERE_BUDGET = 400_000
-#: Scene units per engine unit: the scene is drawn in sphere diameters (60 engine units), which
-#: suits viser's camera defaults (the render camera of ``get_render`` clips beyond 1000 units).
-UNIT = 1.0 / 60.0
-#: Colour of spheres whose value is not known yet (contacts before the first analysis).
-UNKNOWN = np.array([170, 170, 170], dtype=np.uint8)
-#: Colour the dimmed pile is blended towards during a replay.
-DIM_TOWARDS = np.array([232, 232, 230], dtype=np.float64)
 
 
 # --------------------------------------------------------------------------- geometry
@@ -91,304 +74,37 @@ def first_hit(centres: np.ndarray, radii: np.ndarray, origin, direction) -> int 
     return int(np.argmin(entry))
 
 
-def look_at_wxyz(position: np.ndarray, target: np.ndarray, up=(0.0, 0.0, 1.0)) -> np.ndarray:
-    """Quaternion (w, x, y, z) of a viser camera at ``position`` looking at ``target``.
-
-    viser cameras follow the OpenCV convention: +z forward, +y down, +x right.
-    """
-    forward = np.asarray(target, dtype=np.float64) - np.asarray(position, dtype=np.float64)
-    forward /= np.linalg.norm(forward)
-    up = np.asarray(up, dtype=np.float64)
-    down = -(up - np.dot(up, forward) * forward)
-    if np.linalg.norm(down) < 1e-9:  # looking straight along up: pick any down
-        down = np.array([0.0, -1.0, 0.0]) - np.dot([0.0, -1.0, 0.0], forward) * forward
-    down /= np.linalg.norm(down)
-    right = np.cross(down, forward)
-    matrix = np.stack([right, down, forward], axis=1)
-    return _quaternion_from_matrix(matrix)
-
-
-def _quaternion_from_matrix(m: np.ndarray) -> np.ndarray:
-    trace = np.trace(m)
-    if trace > 0:
-        s = 2.0 * math.sqrt(trace + 1.0)
-        q = [0.25 * s, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s]
-    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
-        s = 2.0 * math.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
-        q = [(m[2, 1] - m[1, 2]) / s, 0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s]
-    elif m[1, 1] > m[2, 2]:
-        s = 2.0 * math.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2])
-        q = [(m[0, 2] - m[2, 0]) / s, (m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s]
-    else:
-        s = 2.0 * math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
-        q = [(m[1, 0] - m[0, 1]) / s, (m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s]
-    q = np.array(q)
-    return q / np.linalg.norm(q)
-
-
-@dataclass(frozen=True)
-class CameraView:
-    """A camera pose: position, target, orientation (w, x, y, z) and vertical field of view."""
-
-    position: np.ndarray
-    look_at: np.ndarray
-    wxyz: np.ndarray
-    fov: float
-
-
-def frame_points(points: np.ndarray, *, azimuth: float = 35.0, elevation: float = 30.0,
-                 distance: float, fov: float = math.radians(32.0), aspect: float = 16 / 10,
-                 offset: float = 0.0, unit: float = UNIT) -> CameraView:
-    """A camera ``distance`` (engine units) from the centre of ``points`` (N, 3), which appears
-    centred in the part of the view left of ``offset`` (the fraction of the width a GUI panel
-    covers at the right)."""
-    target = 0.5 * (np.min(points, axis=0) + np.max(points, axis=0))
-    az, el = math.radians(azimuth), math.radians(elevation)
-    back = np.array([math.sin(az) * math.cos(el), -math.cos(az) * math.cos(el), math.sin(el)])
-    right = np.array([math.cos(az), math.sin(az), 0.0])
-    position = target + distance * back
-    shift = distance * offset * math.tan(fov / 2) * aspect * right
-    position, target = (position + shift) * unit, (target + shift) * unit
-    return CameraView(position, target, look_at_wxyz(position, target), fov)
-
-
-def frame_pile(
-    box: tuple[float, float],
-    top: float,
-    *,
-    aspect: float = 4.0 / 3.0,
-    fov: float = math.radians(32.0),
-    azimuth: float = 35.0,
-    elevation: float = 22.0,
-    zoom: float = 1.0,
-    margin: float = 0.06,
-    offset: float = 0.0,
-    unit: float = UNIT,
-) -> CameraView:
-    """A camera that frames the whole cell ``[0, Lx] x [0, Ly] x [0, top]``.
-
-    The camera looks from ``azimuth`` (degrees; 0 looks from the cell's -y side towards +y,
-    positive turns towards +x) and ``elevation`` (degrees above the horizon), at the distance where
-    the cell's eight corners just fit the view with ``margin`` (a fraction of the half-size) to
-    spare, and shifts the target so the cell is centred on screen, or in the part of it left of
-    ``offset`` (the fraction of the width a GUI panel covers at the right); ``zoom > 1`` moves
-    closer.
-    Input in engine units, the view in scene units (``unit``).
-    """
-    lx, ly = box
-    top = max(float(top), 0.05 * min(lx, ly))
-    corners = np.array([[x, y, z] for x in (0.0, lx) for y in (0.0, ly) for z in (0.0, top)])
-    az, el = math.radians(azimuth), math.radians(elevation)
-    back = np.array([math.sin(az) * math.cos(el), -math.cos(az) * math.cos(el), math.sin(el)])
-    forward = -back
-    right = np.cross(forward, (0.0, 0.0, 1.0))
-    right = right / np.linalg.norm(right) if np.linalg.norm(right) > 1e-9 else np.array([1.0, 0.0, 0.0])
-    up = np.cross(right, forward)
-    tan_v = math.tan(fov / 2) * (1.0 - margin)
-    tan_h = math.tan(fov / 2) * aspect * (1.0 - margin) * (1.0 - offset)
-    target = corners.mean(axis=0)
-    distance = 1.0
-    for _ in range(24):  # fit the distance, then centre the projected cell; repeat
-        relative = corners - target
-        along = relative @ forward
-        sideways, upward = relative @ right, relative @ up
-        # corner k fits when |sideways| <= tan_h (distance + along) and likewise upward
-        distance = float(np.max(np.maximum(np.abs(sideways) / tan_h, np.abs(upward) / tan_v) - along))
-        depth = distance + along
-        u, v = sideways / depth, upward / depth
-        shift_u = 0.5 * (u.max() + u.min())
-        shift_v = 0.5 * (v.max() + v.min())
-        target = target + distance * (shift_u * right + shift_v * up)
-    distance /= max(zoom, 1e-6)
-    target = target + distance * offset * tan_h / (1.0 - offset) * right  # pile left of centre
-    position = (target - distance * forward) * unit
-    target = target * unit
-    return CameraView(position, target, look_at_wxyz(position, target), fov)
-
-
-# --------------------------------------------------------------------------- colours
-
-
-def _lut(name: str) -> np.ndarray:
-    try:
-        from matplotlib import colormaps
-
-        return (colormaps[name](np.linspace(0, 1, 256))[:, :3] * 255).astype(np.uint8)
-    except Exception:  # pragma: no cover - matplotlib is a dependency; keep a plain fallback
-        t = np.linspace(0, 1, 256)[:, None]
-        return (255 * np.hstack([t, 0.4 + 0.0 * t, 1 - t])).astype(np.uint8)
-
-
-_LUTS: dict[str, np.ndarray] = {}
-
-
-def colour_map(values: np.ndarray, lo: float, hi: float, name: str = "viridis") -> np.ndarray:
-    """(N, 3) uint8 colours of ``values`` through a matplotlib colour map over ``[lo, hi]``."""
-    if name not in _LUTS:
-        _LUTS[name] = _lut(name)
-    span = hi - lo if hi > lo else 1.0
-    index = np.clip((np.asarray(values, dtype=np.float64) - lo) / span, 0.0, 1.0)
-    return _LUTS[name][np.round(index * 255).astype(np.int64)]
-
-
-#: Exponent applied to palette colours (> 1 deepens) to make up for the bright default lights.
-DEEPEN = 1.8
-
-
-def _palette() -> np.ndarray:
-    """A categorical palette: Tableau 20 without its greys (muted, distinct, print-friendly)."""
-    hexes = ["4e79a7", "a0cbe8", "f28e2b", "ffbe7d", "59a14f", "8cd17d", "b6992d", "f1ce63", "499894", "86bcb6", "e15759", "ff9d9a", "b07aa1", "d4a6c8", "9d7660", "d7b5a6", "d37295", "fabfd2"]
-    rgb = np.array([[int(h[i : i + 2], 16) for i in (0, 2, 4)] for h in hexes], dtype=np.float64)
-    # the viewer's default lights brighten diffuse colours; deepen them so they keep their hue
-    return np.round(255.0 * (rgb / 255.0) ** DEEPEN).astype(np.uint8)
-
-
-PALETTE = _palette()
-
-
-def particle_colours(particle: np.ndarray) -> np.ndarray:
-    """Categorical colour of each sphere's particle; neighbours in deposition order differ."""
-    particle = np.asarray(particle, dtype=np.int64)
-    # a stride coprime with the palette's size: 18 consecutive particles get 18 different colours
-    # far apart in the palette, and the pattern shifts from one round to the next
-    size = len(PALETTE)
-    index = (7 * particle + 5 * (particle // size)) % size
-    colours = PALETTE[index]
-    colours[particle < 0] = (150, 150, 150)
-    return colours
-
-
-@dataclass
-class Colouring:
-    """What a colour mode needs besides the spheres: scales and per-particle values."""
-
-    mode: str = "particle"
-    height_scale: float = 1.0  # top of the height colour map
-    particle_count: int = 1  # particles of the run (the order colour map's range)
-    contacts: np.ndarray | None = None  # (P,) contact counts of the particles analysed so far
-    contacts_scale: float = 8.0
-    species: np.ndarray | None = None  # (P,) species index of each particle (a mixture's pile)
-    species_names: tuple[str, ...] = ()  # name of each species index (the legend)
-
-    def colours(self, centres: np.ndarray, radii: np.ndarray, particle: np.ndarray) -> np.ndarray:
-        """(N, 3) uint8 colours of the spheres."""
-        if self.mode == "particle":
-            return particle_colours(particle)
-        if self.mode == "height":
-            return colour_map(centres[:, 2], 0.0, self.height_scale, "viridis")
-        if self.mode == "order":
-            return colour_map(particle, 0.0, max(self.particle_count - 1, 1), "plasma")
-        if self.mode == "contacts":
-            out = np.empty((len(particle), 3), dtype=np.uint8)
-            out[:] = UNKNOWN
-            if self.contacts is not None:
-                known = (particle >= 0) & (particle < len(self.contacts))
-                values = self.contacts[particle[known]]
-                out[known] = colour_map(values, 0.0, self.contacts_scale, "turbo")
-            return out
-        if self.mode == "species":
-            return species_colours(particle, self.species)
-        raise ValueError(f"colour mode {self.mode!r} is not one of {', '.join(COLOUR_MODES)}")
-
-
-def species_colours(particle: np.ndarray, species: np.ndarray | None) -> np.ndarray:
-    """Colour of each sphere by its particle's species (every other palette entry, so species
-    differ strongly); grey where the species is not known (no mixture, boundary spheres)."""
-    particle = np.asarray(particle, dtype=np.int64)
-    out = np.empty((len(particle), 3), dtype=np.uint8)
-    out[:] = UNKNOWN
-    if species is not None:
-        species = np.asarray(species, dtype=np.int64)
-        known = (particle >= 0) & (particle < len(species))
-        known[known] = species[particle[known]] >= 0  # -1: not settled yet
-        out[known] = species_colour(species[particle[known]])
-    return out
-
-
-def _hex(rgb) -> str:
-    return "#%02x%02x%02x" % tuple(int(c) for c in rgb)
-
-
-def _bar(name: str, lo: float, hi: float, what: str, integer: bool = False) -> str:
-    from .figures import plain
-
-    stops = ", ".join(_hex(c) for c in colour_map(np.linspace(lo, hi, 9), lo, hi, name))
-    ticks = np.linspace(lo, hi, 5)
-    labels = "".join(
-        f'<span>{int(round(t)):,}</span>' if integer else f"<span>{plain(t, 3)}</span>" for t in ticks)
-    return (
-        '<div style="font-size:0.78em;line-height:1.3;margin:2px 0 6px 0">'
-        f'<div style="height:12px;border-radius:3px;background:linear-gradient(to right, {stops})"></div>'
-        f'<div style="display:flex;justify-content:space-between">{labels}</div>'
-        f"<div>{what}</div></div>"
-    )
-
-
-def legend_html(colouring: Colouring, radius: float | None = None) -> str:
-    """A colour bar (or the palette) of ``colouring`` with its numbers and units, as HTML for
-    the GUI; ``radius`` (a sphere's, in the input's length unit) says what a length unit is."""
-    unit = f"length unit of the input; a sphere's radius is {radius:g}" if radius else "length unit of the input"
-    if colouring.mode == "particle":
-        swatches = "".join(
-            f'<span style="display:inline-block;width:10px;height:12px;background:{_hex(c)}"></span>'
-            for c in PALETTE)
-        return ('<div style="font-size:0.78em;line-height:1.3;margin:2px 0 6px 0">'
-                f"<div>{swatches}</div><div>one colour per particle ({len(PALETTE)} colours; "
-                "particles deposited one after the other differ)</div></div>")
-    if colouring.mode == "height":
-        return _bar("viridis", 0.0, colouring.height_scale, f"height z of the sphere's centre ({unit})")
-    if colouring.mode == "order":
-        return _bar("plasma", 0.0, max(colouring.particle_count - 1, 1),
-                    "deposition order: particle index (0 first)", integer=True)
-    if colouring.mode == "contacts":
-        known = "" if colouring.contacts is not None else "; grey until the first analysis"
-        return _bar("turbo", 0.0, colouring.contacts_scale,
-                    f"sphere contacts of each particle with other particles (floor not counted){known}", integer=True)
-    if colouring.mode == "species":
-        return _species_legend(colouring)
-    raise ValueError(f"colour mode {colouring.mode!r} is not one of {', '.join(COLOUR_MODES)}")
-
-
-def species_colour(index) -> np.ndarray:
-    """The colour of species ``index`` (an int or an array of them): every other palette entry,
-    so that species differ strongly."""
-    return PALETTE[(2 * index) % len(PALETTE)]
-
-
-def _species_legend(colouring: Colouring) -> str:
-    names = colouring.species_names
-    if colouring.species is None or not names:
-        return ('<div style="font-size:0.78em;line-height:1.3;margin:2px 0 6px 0">'
-                "grey: this pile has no species (species are known for a mixture or a size "
-                "distribution deposited here, or a pile file written by sdbd deposit --pile with one)</div>")
-    rows = "".join(
-        f'<div><span style="display:inline-block;width:10px;height:12px;margin-right:4px;'
-        f'background:{_hex(species_colour(k))}"></span>{html.escape(name)}</div>'
-        for k, name in enumerate(names))
-    return f'<div style="font-size:0.78em;line-height:1.3;margin:2px 0 6px 0">{rows}<div>species of each particle</div></div>'
-
-
 # --------------------------------------------------------------------------- particle preview
 
 
 class ParticlePreview:
     """An uploaded particle shown beside the cell before it is deposited, magnified to a tenth of
-    the cell's width: its spheres, inside the mesh it was converted from (translucent) when there
-    is one, and a label. The App removes it when a pile starts."""
+    the cell's width: its spheres, inside the mesh it was converted from (wireframe) when there
+    is one, in a frame with a label. It stands before the cell's front left corner (x < 0,
+    y < 0), where none of the preset cameras has the pile in front of it; `corners` are the
+    framed box, which the cameras keep in view; it floats at the pile's top, so that a camera
+    looking down sees it beside the pile, not under it. The app removes it when a pile starts."""
 
     def __init__(self, server, unit: float = UNIT) -> None:
         self.server = server
         self.unit = unit
         self.handles: list = []
+        self._corners: np.ndarray | None = None
 
-    def show(self, centres, radii, box: tuple[float, float], vertices=None, faces=None) -> float:
-        """Replace the preview; returns the magnification."""
+    def show(self, centres, radii, box: tuple[float, float], top: float = 0.0, vertices=None,
+             faces=None) -> float:
+        """Replace the preview, its frame's floor at the height ``top`` (the pile's: seen from
+        above, nothing hides it then); returns the magnification."""
         self.clear()
         centres = np.asarray(centres, dtype=np.float64).reshape(-1, 3)
         radii = np.asarray(radii, dtype=np.float64).reshape(-1)
         reach = float(np.max(np.linalg.norm(centres, axis=1) + radii))
-        scale = 0.1 * min(box) / reach
-        place = np.array([-1.5 * reach * scale, 0.5 * box[1], reach * scale])  # left of the cell
+        size = 0.1 * min(box)  # the preview's radius in the scene, engine units
+        scale = size / reach
+        place = np.array([-1.4 * size, -1.4 * size, max(float(top), 0.0) + 1.15 * size])
+        low, high = place - 1.15 * size, place + 1.15 * size
+        self._corners = np.array([[x, y, z] for x in (low[0], high[0]) for y in (low[1], high[1])
+                                  for z in (low[2], high[2])])
         with self.server.atomic():
             for k, (centre, radius) in enumerate(zip(centres, radii)):
                 self.handles.append(self.server.scene.add_icosphere(
@@ -399,16 +115,32 @@ class ParticlePreview:
                 points = (place + scale * np.asarray(vertices, dtype=np.float64)) * self.unit
                 self.handles.append(self.server.scene.add_mesh_simple(
                     "/preview/mesh", points.astype(np.float32), np.asarray(faces, dtype=np.uint32),
-                    color=(235, 235, 240), wireframe=True))  # the spheres stay visible inside
+                    color=(150, 150, 160), wireframe=True))  # the spheres stay visible inside
+            self.handles.append(self.server.scene.add_line_segments(
+                "/preview/frame", points=(_box_edges(low, high) * self.unit).astype(np.float32),
+                colors=(38, 92, 214), thickness=2.0, thickness_units="screen"))
             self.handles.append(self.server.scene.add_label(
                 "/preview/label", f"uploaded particle, x{scale:.3g}",
-                position=tuple((place + np.array([0.0, 0.0, 1.3 * reach * scale])) * self.unit)))
+                position=tuple(np.array([place[0], place[1], high[2]]) * self.unit)))
         return scale
+
+    def corners(self) -> np.ndarray | None:
+        """The corners (8, 3) of the preview's frame in engine units, or None without a preview."""
+        return self._corners
 
     def clear(self) -> None:
         for handle in self.handles:
             handle.remove()
         self.handles = []
+        self._corners = None
+
+
+def _box_edges(low, high) -> np.ndarray:
+    """(12, 2, 3) edges of the box ``[low, high]``."""
+    corners = np.array([[x, y, z] for x in (low[0], high[0]) for y in (low[1], high[1]) for z in (low[2], high[2])])
+    edges = [(a, b) for a in range(8) for b in range(a + 1, 8)
+             if np.count_nonzero(corners[a] != corners[b]) == 1]
+    return np.array([[corners[a], corners[b]] for a, b in edges])
 
 
 # --------------------------------------------------------------------------- streaming
@@ -545,9 +277,7 @@ class SphereStreamer:
             setattr(self, name, new)
 
     def _shade(self, colours: np.ndarray) -> np.ndarray:
-        if self._dim <= 0:
-            return colours
-        return np.round(colours * (1 - self._dim) + DIM_TOWARDS * self._dim).astype(np.uint8)
+        return dimmed(colours, self._dim)
 
     # ---- colours and visibility ---------------------------------------------------------------
 

@@ -2,89 +2,63 @@
 spheres outlined in the view, and *Replay this particle*.
 
 viser reports a click on a pile chunk with the ray under the pointer; the first sphere that ray
-meets (`app.scene.first_hit`, over all spheres shown) names the particle, so the pick does not
-depend on which chunk or instance the browser reports. `ParticleRecords` keeps what the engine
-said about every settled particle (events, final status, contacts, centre-of-mass height).
+meets (`sdbd.app.scene.first_hit`, over all spheres shown) names the particle, so the pick does
+not depend on which chunk or instance the browser reports. What the engine said about each
+settled particle comes from the pile's records (`sdbd.app.pile_view.ParticleRecords`).
 """
 
 from __future__ import annotations
 
 import logging
-import threading
-from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from collections.abc import Callable
 
 import numpy as np
 
 from .figures import plain
-from .scene import UNIT, unit_sphere
-
-if TYPE_CHECKING:  # pragma: no cover
-    from .server import App
+from .framing import UNIT
+from .scene import unit_sphere
 
 log = logging.getLogger("sdbd.app")
 
 SELECTED_COLOUR = (255, 214, 0)
 
 
-@dataclass(frozen=True)
-class Record:
-    """What the engine reported when a particle settled."""
-
-    events: int
-    status: str
-    contacts: int
-    redrops: int
-    height: float  # of the centre of mass
-
-
-class ParticleRecords:
-    """Per-particle records of the deposited pile, by particle index (thread-safe)."""
-
-    def __init__(self) -> None:
-        self._lock = threading.Lock()
-        self._records: dict[int, Record] = {}
-
-    def clear(self) -> None:
-        with self._lock:
-            self._records.clear()
-
-    def add(self, settled) -> None:
-        record = Record(int(settled.events), settled.status_name, int(settled.contacts),
-                        int(settled.redrops), float(settled.centre_of_mass[2]))
-        with self._lock:
-            self._records[int(settled.index)] = record
-
-    def get(self, index: int) -> Record | None:
-        with self._lock:
-            return self._records.get(index)
-
-
 class Selection:
-    """The particle selected by a click; ``index`` is None when nothing is selected."""
+    """The particle selected by a click; ``index`` is None when nothing is selected.
 
-    def __init__(self, app: App) -> None:
-        self.app = app
+    Parameters
+    ----------
+    pile : the `sdbd.app.pile_view.PileView` shown (spheres, records, figures).
+    scene : where the highlight is drawn (``server.scene``).
+    gui : shows the selection (``show_selection``, ``set_particle_to_trace``).
+    replay : ``(index, client) -> Replay | None``: replays a particle.
+    """
+
+    def __init__(self, pile, scene, gui, replay: Callable) -> None:
+        self.pile = pile
+        self.scene = scene
+        self.gui = gui
+        self._replay = replay
         self.index: int | None = None
         self._marker = None
 
     def clicked(self, event) -> int | None:
         """A click on the pile: select the particle of the first sphere under the pointer."""
-        app = self.app
-        sphere = app.streamer.pick(event.ray_origin, event.ray_direction)
+        streamer = self.pile.streamer
+        sphere = streamer.pick(event.ray_origin, event.ray_direction)
         if sphere is None:
             return None
-        particle = app.streamer.arrays()[2]
+        particle = streamer.arrays()[2]
         return self.select(int(particle[sphere]), event.client)
 
     def select(self, index: int, client=None) -> int:
         """Select particle ``index``: outline its spheres, show its figures, offer its replay."""
-        app = self.app
-        centres, radii, particle, _ = app.streamer.arrays()
+        pile = self.pile
+        centres, radii, particle, _ = pile.streamer.arrays()
         mine = particle == index
         self.index = index
         self._outline(centres[mine], radii[mine])
-        record = app.records.get(index)
+        record = pile.records.get(index)
         lines = [f"**particle {index:,}**"]
         top = float(np.max(centres[mine, 2] + radii[mine])) if mine.any() else None
         if record is not None:
@@ -95,21 +69,20 @@ class Selection:
                 f"- centre of mass at height {plain(record.height)}",
             ]
         else:
-            lines.append("- read from a file: no descent record" if app.opened is not None else "- no record")
-        counts = app.figures.contacts_per_particle
+            lines.append("- read from a file: no descent record" if pile.opened is not None else "- no record")
+        counts = pile.figures.contacts_per_particle
         if counts is not None and index < len(counts):
-            lines.append(f"- contacts now (with particles settled later, at {app.figures.particles:,} particles): {int(counts[index])}")
+            lines.append(f"- contacts now (with particles settled later, at {pile.figures.particles:,} particles): {int(counts[index])}")
         if top is not None:
             lines.append(f"- top at height {plain(top)}; {int(mine.sum())} spheres")
-        replayable = app.opened is None
+        replayable = pile.opened is None
         if replayable:
             lines.append("\n*Replay this particle* re-simulates its descent on the pile it found.")
-        app.gui.show_selection("\n".join(lines), replayable)
-        app.gui.set_particle_to_trace(index)
+        self.gui.show_selection("\n".join(lines), replayable)
+        self.gui.set_particle_to_trace(index)
         return index
 
     def _outline(self, centres: np.ndarray, radii: np.ndarray) -> None:
-        server = self.app.server
         if self._marker is not None:
             try:
                 self._marker.remove()
@@ -119,7 +92,7 @@ class Selection:
         if not len(radii):
             return
         vertices, faces = unit_sphere(1)
-        self._marker = server.scene.add_batched_meshes_simple(
+        self._marker = self.scene.add_batched_meshes_simple(
             "/selected", vertices, faces,
             batched_wxyzs=np.tile(np.array([1.0, 0.0, 0.0, 0.0], dtype=np.float32), (len(radii), 1)),
             batched_positions=(centres * UNIT).astype(np.float32),
@@ -135,9 +108,9 @@ class Selection:
     def clear(self) -> None:
         self.index = None
         self._outline(np.zeros((0, 3)), np.zeros(0))
-        self.app.gui.show_selection("Click a sphere in the view to select its particle.", False)
+        self.gui.show_selection("Click a sphere in the view to select its particle.", False)
 
     def replay(self, client=None):
         if self.index is None:
             return None
-        return self.app.replays.trace_particle(self.index, client)
+        return self._replay(self.index, client)

@@ -36,10 +36,15 @@ CM_CELLS = 320
 
 @dataclass(frozen=True)
 class Parameter:
+    """A shape parameter: its default, what it means, and the range its builder accepts
+    (``lower``, ``upper``: bounds, None when open-ended; the meaning says which end is open)."""
+
     name: str
     default: float
     meaning: str
     integer: bool = False
+    lower: float | None = None
+    upper: float | None = None
 
 
 @dataclass(frozen=True)
@@ -55,36 +60,44 @@ LIBRARY: dict[str, Entry] = {
     entry.name: entry
     for entry in (
         Entry("sphere", (), "one sphere of radius 30, not jittered (the original's particle 0)"),
-        Entry("spiky", (Parameter("n", 3, "spheres per half-axis + 1", True),),
+        Entry("spiky", (Parameter("n", 3, "spheres per half-axis + 1", True, 1),),
               "hexapod of 6n-5 touching spheres (the original's particle 1)"),
-        Entry("cube", (Parameter("n", 3, "spheres per edge, >= 2", True),),
+        Entry("cube", (Parameter("n", 3, "spheres per edge, >= 2", True, 2),),
               "hollow cube shell of n^3-(n-2)^3 touching spheres (the original's particle 2)"),
-        Entry("rod", (Parameter("aspect", 3.0, "length / diameter, >= 1"),
-                      Parameter("spheres", 0, "spheres along the axis (0: spacing <= radius)", True)),
+        Entry("rod", (Parameter("aspect", 3.0, "length / diameter, >= 1", lower=1),
+                      Parameter("spheres", 0, "spheres along the axis (0: spacing <= radius)", True, 0)),
               "spherocylinder of diameter 60: overlapping spheres on a line"),
-        Entry("disc", (Parameter("aspect", 3.0, "diameter / thickness, >= 1"),),
+        Entry("disc", (Parameter("aspect", 3.0, "diameter / thickness, >= 1", lower=1),),
               "coin of thickness 60 with a rounded rim: overlapping spheres on rings in a plane"),
-        Entry("prolate", (Parameter("aspect", 2.0, "long / short semi-axis, > 1"),
-                          Parameter("spacing", 0.35, "neighbour distance / local sphere radius")),
+        Entry("prolate", (Parameter("aspect", 2.0, "long / short semi-axis, > 1", lower=1),
+                          Parameter("spacing", 0.35, "neighbour distance / local sphere radius, in [0.05, 2)", lower=0.05, upper=2)),
               "prolate spheroid, semi-axes 30 aspect, 30, 30: inscribed spheres on its axis"),
-        Entry("oblate", (Parameter("aspect", 2.0, "long / short semi-axis, > 1"),
-                         Parameter("spacing", 0.5, "neighbour distance / local sphere radius")),
+        Entry("oblate", (Parameter("aspect", 2.0, "long / short semi-axis, > 1", lower=1),
+                         Parameter("spacing", 0.5, "neighbour distance / local sphere radius, in [0.05, 2)", lower=0.05, upper=2)),
               "oblate spheroid, semi-axes 30 aspect, 30 aspect, 30: inscribed spheres in its plane"),
-        Entry("tetrapod", (Parameter("arm", 2.0, "centre-to-tip-sphere length in diameters, > 0"),),
+        Entry("tetrapod", (Parameter("arm", 2.0, "centre-to-tip-sphere length in diameters, > 0", lower=0),),
               "four arms of overlapping spheres along the tetrahedral directions"),
-        Entry("helix", (Parameter("turns", 2.0, "number of turns, > 0"),
-                        Parameter("radius", 60.0, "radius of the coil's centre line, > 0"),
-                        Parameter("pitch", 90.0, "rise per turn, > 0 (> 60: coils apart)")),
+        Entry("helix", (Parameter("turns", 2.0, "number of turns, > 0", lower=0),
+                        Parameter("radius", 60.0, "radius of the coil's centre line, > 0", lower=0),
+                        Parameter("pitch", 90.0, "rise per turn, > 0 (> 60: coils apart)", lower=0)),
               "helical spring (spiral) of overlapping spheres along a helix about z"),
-        Entry("dimer", (Parameter("overlap", 0.5, "1 - centre distance / diameter, in [0, 1)"),),
+        Entry("dimer", (Parameter("overlap", 0.5, "1 - centre distance / diameter, in [0, 1)", lower=0, upper=1),),
               "two spheres, centre distance 60 (1 - overlap)"),
-        Entry("trimer", (Parameter("overlap", 0.5, "1 - centre distance / diameter, in [0, 1)"),
-                         Parameter("angle", 180.0, "angle between the two bonds, degrees, in (0, 180]")),
+        Entry("trimer", (Parameter("overlap", 0.5, "1 - centre distance / diameter, in [0, 1)", lower=0, upper=1),
+                         Parameter("angle", 180.0, "angle between the two bonds, degrees, in (0, 180]", lower=0, upper=180)),
               "three spheres, the outer two bonded to the middle one (180: a line)"),
     )
 }
 ALIASES = {"0": "sphere", "1": "spiky", "2": "cube", "spherocylinder": "rod", "coin": "disc",
            "spiral": "helix", "hexapod": "spiky"}
+
+
+def library_help() -> str:
+    """The library's shapes and their parameters in one line, for ``--help`` texts:
+    ``sphere, spiky (n), cube (n), rod (aspect, spheres), ...``."""
+    return ", ".join(
+        name + (f" ({', '.join(p.name for p in entry.parameters)})" if entry.parameters else "")
+        for name, entry in LIBRARY.items())
 
 
 def _jittered_shape(name: str, centres, radii, centre_of_mass=None) -> Shape:

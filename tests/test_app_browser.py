@@ -20,11 +20,10 @@ if not os.path.exists(CHROMIUM):
 playwright_api = pytest.importorskip("playwright.sync_api")
 
 from sdbd.app.export import render
-from sdbd.app.scene import frame_pile
+from sdbd.app.framing import frame_pile
 from sdbd.app.server import App
+from sdbd.app.settings import RunSettings
 from sdbd.app.worker import PAUSED, RUNNING
-from sdbd.deposition import Config
-from sdbd.shapes import Shape
 
 from .waiting import wait_for
 
@@ -38,9 +37,10 @@ FLAGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
 @pytest.fixture(scope="module")
 def app(warm_numba):
     # compiled kernels first (the cache is keyed on the engine's sources); small spiky particles, added slowly: software WebGL redraws the scene at every change
-    app = App(Config(shape=Shape.spiky(2), count=3000, seed=1), port=0, quiet=True, tick=0.2, start=False)
+    settings = RunSettings(n="2", count="3000")
+    app = App(settings, port=0, quiet=True, tick=0.2, start=False)
     app.worker.speed_limit = 15  # keep the run going while the test clicks (set before it starts)
-    app.run.start(Config(shape=Shape.spiky(2), count=3000, seed=1))
+    app.run.start(settings)
     yield app
     app.close()
 
@@ -77,7 +77,7 @@ def test_two_browsers_scene_colours_clicks_and_a_disconnect(app, browsers):
     clients = list(known.values())
 
     # the 3D view shows spheres in particle colours
-    view = frame_pile(app.config.cell.box, 200.0, aspect=4 / 3, elevation=40.0, zoom=1.4)
+    view = frame_pile(app.pile.config.cell.box, 200.0, aspect=4 / 3, elevation=40.0, zoom=1.4)
     client = known[first]
     image = render(client, view, 320, 240, timeout=120)
     spheres = sphere_pixels(image)
@@ -93,7 +93,7 @@ def test_two_browsers_scene_colours_clicks_and_a_disconnect(app, browsers):
     second.get_by_label("Colour").first.click(timeout=CLICK)
     second.get_by_role("option", name="by height").click(timeout=CLICK)
     wait_for(lambda: app.streamer.colouring.mode == "height", timeout=10)
-    app.publish()
+    app.run.publish()
     time.sleep(0.5)
     image = render(client, view, 320, 240, timeout=120)
     spheres = sphere_pixels(image)

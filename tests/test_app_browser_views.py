@@ -24,14 +24,11 @@ playwright_api = pytest.importorskip("playwright.sync_api")
 
 from PIL import Image
 
-from sdbd.app.camera import panel_fraction
+from sdbd.app.framing import UNIT, CameraView, panel_fraction
 from sdbd.app.run import SOFTWARE_SPHERE_BUDGET
-from sdbd.app.scene import UNIT, CameraView
 from sdbd.app.server import App
-from sdbd.config import Cell
-from sdbd.deposition import Config
+from sdbd.app.settings import RunSettings
 from sdbd.packing_files import load_pile
-from sdbd.shapes import Shape
 
 from .test_app_browser import CLICK, FLAGS
 from .waiting import wait_for
@@ -39,9 +36,9 @@ from .waiting import wait_for
 VIEWPORT = {"width": 900, "height": 600}
 
 
-def small(count: int, **kwargs) -> Config:
+def small(count: int, **changes) -> RunSettings:
     """Spiky n = 2 particles (7 spheres) in a narrow cell: a dense pile of few spheres."""
-    return Config(shape=Shape.spiky(2), count=count, seed=2, cell=Cell.square(600.0), **kwargs)
+    return RunSettings(n="2", count=str(count), seed="2", cell="600", **changes)
 
 
 @pytest.fixture(scope="module")
@@ -58,7 +55,7 @@ def app(warm_numba):
     keyed on the engine's sources)."""
     app = App(small(100), port=0, quiet=True, tick=0.1, analysis_interval=0.5)
     wait_for(lambda: app.worker.status().state == "done", timeout=180)
-    wait_for(lambda: app.publish() == 0 and app.particles_shown == 100)
+    wait_for(lambda: app.run.publish() == 0 and app.pile.particles_shown == 100)
     yield app
     app.close()
 
@@ -93,7 +90,7 @@ def test_click_on_a_sphere_selects_its_particle_and_offers_its_replay(browser, a
     canvas = page.locator("canvas").first.bounding_box()
     page.mouse.click(canvas["x"] + canvas["width"] / 2, canvas["y"] + canvas["height"] / 2)
     wait_for(lambda: app.selection.index == expected, timeout=30)
-    record = app.records.get(expected)
+    record = app.pile.records.get(expected)
     panel = page.get_by_text(f"particle {expected:,}", exact=True)
     panel.wait_for(timeout=30_000)
     text = app.gui.gui_selection.content
@@ -122,7 +119,7 @@ def test_click_on_a_sphere_selects_its_particle_and_offers_its_replay(browser, a
 def test_replayed_particle_is_visible_at_every_event(browser, app, tmp_path):
     page, client = open_page(browser, app)
     # the particle of the last 30 that made the most events (at most 30 of them)
-    index = max(range(70, 100), key=lambda i: min(app.records.get(i).events, 30))
+    index = max(range(70, 100), key=lambda i: min(app.pile.records.get(i).events, 30))
     replay = app.replays.trace_particle(index, client)
     assert replay is not None and replay.n_events >= 4, replay and replay.n_events
     time.sleep(0.5)
@@ -179,22 +176,22 @@ def test_one_click_downloads_and_a_centred_png(browser, app, tmp_path):
 def test_stale_figures_are_marked_then_refreshed(browser, warm_numba):
     app = App(small(400), port=0, quiet=True, tick=0.1, analysis_interval=3600.0, start=False)
     try:
-        app.worker.speed_limit = 20  # before the run starts: unlimited, the 400 settle within a second
+        app.worker.speed_limit = 8  # before the run starts: unlimited, the 400 settle within a second
         app.run.start(small(400))
         page, _ = open_page(browser, app)
-        wait_for(lambda: app.publish() >= 0 and app.particles_shown >= 10, timeout=180)
-        figures = app.analyse()
+        wait_for(lambda: app.run.publish() >= 0 and app.pile.particles_shown >= 10, timeout=180)
+        figures = app.analyst.analyse()
         at = figures.particles
         page.get_by_text(f"figures at {at:,} particles", exact=False).first.wait_for(timeout=30_000)
-        wait_for(lambda: app.publish() >= 0 and app.particles_shown > at / 0.98 + 2, timeout=60)
-        app.refresh_status(force=True)
+        wait_for(lambda: app.run.publish() >= 0 and app.pile.particles_shown > at / 0.98 + 2, timeout=60)
+        app.run.refresh_status(force=True)
         page.get_by_text("stale", exact=False).first.wait_for(timeout=30_000)
         assert f"figures at **{at:,}** particles" in app.gui.gui_figures.content
         app.run.pause()  # the pile stops growing: fresh figures stay fresh
         wait_for(lambda: app.worker.status().state == "paused", timeout=30)
-        app.publish()
-        later = app.analyse().particles
-        assert later == app.particles_shown > at
+        app.run.publish()
+        later = app.analyst.analyse().particles
+        assert later == app.pile.particles_shown > at
         page.get_by_text(f"figures at {later:,} particles", exact=False).first.wait_for(timeout=30_000)
         assert "stale" not in app.gui.gui_figures.content
         assert f"at {later:,} particles" in app.gui.gui_phi_plot.title

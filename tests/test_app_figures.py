@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from sdbd.app.figures import Figures, RunLine, is_stale, plain, status_markdown
-from sdbd.app.scene import COLOUR_MODES, Colouring, legend_html
+from sdbd.app.colours import COLOUR_MODES, Colouring, legend, legend_html
 
 
 @pytest.mark.parametrize("value, digits, text", [
@@ -52,14 +52,14 @@ def test_status_says_the_count_of_its_figures_and_marks_stale_ones():
 def test_every_colour_mode_has_a_legend_with_numbers_and_units(mode):
     colouring = Colouring(mode=mode, height_scale=4000.0, particle_count=4000,
                           contacts=np.array([0, 3, 7]), contacts_scale=8.0)
-    html = legend_html(colouring, radius=30.0)
+    html = legend_html(legend(colouring, radius=30.0))
     words = re.sub("<[^>]+>", " ", html)
     if mode == "particle":
         assert html.count("background:#") == 18 and "one colour per particle" in words
         return
     if mode == "species":  # a swatch per named species; without species, says so
         assert "no species" in words
-        named = legend_html(Colouring(mode=mode, species=np.array([0, 1]), species_names=("sphere", "rod")))
+        named = legend_html(legend(Colouring(mode=mode, species=np.array([0, 1]), species_names=("sphere", "rod"))))
         assert named.count("background:#") == 2 and "sphere" in named and "rod" in named
         return
     assert "linear-gradient" in html

@@ -15,16 +15,9 @@ import pytest
 viser = pytest.importorskip("viser")
 
 from sdbd.app.export import free_port
-from sdbd.app.scene import (
-    UNIT,
-    UNKNOWN,
-    CellOutline,
-    SphereStreamer,
-    cell_segments,
-    colour_map,
-    frame_pile,
-    particle_colours,
-)
+from sdbd.app.colours import UNKNOWN, colour_map, particle_colours
+from sdbd.app.framing import UNIT, frame_pile
+from sdbd.app.scene import CellOutline, SphereStreamer, cell_segments
 
 
 @pytest.fixture(scope="module")

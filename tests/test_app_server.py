@@ -14,9 +14,10 @@ import urllib.request
 import numpy as np
 import pytest
 
-from sdbd.app.cli import build_parser, config_from_args, pile_from_args
-from sdbd.app.scene import UNIT
+from sdbd.app.cli import build_parser, pile_from_args, settings_from_args
+from sdbd.app.framing import UNIT
 from sdbd.app.server import App
+from sdbd.app.settings import RunSettings
 from sdbd.app.worker import DONE, ERROR, PAUSED, RUNNING, STOPPED
 from sdbd.deposition import Config, Deposition
 from sdbd.errors import ConfigError
@@ -27,8 +28,9 @@ from sdbd.shapes import Shape
 from .waiting import wait_for
 
 
-def small(count: int = 40, **kwargs) -> Config:
-    return Config(shape=Shape.spiky(3), count=count, seed=1, **kwargs)
+def small(count: int = 40, **changes) -> RunSettings:
+    """Spiky n = 3 particles in the 3000 x 3000 cell, seed 1."""
+    return RunSettings(count=str(count), **changes)
 
 
 @pytest.fixture
@@ -86,10 +88,10 @@ def test_serves_the_client_page(app):
 
 def test_default_pile_arrives_and_figures_update(app):
     wait_for(lambda: app.worker.status().state == DONE)
-    wait_for(lambda: app.publish() == 0 and app.streamer.count == 40 * 13)
+    wait_for(lambda: app.run.publish() == 0 and app.streamer.count == 40 * 13)
     assert app.streamer.n_chunks == 1
-    wait_for(lambda: app.figures.filling_height is not None, timeout=20)
-    app.refresh_status(force=True)
+    wait_for(lambda: app.pile.figures.filling_height is not None, timeout=20)
+    app.run.refresh_status(force=True)
     text = app.gui.gui_figures.content
     assert "40" in text and "filling height" in text
     assert app.gui.gui_progress.value == pytest.approx(100.0)
@@ -99,19 +101,19 @@ def test_default_pile_arrives_and_figures_update(app):
 
 def test_gui_settings_restart_the_pile(app):
     first = app.worker.run_id
-    app.gui.gui_shape.value = "cube"
-    app.gui.gui_n.value = 2
-    app.gui.gui_count.value = 25
-    app.gui.gui_seed.value = 7
-    app.gui.gui_dphi.value = 0.02
-    app.gui.gui_cell.value = 2400.0
+    app.gui.form.gui_particle.value = "cube"
+    app.gui.form.gui_parameters[("cube", "n")].value = 2
+    app.gui.form.gui_count.value = 25
+    app.gui.form.gui_seed.value = 7
+    app.gui.form.gui_dphi.value = 0.02
+    app.gui.form.gui_cell.value = 2400.0
     click(app.gui.gui_start)
     assert app.worker.run_id == first + 1
     config = app.worker.config
     assert (config.shape.name, len(config.shape.radii), config.count, config.seed, config.dphi) == ("cube", 8, 25, 7, 0.02)
     assert config.cell.lx == pytest.approx(2400.0)
     wait_for(lambda: app.worker.status().state == DONE)
-    wait_for(lambda: app.publish() == 0 and app.streamer.count == 25 * 8)
+    wait_for(lambda: app.run.publish() == 0 and app.streamer.count == 25 * 8)
     particles = app.streamer.arrays()[2]
     assert particles.max() == 24
     assert "cube" in app.gui.gui_message.content
@@ -120,45 +122,45 @@ def test_gui_settings_restart_the_pile(app):
 @pytest.mark.parametrize(
     "setting, value, words",
     [
-        ("gui_n", 40, "cell"),  # n too large for the cell
-        ("gui_dphi", 2.0, "dphi"),  # Δφ out of (0, π/2)
-        ("gui_count", 0, "count"),
-        ("gui_seed", -1, "seed"),
+        (lambda form: form.gui_parameters[("spiky", "n")], 40, "cell"),  # n too large for the cell
+        (lambda form: form.gui_dphi, 2.0, "dphi"),  # Δφ out of (0, π/2)
+        (lambda form: form.gui_count, 0, "count"),
+        (lambda form: form.gui_seed, -1, "seed"),
     ],
 )
 def test_bad_values_show_the_message_and_change_nothing(app, setting, value, words):
     wait_for(lambda: app.worker.status().state == DONE)
-    wait_for(lambda: app.publish() == 0 and app.streamer.count == 40 * 13)
+    wait_for(lambda: app.run.publish() == 0 and app.streamer.count == 40 * 13)
     run, config, spheres = app.worker.run_id, app.worker.config, app.streamer.count
-    getattr(app.gui, setting).value = value
+    setting(app.gui.form).value = value
     click(app.gui.gui_start)
     message = app.gui.gui_message.content
     assert words in message and "not allowed" in message, message
     assert app.worker.run_id == run and app.worker.config is config
-    app.publish()
+    app.run.publish()
     assert app.streamer.count == spheres
 
 
 def test_malformed_upload_changes_nothing(app):
-    app.gui.custom_shape = None
     app.run.load_custom_shape("../evil dir/cluster.txt", b"0 0 0 30\n1 2 3\n")
     message = app.gui.gui_message.content
     assert "cluster.txt line 2" in message and "x y z R" in message, message
     assert "/tmp" not in message and "evil dir" not in message
-    assert app.gui.custom_shape is None
-    assert app.gui.gui_shape.value == "spiky"
+    assert app.gui.particle_file() is None
+    assert app.gui.form.gui_particle.value == "spiky"
 
     app.run.load_custom_shape("dimer.txt", b"# a dimer\n0 0 0 30\n60 0 0 30\n")
-    assert app.gui.custom_shape is not None and len(app.gui.custom_shape.radii) == 2
-    assert app.gui.gui_shape.value == "custom"
-    app.gui.gui_count.value = 10
+    assert app.gui.particle_file().name == "dimer.txt"
+    assert app.gui.form.gui_particle.value == "cluster file"
+    assert "2 spheres" in app.gui.gui_message.content
+    app.gui.form.gui_count.value = 10
     click(app.gui.gui_start)
     assert app.worker.config.shape.name == "dimer"
     wait_for(lambda: app.worker.status().state == DONE)
 
 
 def test_pause_resume_reset_during_a_run(app):
-    app.gui.gui_count.value = 5000
+    app.gui.form.gui_count.value = 5000
     app.gui.gui_speed.value = 200  # particles per second
     click(app.gui.gui_start)
     wait_for(lambda: app.worker.status().settled > 5)
@@ -167,10 +169,10 @@ def test_pause_resume_reset_during_a_run(app):
     settled = app.worker.status().settled
     time.sleep(0.3)
     assert app.worker.status().settled == settled  # paused means between two particles
-    app.publish()
-    app.refresh_status(force=True)
+    app.run.publish()
+    app.run.refresh_status(force=True)
     assert f"paused after {settled:,} particles" in app.gui.gui_figures.content
-    assert app.particles_shown == settled  # every particle settled before the pause is shown
+    assert app.pile.particles_shown == settled  # every particle settled before the pause is shown
     app.gui.gui_controls.value = "Resume"
     wait_for(lambda: app.worker.status().settled > settled + 5)
     rate = app.worker.status().rate
@@ -178,10 +180,10 @@ def test_pause_resume_reset_during_a_run(app):
 
     app.gui.gui_controls.value = "Reset"
     assert app.worker.status().state == STOPPED
-    app.publish()
+    app.run.publish()
     assert app.streamer.count == 0
     time.sleep(0.2)
-    assert app.publish() == 0 and app.streamer.count == 0  # nothing of the old run comes back
+    assert app.run.publish() == 0 and app.streamer.count == 0  # nothing of the old run comes back
 
     app.gui.gui_speed.value = 0
     for _ in range(5):  # start and reset in quick succession
@@ -212,7 +214,7 @@ def test_worker_exception_is_shown_and_the_server_keeps_running():
     app = App(small(), port=0, quiet=True, tick=0.05, deposition_factory=_Failing)
     try:
         wait_for(lambda: app.worker.status().state == ERROR)
-        app.publish()
+        app.run.publish()
         assert "kernel exploded" in app.gui.gui_message.content
         assert "Engine error" in app.gui.gui_message.content
         assert app.streamer.count == 3 * 13  # what settled before the error stays
@@ -227,8 +229,8 @@ def test_worker_exception_is_shown_and_the_server_keeps_running():
 
 def test_replay_controls(app):
     wait_for(lambda: app.worker.status().state == DONE)
-    app.publish()
-    app.gui.gui_particle.value = 30
+    app.run.publish()
+    app.gui.gui_trace_index.value = 30
     click(app.gui.gui_trace_particle)
     state = app.replays.state
     assert state is not None and state.replay.trace.settled.index == 30
@@ -262,7 +264,7 @@ def test_replay_controls(app):
     assert page.startswith("<!doctype html>") and "__VISER_EMBED_DATA__" in page and "sdbd" in page
 
     click(app.gui.gui_trace_particle)  # a second trace replaces the first
-    app.gui.gui_particle.value = 0  # the first particle fell on the bare floor
+    app.gui.gui_trace_index.value = 0  # the first particle fell on the bare floor
     click(app.gui.gui_trace_particle)
     assert app.replays.state.replay.trace.settled.index == 0 and app.streamer._limit == 0
     click(app.gui.gui_trace_next)  # all deposited: the engine's message, nothing breaks
@@ -301,6 +303,7 @@ def test_download_pile_roundtrip(app, tmp_path):
     path.write_bytes(data)
     packing, metadata = load_pile(path)
     assert packing.n_particles == 40 and metadata["shape"] == "spiky"
+    assert metadata["settings"] == {"count": "40"}  # what differs from the defaults
 
 
 def test_open_positions_file_shows_its_spheres_and_figures(positions_file):
@@ -309,7 +312,7 @@ def test_open_positions_file_shows_its_spheres_and_figures(positions_file):
         expected = file_packing(positions_file)
         app.gui.gui_per_particle.value = 13
         upload(app.gui.gui_open, positions_file.name, positions_file.read_bytes())
-        assert app.opened is not None and app.opened.name == "spiky30.txt"
+        assert app.pile.opened is not None and app.pile.opened.name == "spiky30.txt"
         assert "Viewing **spiky30.txt**" in app.gui.gui_message.content
         assert app.streamer.count == 390 and app.streamer.n_chunks == 4
         centres, radii = streamed(app)
@@ -318,15 +321,15 @@ def test_open_positions_file_shows_its_spheres_and_figures(positions_file):
         np.testing.assert_allclose(radii, expected.radii, rtol=1e-6)
         np.testing.assert_array_equal(app.streamer.arrays()[2], expected.particle)
         time.sleep(0.2)
-        assert app.publish() == 0 and app.streamer.count == 390  # the worker deposits nothing
+        assert app.run.publish() == 0 and app.streamer.count == 390  # the worker deposits nothing
 
-        wait_for(lambda: app.figures.filling_height is not None, timeout=20)
-        assert app.figures.filling_height == pytest.approx(expected.filling_height(), rel=1e-12)
+        wait_for(lambda: app.pile.figures.filling_height is not None, timeout=20)
+        assert app.pile.figures.filling_height == pytest.approx(expected.filling_height(), rel=1e-12)
         z, phi = app.gui.gui_phi_plot.data  # φ(z) of exactly these spheres: it sums to their volume
         volume = float(np.sum(4.0 / 3.0 * np.pi * expected.radii**3))
         assert len(z) == len(phi) > 3
         assert np.sum(phi) * (z[1] - z[0]) * 3000.0 * 3000.0 == pytest.approx(volume, rel=1e-9)
-        app.refresh_status(force=True)
+        app.run.refresh_status(force=True)
         assert "viewing spiky30.txt" in app.gui.gui_figures.content
         assert "**30**" in app.gui.gui_figures.content
 
@@ -339,16 +342,16 @@ def test_open_positions_file_shows_its_spheres_and_figures(positions_file):
 
         click(app.gui.gui_trace_next)  # no descents to replay: the message, nothing else
         assert "no descents to replay" in app.gui.gui_message.content and app.replays.state is None
-        app.gui.gui_particle.value = 3
+        app.gui.gui_trace_index.value = 3
         click(app.gui.gui_trace_particle)
         assert "no descents to replay" in app.gui.gui_message.content and app.replays.state is None
         assert "no descents" in app.gui.gui_replay_info.content
         assert len(app.exports.pile_file(None)) > 0
 
         click(app.gui.gui_start)  # "Start new pile" deposits again
-        assert app.opened is None
+        assert app.pile.opened is None
         wait_for(lambda: app.worker.status().state == DONE)
-        wait_for(lambda: app.publish() == 0 and app.streamer.count == 40 * 13)
+        wait_for(lambda: app.run.publish() == 0 and app.streamer.count == 40 * 13)
         assert "trace a particle" in app.gui.gui_replay_info.content
     finally:
         app.close()
@@ -362,17 +365,17 @@ def test_open_pile_file(positions_file, tmp_path):
     try:
         app.gui.gui_per_particle.value = 5  # a pile file has its own particles: not used
         upload(app.gui.gui_open, "spiky30.npz", path.read_bytes())
-        assert app.opened is not None and app.opened.packing.n_particles == 30
+        assert app.pile.opened is not None and app.pile.opened.packing.n_particles == 30
         np.testing.assert_array_equal(app.streamer.arrays()[0], packing.centres)
-        wait_for(lambda: app.figures.filling_height is not None, timeout=20)
-        assert app.figures.filling_height == pytest.approx(packing.filling_height(), rel=1e-12)
+        wait_for(lambda: app.pile.figures.filling_height is not None, timeout=20)
+        assert app.pile.figures.filling_height == pytest.approx(packing.filling_height(), rel=1e-12)
     finally:
         app.close()
 
 
 def test_malformed_pile_file_shows_the_message_and_changes_nothing(app, positions_file):
     wait_for(lambda: app.worker.status().state == DONE)
-    wait_for(lambda: app.publish() == 0 and app.streamer.count == 40 * 13)
+    wait_for(lambda: app.run.publish() == 0 and app.streamer.count == 40 * 13)
     before = app.streamer.arrays()
     run, chunks = app.worker.run_id, [chunk.handle for chunk in app.streamer._chunks]
 
@@ -387,7 +390,7 @@ def test_malformed_pile_file_shows_the_message_and_changes_nothing(app, position
     assert "per-particle" in message and "390" in message and "spiky30.txt" in message, message
     assert "/tmp" not in message
 
-    assert app.opened is None and app.worker.run_id == run
+    assert app.pile.opened is None and app.worker.run_id == run
     assert [chunk.handle for chunk in app.streamer._chunks] == chunks
     for old, new in zip(before, app.streamer.arrays()):
         np.testing.assert_array_equal(old, new)
@@ -401,7 +404,7 @@ def test_serve_load_arguments(positions_file, tmp_path, tools):
     pile = pile_from_args(args)
     assert pile.name == str(positions_file) and pile.packing.n_particles == 30
     assert pile.packing.box == (3000.0, 3000.0)
-    assert config_from_args(args).cell.lx == pytest.approx(3000.0)
+    assert settings_from_args(args).config().cell.lx == pytest.approx(3000.0)
     assert pile_from_args(parse("--load", positions_file, "--per-particle", 13, "--cell", 3000)).packing.box == (3000.0, 3000.0)
     assert pile_from_args(parse()) is None
     with pytest.raises(ConfigError, match="per-particle"):
@@ -409,10 +412,10 @@ def test_serve_load_arguments(positions_file, tmp_path, tools):
     with pytest.raises(ConfigError, match="cell"):
         pile_from_args(parse("--load", positions_file, "--per-particle", 13, "--cell", 600, 600))
     with pytest.raises(ConfigError, match="square"):
-        config_from_args(parse("--cell", 3000, 2400))
+        settings_from_args(parse("--cell", 3000, 2400))
 
-    with App(config_from_args(args), port=0, quiet=True, pile=pile) as app:  # what serve starts
-        assert app.opened is pile and app.worker.run_id == 0 and app.streamer.count == 390
+    with App(settings_from_args(args), port=0, quiet=True, pile=pile) as app:  # what serve starts
+        assert app.pile.opened is pile and app.worker.run_id == 0 and app.streamer.count == 390
         with urllib.request.urlopen(app.url, timeout=10) as response:
             assert response.status == 200
 
@@ -423,7 +426,7 @@ def test_serve_load_arguments(positions_file, tmp_path, tools):
 
 def test_a_trace_that_cannot_be_made_says_why_in_the_replay_panel(app):
     wait_for(lambda: app.worker.status().state == DONE)
-    app.gui.gui_particle.value = 400  # only 40 deposited
+    app.gui.gui_trace_index.value = 400  # only 40 deposited
     click(app.gui.gui_trace_particle)
     assert app.replays.state is None
     assert "Not replayed" in app.gui.gui_replay_info.content and "400" in app.gui.gui_replay_info.content
@@ -433,17 +436,17 @@ def test_a_trace_that_cannot_be_made_says_why_in_the_replay_panel(app):
 
 def test_selecting_a_particle_shows_what_the_engine_reported(app, positions_file):
     wait_for(lambda: app.worker.status().state == DONE)
-    wait_for(lambda: app.publish() == 0 and app.particles_shown == 40)
+    wait_for(lambda: app.run.publish() == 0 and app.pile.particles_shown == 40)
     centres, radii, particle, _ = app.streamer.arrays()
     top = int(np.argmax(centres[:, 2]))
     above = centres[top] * UNIT + np.array([0.0, 0.0, 100.0])
     index = app.selection.clicked(type("Click", (), {"ray_origin": above, "ray_direction": (0.0, 0.0, -1.0),
                                                      "client": None})())
     assert index == particle[top]
-    record = app.records.get(index)
+    record = app.pile.records.get(index)
     text = app.gui.gui_selection.content
     assert f"**particle {index}**" in text and f"events: {record.events}" in text
-    assert not app.gui.gui_replay_selected.disabled and app.gui.gui_particle.value == index
+    assert not app.gui.gui_replay_selected.disabled and app.gui.gui_trace_index.value == index
     click(app.gui.gui_replay_selected)
     assert app.replays.state.replay.trace.settled.index == index
     assert app.replays.state.replay.trace.settled.events == record.events  # the same descent

@@ -8,28 +8,26 @@ import numpy as np
 import pytest
 import trimesh
 
-from sdbd.app.gui import BUILT_IN, SHAPES, Settings, _library_shape, config_from_settings, shape_from_upload
-from sdbd.errors import ConfigError
+from sdbd import ConfigError, Shape
+from sdbd.app.settings import RunSettings
+from sdbd.app.settings_form import PARTICLES
+from sdbd.app.upload_files import convert_mesh, uploaded
 from sdbd.mesh import mesh_available
-from sdbd.shapes import Shape
-
-
-def settings(shape: str) -> Settings:
-    return Settings(shape=shape, n=3, dphi=0.01, seed=1, count=10, cell=1500.0, redrop=True)
+from sdbd.shape_library import LIBRARY
 
 
 def test_every_library_shape_is_in_the_dropdown_and_builds():
-    assert set(BUILT_IN) >= {"sphere", "spiky", "cube", "rod", "disc", "prolate", "oblate", "tetrapod", "helix", "dimer", "trimer"}
-    assert SHAPES[-1] == "custom"
-    for name in BUILT_IN:
-        config = config_from_settings(settings(name), None)
+    assert set(LIBRARY) >= {"sphere", "spiky", "cube", "rod", "disc", "prolate", "oblate", "tetrapod", "helix", "dimer", "trimer"}
+    assert PARTICLES[: len(LIBRARY)] == tuple(LIBRARY)
+    for name in LIBRARY:
+        config = RunSettings(particle=name, count="10", cell="1500").config()
         assert config.shape.name == name
 
 
-def test_library_shapes_with_other_parameters_are_kept_as_custom():
-    assert _library_shape(Shape.from_name("rod")) and _library_shape(Shape.spiky(5))
-    assert not _library_shape(Shape.from_name("rod:aspect=6"))
-    assert not _library_shape(Shape.custom([[0, 0, 0]], [10.0], name="rod"))
+def shape_from_upload(name: str, content: bytes) -> Shape:
+    """The shape an uploaded mesh becomes with the default conversion (as the page converts it)."""
+    with uploaded(name, content, "mesh.stl") as path:
+        return convert_mesh(path, {}).shape
 
 
 @pytest.mark.skipif(not mesh_available(), reason="needs sdbd[mesh]")
@@ -47,7 +45,7 @@ def test_a_mesh_upload_becomes_a_cluster_and_a_bad_one_names_the_file():
 
 
 def test_colour_by_species():
-    from sdbd.app.scene import UNKNOWN, Colouring, species_colours
+    from sdbd.app.colours import UNKNOWN, Colouring, species_colours
 
     particle = np.array([0, 0, 1, 1, 2, -1])
     colours = species_colours(particle, np.array([0, 1, 0]))
@@ -82,25 +80,23 @@ def _capsule_stl() -> bytes:
 @pytest.mark.skipif(not mesh_available(), reason="needs sdbd[mesh]")
 def test_app_shows_an_uploaded_mesh_and_its_cluster_until_a_pile_starts(warm_numba):
     from sdbd.app.server import App
-    from sdbd.deposition import Config
 
     from .test_app_server import click, upload
 
-    app = App(Config(shape=Shape.spiky(3), count=5, seed=1), port=0, quiet=True, tick=0.05, start=False)
+    app = App(RunSettings(count="5"), port=0, quiet=True, tick=0.05, start=False)
     try:
         scene = app.server.scene
-        upload(app.gui.gui_upload, "capsule.stl", _capsule_stl())
-        spheres = len(app.gui.custom_shape.radii)
-        assert app.gui.gui_shape.value == "custom" and spheres >= 1
+        upload(app.gui.form.gui_upload, "capsule.stl", _capsule_stl())
+        spheres = sum(1 for k in range(10_000) if scene.get_handle_by_name(f"/preview/sphere_{k}") is not None)
+        assert app.gui.form.gui_particle.value == "mesh file" and spheres >= 1
         assert scene.get_handle_by_name("/preview/mesh") is not None
         assert all(scene.get_handle_by_name(f"/preview/sphere_{k}") is not None for k in range(spheres))
-        assert scene.get_handle_by_name(f"/preview/sphere_{spheres}") is None
         message = app.gui.gui_message.content
         for words in ("capsule", f"spheres: {spheres}", "mesh volume", "cluster volume", "Dice coefficient",
                       "principal moments"):
             assert words in message, words
         click(app.gui.gui_start)
-        assert app.config.shape is app.gui.custom_shape
+        assert app.pile.config.shape.name == "capsule" and len(app.pile.config.shape.radii) == spheres
         assert scene.get_handle_by_name("/preview/mesh") is None
         assert scene.get_handle_by_name("/preview/sphere_0") is None and app.preview.handles == []
     finally:
@@ -109,13 +105,12 @@ def test_app_shows_an_uploaded_mesh_and_its_cluster_until_a_pile_starts(warm_num
 
 def test_a_cluster_upload_is_previewed_without_a_mesh():
     from sdbd.app.server import App
-    from sdbd.deposition import Config
 
     from .test_app_server import upload
 
-    app = App(Config(shape=Shape.spiky(3), count=5, seed=1), port=0, quiet=True, tick=0.05, start=False)
+    app = App(RunSettings(count="5"), port=0, quiet=True, tick=0.05, start=False)
     try:
-        upload(app.gui.gui_upload, "dimer.txt", b"0 0 0 30\n60 0 0 30\n")
+        upload(app.gui.form.gui_upload, "dimer.txt", b"0 0 0 30\n60 0 0 30\n")
         scene = app.server.scene
         assert scene.get_handle_by_name("/preview/sphere_1") is not None
         assert scene.get_handle_by_name("/preview/mesh") is None
@@ -135,19 +130,16 @@ def _colours_by_particle(app) -> dict[int, set]:
 
 
 def test_the_live_app_colours_a_mixture_by_species_with_a_legend(warm_numba):
-    from sdbd.app.scene import COLOUR_LABELS, UNKNOWN
+    from sdbd.app.colours import COLOUR_LABELS, UNKNOWN
     from sdbd.app.server import App
     from sdbd.app.worker import DONE
-    from sdbd.deposition import Config
-    from sdbd.mixture import Species
 
     from .waiting import wait_for
 
-    species = (Species(Shape.from_name("sphere"), 0.5), Species(Shape.from_name("dimer"), 0.5))
-    config = Config(shape=species[0].shape, species=species, count=24, seed=3)
-    app = App(config, port=0, quiet=True, tick=0.05)
+    settings = RunSettings(species=(("sphere", "0.5"), ("dimer", "0.5")), count="24", seed="3")
+    app = App(settings, port=0, quiet=True, tick=0.05)
     try:
-        wait_for(lambda: app.worker.status().state == DONE and app.particles_shown == 24, timeout=120)
+        wait_for(lambda: app.worker.status().state == DONE and app.pile.particles_shown == 24, timeout=120)
         app.gui.gui_colour.value = COLOUR_LABELS["species"]
         app.streamer.flush()
         drawn = app.worker.with_deposition(lambda d: np.array(d.species[:24]))
@@ -164,10 +156,9 @@ def test_the_live_app_colours_a_mixture_by_species_with_a_legend(warm_numba):
 
 
 def test_an_opened_mixture_pile_file_is_coloured_by_its_species(tmp_path, monkeypatch, warm_numba):
-    from sdbd.app.scene import COLOUR_LABELS
+    from sdbd.app.colours import COLOUR_LABELS
     from sdbd.app.server import App
     from sdbd.cli import main
-    from sdbd.deposition import Config
     from sdbd.packing_files import pile_species
 
     from .test_app_server import upload
@@ -176,10 +167,10 @@ def test_an_opened_mixture_pile_file_is_coloured_by_its_species(tmp_path, monkey
     assert main(["deposit", "0.01", "1", "3", "1", "20", "1", "m", "--quiet", "--pile", "m.npz",
                  "--species", "sphere", "0.5", "--species", "dimer", "0.5"]) == 0
     species = pile_species(tmp_path / "m.npz")
-    app = App(Config(shape=Shape.spiky(3), count=5, seed=1), port=0, quiet=True, tick=0.05, start=False)
+    app = App(RunSettings(count="5"), port=0, quiet=True, tick=0.05, start=False)
     try:
         upload(app.gui.gui_open, "m.npz", (tmp_path / "m.npz").read_bytes())
-        assert app.opened is not None and app.opened.name == "m.npz"
+        assert app.pile.opened is not None and app.pile.opened.name == "m.npz"
         app.gui.gui_colour.value = COLOUR_LABELS["species"]
         colours = _colours_by_particle(app)
         shown = {k: {next(iter(colours[p])) for p in range(len(species)) if species[p] == k} for k in (0, 1)}

@@ -10,8 +10,8 @@ from numba.core.errors import TypingError
 
 import sdbd.app.server as server
 from sdbd.app.worker import ERROR, Worker, cannot_start
-from sdbd.deposition import Config
-from sdbd.shapes import Shape
+from sdbd import Config, Shape
+from sdbd.app.settings import RunSettings
 
 from .waiting import wait_for
 
@@ -59,7 +59,7 @@ def test_worker_reports_a_start_failure_as_fatal():
 
 def test_serve_exits_with_the_cause_when_the_engine_cannot_start(monkeypatch, capsys):
     monkeypatch.setattr(server, "App", functools.partial(server.App, deposition_factory=_NoLinearAlgebra))
-    code = server.serve("127.0.0.1", 0, Config(shape=Shape.sphere(), count=3))
+    code = server.serve("127.0.0.1", 0, RunSettings(particle="sphere", count="3"))
     assert code == 1
     lines = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
     assert lines == ["sdbd serve: error: the engine cannot start: "
@@ -67,11 +67,11 @@ def test_serve_exits_with_the_cause_when_the_engine_cannot_start(monkeypatch, ca
 
 
 def test_a_bad_value_keeps_the_server_running():
-    app = server.App(Config(shape=Shape.sphere(), count=3), port=0, quiet=True, tick=0.05,
+    app = server.App(RunSettings(particle="sphere", count="3"), port=0, quiet=True, tick=0.05,
                      deposition_factory=_BadValue)
     try:
         wait_for(lambda: app.worker.status().state == ERROR)
-        app.publish()
+        app.run.publish()
         assert "a value the GUI can change" in app.gui.gui_message.content
         assert not app.failed.is_set()
     finally:

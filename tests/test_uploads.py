@@ -1,4 +1,4 @@
-"""Upload limits (app/uploads.py): viser's upload messages are fed to the running app's handlers
+"""Upload limits (app/upload_guard.py): viser's upload messages are fed to the running app's handlers
 as its websocket would deliver them; what viser keeps buffered and acknowledged is read back from
 viser's own state, and the page's message from the GUI."""
 
@@ -10,9 +10,8 @@ import pytest
 from viser._messages import FileTransferPart, FileTransferPartAck, FileTransferStartUpload
 
 from sdbd.app.server import App
-from sdbd.app.uploads import PART_BYTES, UploadGuard
-from sdbd.deposition import Config
-from sdbd.shapes import Shape
+from sdbd.app.settings import RunSettings
+from sdbd.app.upload_guard import PART_BYTES, UploadGuard
 
 
 class Clock:
@@ -25,7 +24,7 @@ class Clock:
 
 @pytest.fixture
 def app():
-    app = App(Config(shape=Shape.sphere(), count=5, seed=1), port=0, quiet=True, start=False)
+    app = App(RunSettings(particle="sphere", count="5"), port=0, quiet=True, start=False)
     yield app
     app.close()
 
@@ -34,18 +33,18 @@ def app():
 def guarded(app):
     """The app with a guard of small limits and a hand-driven clock, installed in place of the
     app's own."""
-    app.uploads.close()
+    app.upload_guard.close()
     interface = app.server.gui._websock_interface
-    interface.unregister_handler(FileTransferStartUpload, app.uploads.on_start)
-    interface.unregister_handler(FileTransferPart, app.uploads.on_part)
-    app.uploads._viser_start, app.uploads._viser_part = (app.server.gui._handle_file_transfer_start,
+    interface.unregister_handler(FileTransferStartUpload, app.upload_guard.on_start)
+    interface.unregister_handler(FileTransferPart, app.upload_guard.on_part)
+    app.upload_guard._viser_start, app.upload_guard._viser_part = (app.server.gui._handle_file_transfer_start,
                                                          app.server.gui._handle_file_transfer_part)
-    interface.register_handler(FileTransferStartUpload, app.uploads._viser_start)
-    interface.register_handler(FileTransferPart, app.uploads._viser_part)
+    interface.register_handler(FileTransferStartUpload, app.upload_guard._viser_start)
+    interface.register_handler(FileTransferPart, app.upload_guard._viser_part)
     clock = Clock()
     guard = UploadGuard(app.server, lambda text: app.gui.show_message(text, "error"),
                         max_bytes=4 * PART_BYTES, timeout=30.0, kept_acks=2, clock=clock).install()
-    app.uploads = guard
+    app.upload_guard = guard
     return app, guard, clock
 
 
@@ -71,8 +70,8 @@ def buffered(app) -> dict:
 
 def test_the_app_guards_its_upload_handlers(app):
     handlers = app.server.gui._websock_interface._incoming_handlers
-    assert handlers[FileTransferStartUpload] == [app.uploads.on_start]
-    assert handlers[FileTransferPart] == [app.uploads.on_part]
+    assert handlers[FileTransferStartUpload] == [app.upload_guard.on_start]
+    assert handlers[FileTransferPart] == [app.upload_guard.on_part]
 
 
 def test_an_oversized_upload_is_refused_before_a_byte_is_kept(guarded):
@@ -119,7 +118,7 @@ def test_a_size_mismatch_is_said_in_the_page(guarded):
     transfer = start(guard, app.gui.gui_open, "short.txt", PART_BYTES + 5)
     send(guard, app.gui.gui_open, transfer, 0, b"1" * PART_BYTES)
     send(guard, app.gui.gui_open, transfer, 1, b"1" * 4)
-    assert buffered(app) == {} and app.opened is None
+    assert buffered(app) == {} and app.pile.opened is None
     assert "dropped" in app.gui.gui_message.content and "were declared" in app.gui.gui_message.content
 
 
@@ -132,9 +131,9 @@ def test_inconsistent_part_counts_are_refused(guarded):
 def test_acknowledgements_and_uploads_in_flight_stay_bounded(guarded):
     app, guard, _ = guarded
     for k in range(6):  # six finished uploads of two parts each: acks of the last two are kept
-        transfer = start(guard, app.gui.gui_upload, f"c{k}.txt", PART_BYTES + 1)
-        send(guard, app.gui.gui_upload, transfer, 0, b"\n" * PART_BYTES)
-        send(guard, app.gui.gui_upload, transfer, 1, b"\n")
+        transfer = start(guard, app.gui.form.gui_upload, f"c{k}.txt", PART_BYTES + 1)
+        send(guard, app.gui.form.gui_upload, transfer, 0, b"\n" * PART_BYTES)
+        send(guard, app.gui.form.gui_upload, transfer, 1, b"\n")
     assert len(acks(app)) == 2
     # one page cannot hold more than two unfinished uploads: the oldest is dropped
     transfers = [start(guard, app.gui.gui_open, f"p{k}.txt", 2 * PART_BYTES) for k in range(3)]

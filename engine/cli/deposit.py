@@ -17,27 +17,30 @@ import signal
 import sys
 import threading
 import time
+from dataclasses import replace
 from pathlib import Path
 
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
 from ..atomic import append_line
 from ..checkpoint import load_checkpoint, save_checkpoint
-from ..config import default_input, parse_number
+from ..config import Cell, default_input, parse_number
 from ..deposition import Config, Deposition
 from ..errors import ConfigError
 from ..mesh import conversion_options as mesh_options
 from ..mesh import convert
 from ..mixture import parse_size, parse_species
 from ..packing_files import read_positions, save_pile, write_positions
+from ..shape_library import library_help
 from ..shapes import Shape
 from . import outputs
 
 _POSITIONAL = (
     ("dphi", "Δφ step in radians, in (0, pi/2), e.g. 0.01"),
     ("seed", "seed of the random stream"),
-    ("n", "size parameter: spheres per half-axis + 1 (spiky), per edge (cube); ignored for spheres"),
-    ("particle", "0 sphere, 1 spiky, 2 cube, or a library shape spec (rod, rod:aspect=4, disc, prolate, oblate, tetrapod, helix, dimer, trimer; see docs/shapes.md)"),
+    ("n", "size parameter: spheres per half-axis + 1 (spiky), per edge (cube); ignored by the other shapes"),
+    ("particle", "0 sphere, 1 spiky, 2 cube, or a library shape spec NAME[:key=value,...] "
+     f"(e.g. rod:aspect=4) of {library_help()}; see docs/shapes.md"),
     ("count", "number of particles"),
     ("redrop", "1: redrop collapsed particles, 0: freeze them"),
     ("tag", "suffix of the output file names"),
@@ -225,8 +228,9 @@ def run_in_worker(work, *args) -> None:
         raise raised[0]
 
 
-def configuration(args: argparse.Namespace) -> tuple[Config, dict, object]:
-    """The validated configuration, its fingerprint (for checkpoints) and the input file."""
+def configuration(args: argparse.Namespace, cell: Cell | None = None) -> tuple[Config, dict, object]:
+    """The validated configuration, its fingerprint (for checkpoints) and the input file;
+    ``cell`` replaces the input file's cell (the app's square cell side)."""
     dphi = parse_number("dphi", args.dphi, float)
     seed = parse_number("seed", args.seed, int)
     count = parse_number("count", args.count, int)
@@ -234,6 +238,8 @@ def configuration(args: argparse.Namespace) -> tuple[Config, dict, object]:
     if redrop not in (0, 1):
         raise ConfigError("redrop", args.redrop, "0 (freeze) or 1 (redrop) is allowed")
     inputs = default_input(".")
+    if cell is not None:
+        inputs = replace(inputs, cell=cell)
     keywords, shape_id = particle_configuration(args)
     boundary, boundary_id = None, None
     if args.boundary:
@@ -246,7 +252,7 @@ def configuration(args: argparse.Namespace) -> tuple[Config, dict, object]:
             rng=args.rng, boundary=boundary, **keywords,
         )
     except ConfigError as error:
-        if error.parameter != "cell":
+        if error.parameter != "cell" or cell is not None:
             raise
         if Path("input").is_file():
             where = "cell of the input file input (nx*dx x ny*dy)"
