@@ -13,6 +13,7 @@ import io
 import json
 import math
 import os
+import re
 import zipfile
 import zlib
 from pathlib import Path
@@ -20,7 +21,15 @@ from pathlib import Path
 import numpy as np
 
 from .atomic import atomic_write
-from .config import ANALYSIS_BYTES_PER_SPHERE, MAX_LENGTH, default_input, max_read_spheres, memory_limit, size_text
+from .config import (
+    ANALYSIS_BYTES_PER_SPHERE,
+    INPUT_CHARACTERS,
+    MAX_LENGTH,
+    default_input,
+    max_read_spheres,
+    memory_limit,
+    size_text,
+)
 from .errors import ConfigError
 from .packing import Packing
 
@@ -293,14 +302,61 @@ def pile_species(path: str | os.PathLike) -> np.ndarray | None:
     return None if species is None else np.asarray(species, dtype=np.int64)
 
 
+def is_pile_file(path: str | os.PathLike) -> bool:
+    """Whether ``path`` is a pile file (zip content, or ``.npz``), as `read_packing` tells."""
+    path = Path(path)
+    try:
+        with open(path, "rb") as handle:
+            return handle.read(4) == _ZIP_MAGIC or path.suffix == ".npz"
+    except OSError:
+        return path.suffix == ".npz"
+
+
+STATE_LINE = re.compile(r"Number of complex particles:\s*(\d+)")
+"""The line ``sdbd deposit`` (and the original) appends to ``details/state<TAG>``."""
+
+
+def particles_beside(path: str | os.PathLike) -> tuple[int, Path] | None:
+    """The particle count of a positions file ``.../positions/positions<TAG>`` that the run's
+    state file ``.../details/state<TAG>`` beside it records (its last line: the run that wrote
+    the positions file last), with that file; None when there is none."""
+    path = Path(path)
+    if not path.name.startswith("positions"):
+        return None
+    state = path.parent.parent / "details" / ("state" + path.name[len("positions"):])
+    try:
+        if not state.is_file() or state.stat().st_size > INPUT_CHARACTERS * 100:
+            return None
+        lines = [m for m in map(STATE_LINE.search, state.read_text(errors="replace").splitlines()) if m]
+    except OSError:
+        return None
+    return (int(lines[-1].group(1)), state) if lines else None
+
+
+def spheres_per_particle(path: str | os.PathLike, spheres: int) -> tuple[int, str]:
+    """Spheres per particle of a positions file of ``spheres`` spheres, read without
+    ``--per-particle``: from the particle count of its state file (`particles_beside`), else 1;
+    and the words that say which."""
+    found = particles_beside(path)
+    if found is not None:
+        count, state = found
+        if count > 0 and spheres % count == 0:
+            return spheres // count, f"{count} particles of {spheres // count} spheres, as {state} says"
+        return 1, (f"{state} says {count} particles, which do not divide the {spheres} spheres: "
+                   "one sphere per particle assumed (give --per-particle K)")
+    return 1, "one sphere per particle assumed (no details/state file beside it; give --per-particle K)"
+
+
 def read_packing(
     path: str | os.PathLike, per_particle: int | None = None, box: tuple[float, float] | None = None
 ) -> Packing:
     """Read any packing file: a pile file (zip content, e.g. ``.npz``) or a positions file.
 
-    A positions file is grouped by ``per_particle`` (default 1) in the cell ``box`` (default: the
-    cell of the ``input`` file in the current directory, else 3000 x 3000). A pile file has its
-    own particles and cell; a ``per_particle`` or ``box`` that contradicts them is an error.
+    A positions file is grouped by ``per_particle`` (default: as the particle count of the run's
+    ``details/state<TAG>`` beside it says, else 1; `spheres_per_particle`) in the cell ``box``
+    (default: the cell of the ``input`` file in the current directory, else 3000 x 3000). A pile
+    file has its own particles and cell; a ``per_particle`` or ``box`` that contradicts them is an
+    error.
     """
     path = Path(path)
     try:
@@ -311,7 +367,13 @@ def read_packing(
     if magic != _ZIP_MAGIC and path.suffix != ".npz":
         if box is None:
             box = default_input(".").cell.box
-        return read_positions(path, 1 if per_particle is None else per_particle, box)
+        if per_particle is not None:
+            return read_positions(path, per_particle, box)
+        spheres = read_positions(path, 1, box)
+        grouped, _ = spheres_per_particle(path, spheres.n_spheres)
+        if grouped == 1:
+            return spheres
+        return Packing(spheres.centres, spheres.radii, np.arange(spheres.n_spheres) // grouped, spheres.box)
     packing, _ = load_pile(path)
     if box is not None and _checked_box(box) != packing.box:
         raise ConfigError("cell", box, f"the cell of the pile file {path}, {packing.box}")

@@ -156,3 +156,28 @@ def test_read_packing_default_cell_is_the_input_file_here(tmp_path, monkeypatch)
     assert read_packing(path).box == (3000.0, 3000.0)
     (tmp_path / "input").write_text("nx: 10\nny: 20\ndx: 120\ndy: 120\n")
     assert read_packing(path).box == (1200.0, 2400.0)
+
+
+def test_a_positions_file_read_without_per_particle_takes_the_count_of_its_state_file(tmp_path, tools, warm_numba):
+    """``sdbd analyze positions/positionsTAG`` groups the spheres as ``details/stateTAG`` beside
+    it says (the last run's line), and says so; without a state file it says what it assumed."""
+    import json
+
+    result = tools.run(["deposit", "0.01", "1", "3", "1", "25", "1", "t", "--quiet"], tmp_path)
+    assert result.returncode == 0, result.stderr
+    result = tools.run(["analyze", "positions/positionst", "--json"], tmp_path)
+    assert result.returncode == 0, result.stderr
+    assert json.loads(result.stdout)["particles"] == 25
+    assert "25 particles of 13 spheres, as details/statet says" in result.stderr
+    explicit = tools.run(["analyze", "positions/positionst", "--json", "--per-particle", "13"], tmp_path)
+    assert json.loads(explicit.stdout) == json.loads(result.stdout)
+    # a second run of the same tag appends its line: the last one counts
+    result = tools.run(["deposit", "0.01", "1", "3", "2", "10", "1", "t", "--quiet"], tmp_path)
+    assert result.returncode == 0, result.stderr
+    assert len((tmp_path / "details" / "statet").read_text().splitlines()) == 2
+    result = tools.run(["analyze", "positions/positionst", "--json"], tmp_path)
+    assert json.loads(result.stdout)["particles"] == 10  # cubes n = 3: 26 spheres each
+    (tmp_path / "lone").write_bytes((tmp_path / "positions" / "positionst").read_bytes())
+    result = tools.run(["export", "lone", "--out", "lone.csv"], tmp_path)
+    assert result.returncode == 0 and "one sphere per particle assumed" in result.stderr
+    assert "260 particles" in result.stdout

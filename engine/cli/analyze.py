@@ -14,7 +14,7 @@ from rich.table import Table
 from ..analysis import Analysis, analyse
 from ..atomic import atomic_write
 from ..errors import ConfigError
-from ..packing_files import load_pile, read_packing
+from ..packing_files import is_pile_file, load_pile, read_packing, spheres_per_particle
 from ..segregation import SpeciesFigures, species_figures
 from . import outputs
 
@@ -60,6 +60,16 @@ def add_parser(subparsers) -> None:
     parser.add_argument("--plots", metavar="DIR", help="write phi(z), contact and orientation PNGs")
 
 
+def say_per_particle(args: argparse.Namespace, packing) -> None:
+    """On stderr: how a positions file read without ``--per-particle`` was grouped into
+    particles (its state file's count, or one sphere each)."""
+    import sys
+
+    if args.per_particle is None and not is_pile_file(args.file):
+        print(f"sdbd {args.command}: {args.file}: {spheres_per_particle(args.file, packing.n_spheres)[1]}",
+              file=sys.stderr)
+
+
 def add_input_arguments(parser: argparse.ArgumentParser) -> None:
     """FILE, --per-particle and --cell: how to read a packing (shared with ``export``)."""
     parser.add_argument("file", metavar="FILE", help="pile file (.npz) or positions file (.gz ok)")
@@ -67,7 +77,8 @@ def add_input_arguments(parser: argparse.ArgumentParser) -> None:
         "--per-particle",
         type=int,
         metavar="K",
-        help="spheres per particle in a positions file (default 1; 13 for spiky n = 3)",
+        help="spheres per particle in a positions file (13 for spiky n = 3; default: as the run's "
+        "details/state<TAG> beside positions/positions<TAG> says, else 1)",
     )
     parser.add_argument(
         "--cell",
@@ -198,6 +209,7 @@ def run(args: argparse.Namespace) -> int:
     if args.plots:
         outputs.probe("plots", str(Path(args.plots) / "phi_profile.png"))
     packing = read_packing(args.file, args.per_particle, args.cell)
+    say_per_particle(args, packing)
     analysis = analyse(packing)
     summary = analysis.summary()
     species = read_species(args.file)

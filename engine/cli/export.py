@@ -8,7 +8,7 @@ from ..errors import ConfigError
 from ..export import SUFFIXES, export
 from ..packing_files import read_packing
 from . import outputs
-from .analyze import add_input_arguments
+from .analyze import add_input_arguments, say_per_particle
 
 
 def add_parser(subparsers) -> None:
@@ -33,6 +33,7 @@ def run(args: argparse.Namespace) -> int:
     outputs.probe("out", args.out)
     outputs.check_distinct({"FILE": args.file, "out": args.out})
     packing = read_packing(args.file, args.per_particle, args.cell)
+    say_per_particle(args, packing)
     try:
         export(packing, args.out, format=args.format)
     except OSError as error:
