@@ -92,7 +92,9 @@ def _multisphere():
 
 
 def mesh_available() -> bool:
-    """Whether the optional mesh support (multisphere) is installed."""
+    """Whether the optional mesh support (multisphere) is installed (also when installed since
+    this process started: the import system's caches are invalidated first)."""
+    importlib.invalidate_caches()
     return importlib.util.find_spec("multisphere") is not None
 
 

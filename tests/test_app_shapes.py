@@ -184,3 +184,83 @@ def test_an_opened_mixture_pile_file_is_coloured_by_its_species(tmp_path, monkey
     loaded = pile_from_args(build_parser().parse_args(["serve", "--load", str(tmp_path / "m.npz")]))
     np.testing.assert_array_equal(loaded.species, species)
     assert loaded.species_names == ("sphere", "dimer")
+
+
+_HIDING = '''
+import sys
+
+
+import importlib.util
+
+_find_spec = importlib.util.find_spec
+
+
+class NotInstalled:
+    """The modules of these packages cannot be found (importing them fails, importlib's
+    find_spec says None), as before `pip install 'sdbd[mesh]'`."""
+
+    def __init__(self, *packages):
+        self.packages = packages
+        importlib.util.find_spec = self.find_spec_of_importlib
+
+    def hidden(self, name):
+        return self in sys.meta_path and name.split(".")[0] in self.packages
+
+    def find_spec(self, name, path=None, target=None):
+        if self.hidden(name):
+            raise ModuleNotFoundError(f"No module named {name!r}", name=name)
+        return None
+
+    def find_spec_of_importlib(self, name, package=None):
+        return None if self.hidden(name) else _find_spec(name, package)
+
+
+def upload(name, content):
+    import pathlib, tempfile
+    from sdbd.app.upload_files import convert_mesh
+    from sdbd import ConfigError
+    path = pathlib.Path(tempfile.mkdtemp()) / name
+    path.write_bytes(content)
+    try:
+        return f"converted: {len(convert_mesh(path, {}).shape.radii)} spheres"
+    except ConfigError as error:
+        return f"refused: {error}"
+'''
+
+
+def _run_python(source: str) -> str:
+    import subprocess
+    import sys
+
+    result = subprocess.run([sys.executable, "-c", source], capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stderr
+    return result.stdout
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not mesh_available(), reason="needs sdbd[mesh]")
+def test_the_mesh_extra_installed_while_the_server_runs(tmp_path):
+    """multisphere installed after the server started: the next upload works (its import is
+    retried). SciPy installed too, after trimesh was imported (the server imports it at start):
+    trimesh keeps a stand-in for SciPy, so the page says to restart, in those words."""
+    stl = tmp_path / "capsule.stl"
+    stl.write_bytes(_capsule_stl())
+    later_multisphere = _run_python(_HIDING + f'''
+hidden = NotInstalled("multisphere")
+sys.meta_path.insert(0, hidden)
+content = open({str(stl)!r}, "rb").read()
+print(upload("capsule.stl", content))
+sys.meta_path.remove(hidden)  # pip install 'sdbd[mesh]' (SciPy was there before)
+print(upload("capsule.stl", content))
+''')
+    before, after = later_multisphere.strip().splitlines()
+    assert before.startswith("refused") and "pip install 'sdbd[mesh]'" in before, before
+    assert after.startswith("converted"), after
+    later_scipy = _run_python(_HIDING + f'''
+hidden = NotInstalled("multisphere", "scipy", "skimage")
+sys.meta_path.insert(0, hidden)
+import trimesh  # the server's, at its start
+sys.meta_path.remove(hidden)  # pip install 'sdbd[mesh]' brings multisphere, SciPy, scikit-image
+print(upload("capsule.stl", open({str(stl)!r}, "rb").read()))
+''')
+    assert "restart the server" in later_scipy and "installed while the server runs" in later_scipy, later_scipy
