@@ -115,6 +115,8 @@ def add_screenshot_parser(subparsers) -> None:
         "--camera", metavar="AZ,EL[,ZOOM]",
         help="camera azimuth and elevation in degrees, optional zoom (default 35,22,1)",
     )
+    parser.add_argument("--caption", action="store_true",
+                        help="add a strip below the view: the colour bar (or palette) and what the pile is")
     parser.add_argument(
         "--colour", "--color", dest="colour", default="particle",
         choices=["particle", "height", "contacts", "order", "species"],
@@ -137,8 +139,10 @@ def run_screenshot(args: argparse.Namespace) -> int:
 
     outputs.probe("out", args.out)  # before the pile and the browser: they may take minutes
     t0 = time.monotonic()
+    species = None
     if args.load:
-        packing = pile_from_args(args).packing
+        opened = pile_from_args(args)
+        packing, species = opened.packing, opened.species
         what = f"{args.load}: {packing.n_particles} particles"
     else:
         from sdbd import Deposition
@@ -150,17 +154,14 @@ def run_screenshot(args: argparse.Namespace) -> int:
         deposition.run()
         packing = deposition.packing()
         what = describe_config(config)
+        if config.mixture is not None:
+            species = deposition.species[: deposition.settled]
     t1 = time.monotonic()
     contacts = None
     if args.colour == "contacts":
         from sdbd.analysis import contacts as find_contacts
 
         contacts = find_contacts(packing).per_particle
-    species = None
-    if args.load and args.colour == "species":
-        from sdbd.packing_files import pile_species
-
-        species = pile_species(args.load)
     if export.chromium_path() is None:
         print("sdbd screenshot: error: needs Chromium at /usr/bin/chromium (Debian package 'chromium') "
               "or $SDBD_CHROMIUM", file=sys.stderr)
@@ -168,7 +169,7 @@ def run_screenshot(args: argparse.Namespace) -> int:
     timings = export.screenshot(
         args.out, packing.centres, packing.radii, packing.particle, packing.box,
         width=args.width, height=args.height, camera=camera, colour=args.colour, contacts=contacts,
-        species=species,
+        species=species if args.colour == "species" else None, caption=what if args.caption else None,
     )
     print(
         f"wrote {args.out} ({args.width} x {args.height}): {what}, {timings['spheres']} spheres; "

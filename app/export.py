@@ -191,6 +191,68 @@ def png_bytes(image: np.ndarray) -> bytes:
     return buffer.getvalue()
 
 
+def _font(size: int):
+    """DejaVu Sans (shipped with matplotlib: it has Δ and φ), else Pillow's own font."""
+    from PIL import ImageFont
+
+    try:
+        from matplotlib import font_manager
+
+        return ImageFont.truetype(font_manager.findfont("DejaVu Sans", fallback_to_default=True), size)
+    except Exception:  # pragma: no cover - matplotlib is a dependency
+        return ImageFont.load_default(size=size)
+
+
+def annotate(image: np.ndarray, legend=None, caption: str = "") -> np.ndarray:
+    """The image with a strip below it: the colour mode's legend (`sdbd.app.colours.Legend`: a
+    colour bar with its ticks, or swatches) and a caption line (what the pile is)."""
+    from PIL import Image, ImageDraw
+
+    height, width = image.shape[:2]
+    font = _font(max(11, min(18, width // 60)))
+    line = int(font.size * 1.45)
+    margin = max(8, width // 80)
+    rows = 0
+    if legend is not None:
+        rows += (2 if legend.stops else 0) + (1 if legend.swatches else 0) + 1
+    rows += 1 if caption else 0
+    if rows == 0:
+        return image
+    strip = Image.new("RGB", (width, rows * line + 2 * margin), BACKGROUND)
+    draw = ImageDraw.Draw(strip)
+    y = margin
+    text_colour = (40, 44, 52)
+    if legend is not None and legend.stops:
+        bar = np.asarray(legend.stops, dtype=np.float64)
+        span = width - 2 * margin
+        t = np.linspace(0.0, len(bar) - 1.0, span)
+        low = np.floor(t).astype(int).clip(0, len(bar) - 1)
+        high = np.minimum(low + 1, len(bar) - 1)
+        colours = np.round(bar[low] + (bar[high] - bar[low]) * (t - low)[:, None]).astype(np.uint8)
+        strip.paste(Image.fromarray(np.repeat(colours[None], int(0.7 * line), axis=0)), (margin, y))
+        y += line
+        for k, tick in enumerate(legend.ticks):
+            x = margin + span * k / max(len(legend.ticks) - 1, 1)
+            left = x - draw.textlength(tick, font=font) * (k / max(len(legend.ticks) - 1, 1))
+            draw.text((left, y), tick, fill=text_colour, font=font)
+        y += line
+    if legend is not None and legend.swatches:
+        x = margin
+        for colour, name in legend.swatches:
+            draw.rectangle((x, y + 2, x + line - 6, y + line - 4), fill=tuple(colour))
+            x += line - 2
+            if name:
+                draw.text((x, y), name, fill=text_colour, font=font)
+                x += draw.textlength(name, font=font) + line // 2
+        y += line
+    if legend is not None:
+        draw.text((margin, y), legend.text, fill=text_colour, font=font)
+        y += line
+    if caption:
+        draw.text((margin, y), caption, fill=text_colour, font=font)
+    return np.concatenate([image[..., :3], np.asarray(strip)], axis=0)
+
+
 @dataclass(frozen=True)
 class Camera:
     """A camera given on the command line: ``AZIMUTH,ELEVATION[,ZOOM]`` in degrees."""
@@ -266,8 +328,10 @@ def screenshot(
     contacts=None,
     species=None,
     timeout: float = 600.0,
+    caption: str | None = None,
 ) -> dict:
-    """Write a PNG of the pile; returns timings in seconds (``scene``, ``browser``, ``render``)."""
+    """Write a PNG of the pile (with a ``caption``: and the colour mode's legend, in the strip
+    of `annotate` below it); returns timings in seconds (``scene``, ``browser``, ``render``)."""
 
     camera = camera or Camera()
     top = float(np.max(centres[:, 2] + radii)) if len(radii) else 0.0
@@ -278,8 +342,8 @@ def screenshot(
     server = _private_server()
     try:
         configure_for_export(server)
-        build_pile(server, centres, radii, particle, box, colour=colour, contacts=contacts,
-                   species=species, material="standard", unit=unit)
+        streamer = build_pile(server, centres, radii, particle, box, colour=colour, contacts=contacts,
+                              species=species, material="standard", unit=unit)
         set_camera_range(server.initial_camera, view, extent)
         server.initial_camera.position = view.position
         server.initial_camera.look_at = view.look_at
@@ -293,6 +357,11 @@ def screenshot(
             t3 = time.monotonic()
     finally:
         _stop(server)
+    if caption is not None:
+        from .colours import legend
+
+        radius = float(np.max(radii)) if len(radii) else None
+        image = annotate(image, legend(streamer.colouring, radius), caption)
     write_png(out, image)
     return {"scene": t1 - t0, "browser": t2 - t1, "render": t3 - t2, "spheres": len(radii)}
 
@@ -341,9 +410,12 @@ def _private_server():
 
     import viser
 
+    from .gui import run_javascript
+
     with contextlib.redirect_stdout(io.StringIO()):
         server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
     server.scene.configure_default_lights(enabled=True, cast_shadow=False)
+    run_javascript(server, assets.read_text("view.js"))  # sphere points drawn as spheres (also offline)
     return server
 
 
@@ -488,10 +560,12 @@ class Exports:
             rgba = np.asarray(client.get_render(height, width, transport_format="png", timeout=300))
             keep = max(1, int(round(width * (1.0 - panel_fraction(width)))))
             image = composite(rgba[:, :keep])
+            if self.gui.png_annotated():
+                image = annotate(image, self.pile.legend(), self.caption())
             data = png_bytes(image)
             name = f"{self.download_stem()}-view.png"
             self._send(client, name, data)
-            self.gui.notify(client, "Saved the view", f"{name}, {keep} x {height} pixels")
+            self.gui.notify(client, "Saved the view", f"{name}, {image.shape[1]} x {image.shape[0]} pixels")
             return data
         except Exception as error:
             self._failed(client, "Saving the view failed", error)

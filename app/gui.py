@@ -37,6 +37,10 @@ REPLAY_PILE = {
     "solid": "solid, dimmed (may hide the particle)",
 }
 _REPLAY_PILE_BY_LABEL = {label: mode for mode, label in REPLAY_PILE.items()}
+REPLAY_FOLDER = "Descent replay"
+#: How the pile is shown around a selected particle (labels of the dropdown, in order).
+SELECTION_DISPLAY = {"pile": "with the pile", "alone": "alone", "ghost": "with the pile ghosted"}
+_SELECTION_DISPLAY_BY_LABEL = {label: mode for mode, label in SELECTION_DISPLAY.items()}
 
 
 @dataclass
@@ -112,12 +116,15 @@ class Gui:
             self.gui_frame = server.gui.add_button(
                 "Frame the pile", hint="move your camera to see the whole pile (and follow its top again)")
             self.gui_budget = server.gui.add_number(
-                "Spheres drawn as spheres", SPHERE_BUDGET, min=0, step=50_000,
-                hint="beyond this, the oldest (lowest) spheres are drawn as points; lower it in a browser without a GPU")
+                "Spheres drawn as meshes", SPHERE_BUDGET, min=0, step=50_000,
+                hint="beyond this, the oldest (lowest) spheres are drawn as shaded sphere points: the same look, "
+                "less work for the browser; lower it in a browser without a GPU")
             # hidden: each browser reports its WebGL renderer here (static/renderer.js)
             self.gui_renderer = server.gui.add_text("WebGL renderer", "", visible=False)
             self.gui_save_png = server.gui.add_button(
-                "Save view as PNG", hint="the 3D view alone, downloaded at once (software rendering: a few seconds)")
+                "Save view as PNG", hint="the 3D view, downloaded at once (software rendering: a few seconds)")
+            self.gui_png_annotated = server.gui.add_checkbox(
+                "PNG with colour bar and caption", True, hint="a strip below the view: the colours' legend and what the pile is")
             self.gui_save_html = server.gui.add_button("Export pile as offline HTML",
                                                        hint="one self-contained file that opens from disk")
             self.gui_save_pile = server.gui.add_button("Download pile (.npz)",
@@ -126,11 +133,14 @@ class Gui:
         # ---- the particle clicked in the view ----
         with server.gui.add_folder("Selected particle"):
             self.gui_selection = server.gui.add_markdown("Click a sphere in the view to select its particle.")
+            self.gui_selection_display = server.gui.add_dropdown(
+                "Show", tuple(SELECTION_DISPLAY.values()), initial_value=SELECTION_DISPLAY["pile"], disabled=True,
+                hint="the selected particle with the pile, alone, or with the pile ghosted")
             self.gui_replay_selected = server.gui.add_button("Replay this particle", disabled=True,
                                                              hint="re-simulate its descent on the pile it found")
 
         # ---- replay ----
-        with server.gui.add_folder("Descent replay", expand_by_default=False):
+        with server.gui.add_folder(REPLAY_FOLDER, expand_by_default=False):
             self.gui_trace_next = server.gui.add_button("Trace the next particle")
             self.gui_trace_index = server.gui.add_number("Particle #", 0, min=0, step=1)
             self.gui_trace_particle = server.gui.add_button("Trace this particle",
@@ -161,7 +171,7 @@ class Gui:
 
         # ---- help ----
         with server.gui.add_folder("Help", expand_by_default=False):
-            server.gui.add_markdown(assets.read_text("help.md"))
+            server.gui.add_markdown(help_markdown())
 
         run_javascript(server, assets.read_text("renderer.js").replace("__UUID__", self.gui_renderer._impl.uuid))
 
@@ -183,6 +193,8 @@ class Gui:
         )
         set_page_title_and_icon(self.server, "sdbd", assets.data_uri("favicon.svg"))
         run_javascript(self.server, assets.read_text("inputs.js"))
+        run_javascript(self.server, assets.read_text("view.js"))
+        run_javascript(self.server, assets.read_text("panels.js"))
 
     # ---- callbacks ------------------------------------------------------------------------------
 
@@ -221,6 +233,8 @@ class Gui:
         on(self.gui_save_html, lambda e: exports.pile_html(e.client), "on_click")
         on(self.gui_save_pile, lambda e: exports.pile_file(e.client), "on_click")
         on(self.gui_replay_selected, lambda e: selection.replay(e.client), "on_click")
+        on(self.gui_selection_display,
+           lambda e: selection.set_display(_SELECTION_DISPLAY_BY_LABEL[self.gui_selection_display.value]))
         on(self.gui_trace_next, lambda e: replays.trace_next(e.client), "on_click")
         on(self.gui_trace_particle, lambda e: replays.trace_particle(self.gui_trace_index.value, e.client), "on_click")
         on(self.gui_event, lambda e: replays.seek(self.gui_event.value))
@@ -256,6 +270,9 @@ class Gui:
     def replay_timing(self) -> tuple[float, int]:
         """Frames per second and frames per event of replay playback."""
         return max(1.0, float(self.gui_fps.value)), max(1, int(self.gui_frames_per_event.value))
+
+    def png_annotated(self) -> bool:
+        return bool(self.gui_png_annotated.value)
 
     def pile_mode(self) -> str:
         return _REPLAY_PILE_BY_LABEL[self.gui_replay_pile.value]
@@ -293,8 +310,29 @@ class Gui:
 
     def show_profile(self, z: np.ndarray, phi: np.ndarray, particles: int) -> None:
         """The φ(z) plot, titled with the particle count it belongs to."""
-        self.gui_phi_plot.data = (np.asarray(z, dtype=np.float64), np.asarray(phi, dtype=np.float64))
-        self.gui_phi_plot.title = f"packing fraction against height, at {particles:,} particles"
+        self._plot(self.gui_phi_plot, z, phi, f"packing fraction against height, at {particles:,} particles",
+                   floor=0.0)
+
+    def _plot(self, handle, x, y, title: str, floor: float | None = None) -> None:
+        """New data in a plot, with axes that fit it.
+
+        viser's plot keeps its axes' ranges when only its data change (the browser's chart is
+        updated without rescaling), so a curve that grew out of its first ranges is drawn
+        off the axes, a blank plot. Each update therefore gives the ranges of the data
+        (``floor``: the y axis starts there) with the data, in one message batch: the chart is
+        rebuilt with them."""
+        x = np.asarray(x, dtype=np.float64)
+        y = np.asarray(y, dtype=np.float64)
+        finite = np.isfinite(y)
+        low = floor if floor is not None else (float(np.min(y[finite])) if finite.any() else 0.0)
+        high = float(np.max(y[finite])) if finite.any() else 1.0
+        pad = 0.06 * (high - low) if high > low else max(abs(high), 1.0) * 0.06
+        x_range = (float(x[0]), float(x[-1])) if len(x) and x[-1] > x[0] else (0.0, 1.0)
+        with self.server.atomic():
+            handle.data = (x, y)
+            handle.scales = {"x": {"time": False, "range": x_range},
+                             "y": {"range": (low if floor is not None else low - pad, high + pad)}}
+            handle.title = title
 
     def show_legend(self, html: str) -> None:
         self.gui_legend.content = html
@@ -334,6 +372,11 @@ class Gui:
         """Fill the deposition's fields from ``settings`` (a pile started or opened)."""
         self.form.show(settings, (lambda p: p) if uploads is None else uploads.name_of)
 
+    def show_selection_display(self, mode: str, enabled: bool) -> None:
+        with self._quietly():
+            self.gui_selection_display.value = SELECTION_DISPLAY[mode]
+            self.gui_selection_display.disabled = not enabled
+
     def show_selection(self, markdown: str, replayable: bool) -> None:
         self.gui_selection.content = markdown
         self.gui_replay_selected.disabled = not replayable
@@ -350,8 +393,14 @@ class Gui:
             self.gui_event.max = max(1, n_events)
             self.gui_event.value = 0
             self.gui_playing.value = False
-        self.gui_height_plot.data = (np.arange(len(heights), dtype=np.float64), np.asarray(heights, dtype=np.float64))
+        self._plot(self.gui_height_plot, np.arange(len(heights), dtype=np.float64), heights,
+                   "centre-of-mass height after each event")
         self.gui_height_plot.visible = True
+
+    def reveal_replay(self, clients) -> None:
+        """Open the *Descent replay* folder in each of ``clients`` and scroll to it."""
+        for client in clients:
+            run_javascript_in(client, f"window.__sdbdReveal && window.__sdbdReveal({json.dumps(REPLAY_FOLDER)});")
 
     def show_replay_position(self, after_events: int) -> None:
         with self._quietly():
@@ -377,6 +426,18 @@ class Gui:
             self.gui_trace_index.value = int(particle)
 
 
+def help_markdown() -> str:
+    """The in-app help (static/help.md) with the shape library's shapes and parameters, from the
+    registry (`sdbd.shape_library.LIBRARY`)."""
+    from sdbd.shape_library import LIBRARY
+
+    lines = []
+    for name, entry in LIBRARY.items():
+        parameters = "; ".join(f"*{p.name}* {p.meaning} (default {p.default:g})" for p in entry.parameters)
+        lines.append(f"  - **{name}**: {entry.description}" + (f"; {parameters}" if parameters else ""))
+    return assets.read_text("help.md").replace("{library}", "\n".join(lines))
+
+
 def run_javascript(server, source: str) -> None:
     """Run ``source`` in every browser, now and in those that connect later.
 
@@ -386,6 +447,16 @@ def run_javascript(server, source: str) -> None:
     from viser import _messages
 
     server.gui._websock_interface.queue_message(_messages.RunJavascriptMessage(source=source))
+
+
+def run_javascript_in(client, source: str) -> None:
+    """Run ``source`` in one browser now (not in those that connect later)."""
+    from viser import _messages
+
+    try:
+        client._websock_connection.queue_message(_messages.RunJavascriptMessage(source=source))
+    except Exception:  # a client that just left
+        log.debug("javascript for a leaving client dropped", exc_info=True)
 
 
 def set_page_title_and_icon(server, title: str, icon_uri: str) -> None:

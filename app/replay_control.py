@@ -219,6 +219,7 @@ class ReplayControl:
             self.gui.show_message(f"Replay of {replay.summary()}. Press **Resume** or **Close replay** to go on.")
         pile.streamer.flush()
         self._focus(replay)
+        self.gui.reveal_replay(self.camera.clients())
         self._on_change()
         return replay
 
@@ -276,7 +277,7 @@ class ReplayControl:
     def _follow(self, replay: Replay, position: float) -> None:
         """Move each camera by the particle's displacement since the last frame (keeps the
         user's angle and distance)."""
-        cm = replay.spheres_at(position).mean(axis=0)
+        cm = self.state.scene.drawn_centre(position)
         for client in self.camera.clients():
             last = self._camera_cm.get(client.client_id)
             self._camera_cm[client.client_id] = cm

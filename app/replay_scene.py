@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .framing import UNIT
-from .scene import unit_sphere
+from .scene import unit_sphere, whole_images
 
 
 PARTICLE_COLOUR = (24, 64, 200)
@@ -24,6 +24,9 @@ AXIS_COLOUR = (20, 150, 60)
 GHOST_COLOUR = (196, 198, 204)
 GHOST_OPACITY = 0.3
 _HIGHLIGHTS = 4  # three contacts and the sphere the event ends on
+#: Copies of the replayed particle drawn at most: itself and the periodic images that reach into
+#: the cell (three more at a corner of the cell).
+IMAGES = 4
 
 
 @dataclass(frozen=True)
@@ -86,13 +89,14 @@ class ReplayScene:
         self.extent = float(np.max(np.linalg.norm(replay.offsets, axis=1) + radii)) if len(radii) else 1.0
         vertices, faces = unit_sphere(2)
         k = len(radii)
-        identity = np.tile(np.array([1.0, 0.0, 0.0, 0.0], dtype=np.float32), (k, 1))
+        identity = np.tile(np.array([1.0, 0.0, 0.0, 0.0], dtype=np.float32), (IMAGES * k, 1))
+        positions, scales, _ = self._images(0.0)
         self.particle = server.scene.add_batched_meshes_simple(
             f"{name}/particle", vertices, faces,
             batched_wxyzs=identity,
-            batched_positions=(replay.spheres_at(0) * unit).astype(np.float32),
-            batched_scales=(radii * unit).astype(np.float32),
-            batched_colors=np.tile(np.array(PARTICLE_COLOUR, dtype=np.uint8), (k, 1)),
+            batched_positions=positions,
+            batched_scales=scales,
+            batched_colors=np.tile(np.array(PARTICLE_COLOUR, dtype=np.uint8), (IMAGES * k, 1)),
             lod="off", cast_shadow=False, receive_shadow=False,
         )
         self.highlight = server.scene.add_batched_meshes_simple(
@@ -137,15 +141,36 @@ class ReplayScene:
                     opacity=GHOST_OPACITY, lod="off", cast_shadow=False, receive_shadow=False,
                 )
 
+    def _images(self, position: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The particle at ``position`` drawn whole (`sdbd.app.scene.whole_images`): ``IMAGES``
+        copies of its K spheres, unused ones of zero size. Returns the copies' positions and
+        scales (scene units) and the copy in the cell's sphere centres (engine units)."""
+        replay = self.replay
+        world = replay.pose_at(position).spheres(replay.offsets)  # one rigid body, not wrapped
+        radii = np.asarray(replay.radii, dtype=np.float64)
+        k = len(radii)
+        positions = np.zeros((IMAGES * k, 3), dtype=np.float32)
+        scales = np.zeros(IMAGES * k, dtype=np.float32)
+        copies = whole_images(world, radii, replay.box, unwrap=False, most=IMAGES)
+        for j, image in enumerate(copies):
+            positions[j * k:(j + 1) * k] = image * self.unit
+            scales[j * k:(j + 1) * k] = radii * self.unit
+        return positions, scales, copies[0]
+
+    def drawn_centre(self, position: float) -> np.ndarray:
+        """Where the particle is drawn at ``position``: the centre of its copy in the cell
+        (engine units; a camera following it follows this)."""
+        return self._images(position)[2].mean(axis=0)
+
     def show(self, position: float, moment: Moment) -> None:
         """Move the particle to timeline ``position`` (events, fractional within an event) and
         show ``moment``'s highlights, axis and label."""
-        world = self.replay.spheres_at(position)
-        spheres = (world * self.unit).astype(np.float32)
-        colours = np.tile(np.array(PARTICLE_COLOUR, dtype=np.uint8), (len(spheres), 1))
+        spheres, sizes, world = self._images(position)
+        k = len(self.replay.radii)
+        colours = np.tile(np.array(PARTICLE_COLOUR, dtype=np.uint8), (IMAGES * k, 1))
         for d in moment.own_contacts:
-            if 0 <= d < len(colours):
-                colours[d] = OWN_CONTACT_COLOUR
+            if 0 <= d < k:
+                colours[d::k] = OWN_CONTACT_COLOUR
         positions = np.zeros((_HIGHLIGHTS, 3), dtype=np.float32)
         scales = np.zeros(_HIGHLIGHTS, dtype=np.float32)
         highlight_colours = np.tile(np.array(CONTACT_COLOUR, dtype=np.uint8), (_HIGHLIGHTS, 1))
@@ -163,6 +188,7 @@ class ReplayScene:
         centre = world.mean(axis=0)
         with self.server.atomic():
             self.particle.batched_positions = spheres
+            self.particle.batched_scales = sizes
             self.particle.batched_colors = colours
             self.highlight.batched_positions = positions
             self.highlight.batched_scales = scales
@@ -179,8 +205,8 @@ class ReplayScene:
                 point, direction = moment.axis
                 half = 1.6 * self.extent
                 ends = np.array([[point - half * direction, point + half * direction]])
-                if self.replay.box is not None:  # beside the drawn (wrapped) particle
-                    shift = centre - self.replay.pose_at(position).spheres(self.replay.offsets).mean(axis=0)
+                if self.replay.box is not None:  # beside the drawn particle (moved into the cell)
+                    shift = world.mean(axis=0) - self.replay.pose_at(position).spheres(self.replay.offsets).mean(axis=0)
                     ends = ends + shift
                 self.axis.points = (ends * self.unit).astype(np.float32)
             self.axis.visible = moment.axis is not None

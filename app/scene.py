@@ -54,6 +54,35 @@ def cell_segments(box: tuple[float, float], height: float) -> np.ndarray:
     return np.array(segments, dtype=np.float32)
 
 
+def whole_images(centres: np.ndarray, radii: np.ndarray, box: tuple[float, float] | None,
+                 unwrap: bool = True, most: int = 4) -> list[np.ndarray]:
+    """One rigid particle drawn whole in a periodic cell: its spheres (centres (K, 3), each
+    wrapped into the cell or not) as one body whose centre lies in the cell, and its periodic
+    images (shifted by a period in x, y or both) that reach into the cell, at most ``most``
+    copies in all, each (K, 3). ``unwrap``: first join spheres wrapped one by one (minimum image
+    from the first sphere; a particle is narrower than half the cell)."""
+    centres = np.asarray(centres, dtype=np.float64).reshape(-1, 3)
+    radii = np.asarray(radii, dtype=np.float64).reshape(-1)
+    if box is None or not len(radii):
+        return [centres]
+    lx, ly = box
+    body = centres.copy()
+    if unwrap:
+        delta = body[:, :2] - body[0, :2]
+        body[:, 0] -= lx * np.round(delta[:, 0] / lx)
+        body[:, 1] -= ly * np.round(delta[:, 1] / ly)
+    centre = body.mean(axis=0)
+    main = body - np.array([lx * np.floor(centre[0] / lx), ly * np.floor(centre[1] / ly), 0.0])
+    copies = [main]
+    for dx, dy in ((lx, 0.0), (-lx, 0.0), (0.0, ly), (0.0, -ly), (lx, ly), (lx, -ly), (-lx, ly), (-lx, -ly)):
+        image = main + np.array([dx, dy, 0.0])
+        reaches = ((image[:, 0] + radii > 0) & (image[:, 0] - radii < lx)
+                   & (image[:, 1] + radii > 0) & (image[:, 1] - radii < ly))
+        if reaches.any() and len(copies) < most:
+            copies.append(image)
+    return copies
+
+
 def first_hit(centres: np.ndarray, radii: np.ndarray, origin, direction) -> int | None:
     """Index of the first sphere (centres (N, 3), radii (N,)) the ray ``origin + s direction``,
     s > 0, meets; None when it meets none."""
@@ -75,6 +104,10 @@ def first_hit(centres: np.ndarray, radii: np.ndarray, origin, direction) -> int 
 
 
 # --------------------------------------------------------------------------- particle preview
+
+
+#: The preview's radius, a fraction of the cell's side.
+PREVIEW_SIZE = 0.15
 
 
 class ParticlePreview:
@@ -99,7 +132,7 @@ class ParticlePreview:
         centres = np.asarray(centres, dtype=np.float64).reshape(-1, 3)
         radii = np.asarray(radii, dtype=np.float64).reshape(-1)
         reach = float(np.max(np.linalg.norm(centres, axis=1) + radii))
-        size = 0.1 * min(box)  # the preview's radius in the scene, engine units
+        size = PREVIEW_SIZE * min(box)  # the preview's radius in the scene, engine units
         scale = size / reach
         place = np.array([-1.4 * size, -1.4 * size, max(float(top), 0.0) + 1.15 * size])
         low, high = place - 1.15 * size, place + 1.15 * size
@@ -149,11 +182,12 @@ def _box_edges(low, high) -> np.ndarray:
 @dataclass
 class _Chunk:
     start: int
-    handle: object | None = None
+    handles: list = field(default_factory=list)  # one mesh node, or one sphere cloud per radius class
+    classes: list = field(default_factory=list)  # the chunk's sphere indices of each cloud
     sent: int = 0  # spheres the client has for this chunk
     colours_dirty: bool = False
     visible: bool = True
-    points: bool = False  # drawn as a point cloud (level of detail), not as meshes
+    impostors: bool = False  # drawn as shaded sphere points (the level of detail), not as meshes
 
 
 @dataclass
@@ -167,26 +201,48 @@ class StreamStats:
     sent_chunks: list[int] = field(default_factory=list)  # chunk indices of the last flush
 
 
-#: Points are not lit: darken them to about the mean shade of a lit sphere of the same colour.
-POINT_SHADE = 0.8
+#: Radius classes of a chunk drawn as sphere points: one point size per class, so a sphere's
+#: drawn radius is within this fraction of its own.
+RADIUS_CLASS_WIDTH = 0.02
+#: The marker in the node names of sphere points: static/spheres.js draws them as lit spheres
+#: (each point's normal and depth computed per pixel), the look of the meshes.
+SPHERES_MARKER = "_spheres_"
 
 
-def _point_shade(colours: np.ndarray) -> np.ndarray:
-    return np.round(colours * POINT_SHADE).astype(np.uint8)
+def radius_classes(radii: np.ndarray, width: float = RADIUS_CLASS_WIDTH) -> list[tuple[float, np.ndarray]]:
+    """Groups of spheres of about one radius: ``[(radius, indices), ...]``; each sphere's radius
+    is within ``width`` (relative) of its group's."""
+    radii = np.asarray(radii, dtype=np.float64)
+    if not len(radii):
+        return []
+    distinct = np.unique(radii)
+    if len(distinct) <= 8:
+        return [(float(r), np.flatnonzero(radii == r)) for r in distinct]
+    key = np.floor(np.log(radii / radii.min()) / np.log1p(2 * width)).astype(np.int64)
+    out = []
+    for k in np.unique(key):
+        members = np.flatnonzero(key == k)
+        out.append((float(np.sqrt(radii[members].min() * radii[members].max())), members))
+    return out
 
 
 class SphereStreamer:
-    """A growing set of spheres shown as fixed-size chunks of batched icospheres.
+    """A growing set of spheres shown as fixed-size chunks.
 
-    ``append`` and the colour/visibility setters only change arrays and mark chunks dirty (any
-    thread); ``flush`` sends the dirty chunks (one thread at a time). Thread-safe.
+    The newest chunks (the top of the pile: what a view sees most), up to ``sphere_budget``
+    spheres, are batched meshes of a unit icosphere; older ones are drawn as points that the
+    page's script (``static/spheres.js``) shades as lit spheres of their exact radius (and
+    depth), so that every sphere looks the same whatever its level of detail, at a vertex per
+    sphere instead of 80 triangles. ``append`` and the colour/visibility setters only change
+    arrays and mark chunks dirty (any thread); ``flush`` sends the dirty chunks (one thread at a
+    time). Thread-safe.
 
     Parameters
     ----------
     server : viser.ViserServer
     name : scene-tree prefix of the chunks.
     chunk_size : spheres per chunk (the most one update resends).
-    sphere_budget : spheres drawn as meshes at most (None: all); older chunks become points.
+    sphere_budget : spheres drawn as meshes at most (None: all); older chunks are sphere points.
     unit : scene units per engine unit.
     """
 
@@ -221,8 +277,7 @@ class SphereStreamer:
         self._limit: int | None = None  # show only the first spheres (replay of an old particle)
         self._dim = 0.0
         self._opacity: float | None = None
-        #: called with viser's click event when a sphere of the pile is clicked
-        self.on_click = None
+        self._hidden = False
 
     def _reset_arrays(self) -> None:
         self._centres = np.zeros((0, 3), dtype=np.float64)
@@ -297,11 +352,7 @@ class SphereStreamer:
             if n == 0:
                 return
             new = self._shade(self.colouring.colours(self._centres[:n], self._radii[:n], self._particle[:n]))
-            for chunk in self._chunks:
-                a, b = chunk.start, min(chunk.start + self.chunk_size, n)
-                if not np.array_equal(new[a:b], self._colours[a:b]):
-                    chunk.colours_dirty = True
-            self._colours[:n] = new
+            self._mark_colours(new)
 
     def set_colours(self, colours: np.ndarray) -> None:
         """Set explicit (N, 3) uint8 colours of all N spheres (until the next `recolour`)."""
@@ -309,11 +360,15 @@ class SphereStreamer:
             colours = np.asarray(colours, dtype=np.uint8).reshape(-1, 3)
             if len(colours) != self._count:
                 raise ValueError(f"{len(colours)} colours for {self._count} spheres")
-            for chunk in self._chunks:
-                a, b = chunk.start, min(chunk.start + self.chunk_size, self._count)
-                if not np.array_equal(colours[a:b], self._colours[a:b]):
-                    chunk.colours_dirty = True
-            self._colours[: self._count] = colours
+            self._mark_colours(colours)
+
+    def _mark_colours(self, colours: np.ndarray) -> None:
+        n = self._count
+        for chunk in self._chunks:
+            a, b = chunk.start, min(chunk.start + self.chunk_size, n)
+            if not np.array_equal(colours[a:b], self._colours[a:b]):
+                chunk.colours_dirty = True
+        self._colours[:n] = colours
 
     def set_dimmed(self, amount: float) -> None:
         """Blend all colours towards a light grey by ``amount`` in [0, 1] (0: normal)."""
@@ -322,18 +377,33 @@ class SphereStreamer:
             self.recolour()
 
     def set_opacity(self, opacity: float | None) -> None:
-        """Draw every chunk with ``opacity`` (None: opaque), e.g. a ghosted pile during a
-        replay. Sent at once (one small message per chunk)."""
+        """Draw the mesh chunks with ``opacity`` (None: opaque), e.g. a ghosted pile; the chunks
+        of sphere points (no opacity of their own) are hidden meanwhile. Sent at once (one small
+        message per chunk)."""
         with self._flush_lock, self._lock:
             self._opacity = opacity
             for chunk in self._chunks:
-                if chunk.handle is not None and not chunk.points:  # points stay opaque
-                    chunk.handle.opacity = opacity
+                for handle in chunk.handles:
+                    if chunk.impostors:
+                        handle.visible = opacity is None and chunk.visible and not self._hidden
+                    else:
+                        handle.opacity = opacity
+
+    def set_hidden(self, hidden: bool) -> None:
+        """Hide the whole pile (a particle shown alone), or show it again. Sent at once."""
+        with self._flush_lock, self._lock:
+            self._hidden = bool(hidden)
+            for chunk in self._chunks:
+                for handle in chunk.handles:
+                    handle.visible = chunk.visible and not self._hidden and not (
+                        chunk.impostors and self._opacity is not None)
 
     def pick(self, origin, direction) -> int | None:
         """Index of the first shown sphere the ray ``origin + s direction`` (s > 0, scene units)
         meets, or None."""
         with self._lock:
+            if self._hidden:
+                return None
             n = self._count if self._limit is None else min(self._count, self._limit)
             return first_hit(self._centres[:n] * self.unit, self._radii[:n] * self.unit, origin, direction)
 
@@ -362,21 +432,20 @@ class SphereStreamer:
         work = []
         n = self._count if self._limit is None else min(self._count, self._limit)
         meshes = len(self._chunks) if self.sphere_budget is None else max(1, -(-self.sphere_budget // self.chunk_size))
-        first_mesh = len(self._chunks) - meshes  # chunks before it are drawn as points
+        first_mesh = len(self._chunks) - meshes  # chunks before it are drawn as sphere points
         for index, chunk in enumerate(self._chunks):
             a = chunk.start
             b = max(a, min(a + self.chunk_size, n))
             visible = b > a
             if not visible:
-                if chunk.handle is not None and chunk.visible:
+                if chunk.handles and chunk.visible:
                     work.append((index, chunk, None, False, False))
                 continue
-            points = index < first_mesh
-            if points != chunk.points and chunk.handle is not None:  # replaced by the other kind
-                chunk.handle.remove()
-                chunk.handle = None
-            chunk.points = points
-            changed = b - a != chunk.sent or chunk.handle is None
+            impostors = index < first_mesh
+            if impostors != chunk.impostors and chunk.handles:  # replaced by the other kind
+                self._remove(chunk)
+            chunk.impostors = impostors
+            changed = b - a != chunk.sent or not chunk.handles
             if not changed and not chunk.colours_dirty and chunk.visible:
                 continue
             arrays = (
@@ -388,28 +457,30 @@ class SphereStreamer:
             chunk.colours_dirty = False
         return work
 
+    @staticmethod
+    def _remove(chunk: _Chunk) -> None:
+        for handle in chunk.handles:
+            try:
+                handle.remove()
+            except Exception:  # already gone (server reset)
+                pass
+        chunk.handles, chunk.classes = [], []
+
+    def _shown(self, chunk: _Chunk) -> bool:
+        return not self._hidden and not (chunk.impostors and self._opacity is not None)
+
     def _send(self, index, chunk, arrays, colours_only, visible) -> None:
         if not visible:
-            chunk.handle.visible = False
+            for handle in chunk.handles:
+                handle.visible = False
             chunk.visible = False
             return
         centres, radii, colours = arrays
         count = len(radii)
-        if chunk.points:
-            if chunk.handle is None or not colours_only:
-                chunk.handle = self.server.scene.add_point_cloud(
-                    f"{self.name}/chunk_{index:04d}", points=centres, colors=_point_shade(colours),
-                    point_size=float(2.0 * radii.mean()), point_shape="circle",
-                    point_shading="gradient", precision="float32")
-                self.stats.chunk_sends += 1
-                self.stats.spheres_sent += count
-            else:
-                chunk.handle.colors = _point_shade(colours)
-                self.stats.colour_sends += 1
-            if not chunk.visible:
-                chunk.handle.visible = True
-        elif chunk.handle is None:
-            chunk.handle = self.server.scene.add_batched_meshes_simple(
+        if chunk.impostors:
+            self._send_impostors(index, chunk, centres, radii, colours, colours_only)
+        elif not chunk.handles:
+            handle = self.server.scene.add_batched_meshes_simple(
                 f"{self.name}/chunk_{index:04d}",
                 self.vertices,
                 self.faces,
@@ -422,45 +493,60 @@ class SphereStreamer:
                 opacity=self._opacity,
                 cast_shadow=False,
                 receive_shadow=False,
+                visible=self._shown(chunk),
             )
-            chunk.handle.on_click(self._clicked)
+            chunk.handles = [handle]
             self.stats.chunk_sends += 1
             self.stats.spheres_sent += count
         elif colours_only:
+            (handle,) = chunk.handles
             with self.server.atomic():
-                chunk.handle.batched_colors = colours
+                handle.batched_colors = colours
                 if not chunk.visible:
-                    chunk.handle.visible = True
+                    handle.visible = self._shown(chunk)
             self.stats.colour_sends += 1
         else:
+            (handle,) = chunk.handles
             with self.server.atomic():
-                if len(chunk.handle.batched_positions) != count:
-                    chunk.handle.batched_wxyzs = np.tile(
-                        np.array([1.0, 0.0, 0.0, 0.0], dtype=np.float32), (count, 1)
-                    )
-                chunk.handle.batched_positions = centres
-                chunk.handle.batched_scales = radii
-                chunk.handle.batched_colors = colours
+                if len(handle.batched_positions) != count:
+                    handle.batched_wxyzs = np.tile(np.array([1.0, 0.0, 0.0, 0.0], dtype=np.float32), (count, 1))
+                handle.batched_positions = centres
+                handle.batched_scales = radii
+                handle.batched_colors = colours
                 if not chunk.visible:
-                    chunk.handle.visible = True
+                    handle.visible = self._shown(chunk)
             self.stats.chunk_sends += 1
             self.stats.spheres_sent += count
         chunk.sent = count
         chunk.visible = True
 
-    def _clicked(self, event) -> None:
-        if self.on_click is not None:
-            self.on_click(event)
+    def _send_impostors(self, index, chunk, centres, radii, colours, colours_only) -> None:
+        """A chunk as sphere points: one point cloud per radius class, its point size the
+        class's radius (viser's point size is half the drawn diameter)."""
+        if colours_only and chunk.handles:
+            with self.server.atomic():
+                for handle, members in zip(chunk.handles, chunk.classes):
+                    handle.colors = colours[members]
+                    if not chunk.visible:
+                        handle.visible = self._shown(chunk)
+            self.stats.colour_sends += 1
+            return
+        self._remove(chunk)
+        with self.server.atomic():
+            for k, (radius, members) in enumerate(radius_classes(radii)):
+                chunk.handles.append(self.server.scene.add_point_cloud(
+                    f"{self.name}/chunk_{index:04d}{SPHERES_MARKER}{k}", points=centres[members],
+                    colors=colours[members], point_size=radius, point_shape="circle",
+                    precision="float32", visible=self._shown(chunk)))
+                chunk.classes.append(members)
+        self.stats.chunk_sends += 1
+        self.stats.spheres_sent += len(radii)
 
     def clear(self) -> None:
         """Remove every chunk from the scene and forget all spheres."""
         with self._flush_lock, self._lock:
             for chunk in self._chunks:
-                if chunk.handle is not None:
-                    try:
-                        chunk.handle.remove()
-                    except Exception:  # already gone (server reset)
-                        pass
+                self._remove(chunk)
             self._chunks = []
             self._reset_arrays()
             self._limit = None

@@ -115,7 +115,7 @@ class App:
                                    replay=lambda index, client: self.replays.trace_particle(index, client))
         self.replays = ReplayControl(
             worker=self.worker, pile=pile_view, server=server, gui=gui, camera=self.camera,
-            lock=self.lock, guard=self.guarded, hide_selection=self.selection.hide_outline,
+            lock=self.lock, guard=self.guarded, hide_selection=self.selection.hide_highlight,
             on_change=lambda: self.run.refresh_status(force=True), stopping=self._stop.is_set)
         self.run = RunControl(worker=self.worker, pile=pile_view, gui=gui, camera=self.camera,
                               replays=self.replays, preview=self.preview, uploads=self.uploads,
@@ -128,7 +128,9 @@ class App:
         pile_view.on_new_scene += [self.selection.clear, self._replay_closed, self.camera.reset]
         pile_view.on_growth.append(self.camera.pile_grew)
         self.upload_guard = UploadGuard(server, lambda text: gui.show_message(text, "error")).install().start()
-        self.streamer.on_click = lambda event: self.guarded("select", self.selection.clicked, event)
+        # a click anywhere in the view picks the first sphere under the pointer (meshes and the
+        # sphere points alike: the pick is the server's, over the spheres shown)
+        server.scene.on_click()(lambda event: self.guarded("select", self.selection.clicked, event))
         server.on_client_connect(self.camera.connected)
         server.on_client_disconnect(self.camera.disconnected)
         pile_view.new_scene(config.cell.box, config.count)

@@ -108,9 +108,10 @@ class RunSettings:
         """The arguments of the equivalent ``sdbd deposit`` command (after ``deposit``)."""
         positional = [self.dphi, self.seed, self.n, self.particle, self.count, self.redrop, tag]
         options: list[str] = []
+        default = RunSettings()
         for option in OPTIONS:
             value = getattr(self, option.name)
-            if option.flag is None or value is None or value is False or value == ():
+            if option.flag is None or value is None or value == getattr(default, option.name):
                 continue
             if value is True:
                 options.append(option.flag)

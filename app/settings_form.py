@@ -19,6 +19,7 @@ import math
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 
 from sdbd import ConfigError
 from sdbd.shape_library import LIBRARY, parse_spec
@@ -27,6 +28,16 @@ from .settings import OPTIONS, RunSettings
 from .upload_files import Kept
 
 CLUSTER, MESH, MIXTURE = "cluster file", "mesh file", "mixture"
+#: The field of the form that offers each option of `sdbd.app.settings.OPTIONS` that has no
+#: generic field (``Option.widget``): a new option without a widget needs a line here.
+OPTION_FIELDS = {
+    "dphi": "gui_dphi", "seed": "gui_seed", "n": "gui_parameters", "particle": "gui_particle",
+    "count": "gui_count", "redrop": "gui_redrop", "custom": "gui_upload", "mesh": "gui_upload",
+    "size": "gui_mesh_size", "scale": "gui_mesh_scale", "spheres": "gui_mesh_spheres",
+    "precision": "gui_mesh_precision", "resolution": "gui_mesh_resolution",
+    "no_volume_match": "gui_mesh_match", "size_distribution": "gui_size_kind", "species": "rows",
+    "boundary": "gui_boundary",
+}
 PARTICLES = (*LIBRARY, CLUSTER, MESH, MIXTURE)
 """The particle dropdown: the library's shapes, then the particles made from files or species."""
 SIZE_KINDS = ("one size", "uniform", "normal", "lognormal", "table")
@@ -105,6 +116,8 @@ class SettingsForm:
             self.gui_mesh_size = gui.add_number(
                 "Size (diameter)", 0.0, min=0.0, step=10.0,
                 hint="diameter of the volume-equivalent sphere in the cell's units (0: the mesh's own units)")
+            self.gui_mesh_scale = gui.add_number(
+                "Scale", 0.0, min=0.0, step=0.1, hint="or scale the mesh's coordinates by this factor (0: use the size)")
             self.gui_mesh_spheres = gui.add_number(
                 "Spheres at most", 0, min=0, step=1, hint="0: as many as the precision needs")
             self.gui_mesh_precision = gui.add_number(
@@ -138,8 +151,11 @@ class SettingsForm:
         self.gui_size_mean = gui.add_number("Mean size", 1.0, min=0.0, step=0.05, visible=False)
         self.gui_size_spread = gui.add_number("Spread", 0.1, min=0.0, step=0.01, visible=False,
                                               hint="standard deviation of the size factor")
-        self.gui_size_table = gui.add_upload_button(
-            "Upload size table", icon=None, visible=False, hint="lines 'size fraction' (fractions sum to 1)")
+        # (viser's upload buttons ignore `visible`: a folder shows and hides this one)
+        with gui.add_folder("Size table", visible=False) as self.gui_size_table_folder:
+            self.gui_size_table = gui.add_upload_button(
+                "Upload size table", icon=None, hint="lines 'size fraction' (fractions sum to 1)")
+            self.gui_size_table_text = gui.add_markdown("No size table uploaded.")
         self.gui_dphi = gui.add_number("Δφ (rad)", 0.01, step=0.001, hint="finite rotation step, 0 < Δφ < π/2")
         self.gui_seed = gui.add_number("Seed", 1, step=1)
         self.gui_count = gui.add_number("Particles", 4000, step=100)
@@ -183,7 +199,7 @@ class SettingsForm:
         on(self.gui_size_table, lambda e: on_upload_sizes(self.gui_size_table.value.name, self.gui_size_table.value.content), "on_upload")
         on(self.gui_boundary_clear, lambda e: self.set_boundary(None), "on_click")
         on(self.gui_species_buttons, lambda e: self._species_button(e.target.value), "on_click")
-        for handle in (self.gui_mesh_size, self.gui_mesh_spheres, self.gui_mesh_precision,
+        for handle in (self.gui_mesh_size, self.gui_mesh_scale, self.gui_mesh_spheres, self.gui_mesh_precision,
                        self.gui_mesh_resolution, self.gui_mesh_match):
             on(handle, lambda e: on_mesh_options())
         for handle in self._all_value_fields():
@@ -206,7 +222,8 @@ class SettingsForm:
     def _all_value_fields(self) -> list:
         handles = [self.gui_particle, *self.gui_parameters.values(), self.gui_size_kind, self.gui_size_mean,
                    self.gui_size_spread, self.gui_dphi, self.gui_seed, self.gui_count, self.gui_cell,
-                   self.gui_redrop, *self.gui_generic.values(), self.gui_mesh_size, self.gui_mesh_spheres,
+                   self.gui_redrop, *self.gui_generic.values(), self.gui_mesh_size, self.gui_mesh_scale,
+                   self.gui_mesh_spheres,
                    self.gui_mesh_precision, self.gui_mesh_resolution, self.gui_mesh_match]
         for row in self.rows:
             handles += [row.shape, row.parameters, row.fraction, row.size]
@@ -228,7 +245,7 @@ class SettingsForm:
         kind = self.gui_size_kind.value
         self.gui_size_kind.visible = not mixture  # a mixture's sizes are per species
         self.gui_size_mean.visible = self.gui_size_spread.visible = not mixture and kind in ("uniform", "normal", "lognormal")
-        self.gui_size_table.visible = not mixture and kind == "table"
+        self.gui_size_table_folder.visible = not mixture and kind == "table"
         self.show_command()
 
     def _file_words(self, particle: str) -> str:
@@ -266,15 +283,17 @@ class SettingsForm:
         self.size_table = kept
         with self.quietly():
             self.gui_size_kind.value = "table"
-        self.gui_size_table.label = f"Size table: {kept.name} (upload another)"
+        self.gui_size_table_text.content = f"Size table: **{kept.name}**"
         self._show_fields()
 
     def mesh_options(self) -> dict:
         """The mesh conversion options as ``sdbd deposit``'s texts (`RunSettings` fields)."""
         size = float(self.gui_mesh_size.value or 0)
+        scale = float(self.gui_mesh_scale.value or 0)
         spheres = int(self.gui_mesh_spheres.value or 0)
         options = {
             "size": text(size) if size > 0 else None,
+            "scale": text(scale) if scale > 0 else None,
             "spheres": text(spheres) if spheres > 0 else None,
             "precision": None if float(self.gui_mesh_precision.value) == MESH_DEFAULTS["precision"]
             else text(float(self.gui_mesh_precision.value)),
@@ -365,18 +384,21 @@ class SettingsForm:
                     self._show_species(row, spec, fraction)
             elif settings.mesh or settings.custom:
                 path = settings.mesh or settings.custom
-                self.particle_file = Kept(path, names(path) or path)
+                self.particle_file = Kept(Path(path), names(path) or path)
                 self._file_is_mesh = bool(settings.mesh)
                 self.gui_particle.value = MESH if settings.mesh else CLUSTER
                 if settings.mesh:
                     self.gui_mesh_size.value = _number(settings.size, 0.0)
+                    self.gui_mesh_scale.value = _number(settings.scale, 0.0)
                     self.gui_mesh_spheres.value = int(_number(settings.spheres, 0))
                     self.gui_mesh_precision.value = _number(settings.precision, MESH_DEFAULTS["precision"])
                     self.gui_mesh_resolution.value = int(_number(settings.resolution, MESH_DEFAULTS["resolution"]))
                     self.gui_mesh_match.value = not settings.no_volume_match
             else:
                 self._show_library(settings.particle, settings.n)
-            self._show_size(settings.size_distribution)
+            self._show_size(settings.size_distribution, names)
+        self.set_boundary(Kept(Path(settings.boundary), names(settings.boundary) or settings.boundary)
+                          if settings.boundary else None)
         self._show_fields()
 
     def _show_library(self, spec: str, n: str) -> None:
@@ -412,7 +434,7 @@ class SettingsForm:
         row.size.value = size
         row.fraction.value = _number(fraction, 0.5)
 
-    def _show_size(self, distribution: str | None) -> None:
+    def _show_size(self, distribution: str | None, names) -> None:
         if not distribution:
             self.gui_size_kind.value = "one size"
             return
@@ -425,6 +447,10 @@ class SettingsForm:
             self.gui_size_spread.value = _number(spread, 0.1)
         elif kind == "table":
             self.gui_size_kind.value = "table"
+            path = rest[:-1].strip() if rest.endswith(")") else rest
+            if path:
+                self.size_table = Kept(Path(path), names(path) or path)
+                self.gui_size_table_text.content = f"Size table: **{self.size_table.name}**"
 
     def show_command(self) -> None:
         """The equivalent ``sdbd deposit`` command under the fields."""

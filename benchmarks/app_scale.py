@@ -1,5 +1,6 @@
-"""How a big pile is shown: server time to stream, bytes per sphere, and headless Chromium's time
-to draw it, with and without the level of detail (old chunks as points).
+"""How a big pile is shown: server time to stream, bytes per sphere, headless Chromium's time to
+draw it, and the time of one frame, with and without the level of detail (old chunks as sphere
+points).
 
     python benchmarks/app_scale.py [--spheres 1000000] [--budget 400000|none] [--timeout 600]
 
@@ -10,7 +11,9 @@ streamer and queue every chunk, and the bytes of the arrays queued (viser sends 
 raw binary buffers, so they are the message's bulk). Client side (Debian's /usr/bin/chromium,
 software WebGL: SwiftShader): the time from opening the page until two small renders in a row
 agree (the scene is drawn), and the page's main-thread stalls meanwhile (the longest wait for a
-trivial ``page.evaluate``).
+trivial ``page.evaluate``), then the time of one frame of the framed pile (three frames drawn
+and waited for, static/view.js's ``measure``): the figure the sphere budget of a browser without
+a GPU (`sdbd.app.run.SOFTWARE_SPHERE_BUDGET`) is chosen by, a frame under ~0.2 s.
 """
 
 from __future__ import annotations
@@ -65,13 +68,17 @@ def main() -> None:
     import viser
     from playwright.sync_api import sync_playwright
 
+    from sdbd.app import assets
     from sdbd.app.export import CHROMIUM, configure_for_export, free_port, render
-    from sdbd.app.scene import CellOutline, SphereStreamer, frame_pile
+    from sdbd.app.framing import frame_pile
+    from sdbd.app.gui import run_javascript
+    from sdbd.app.scene import CellOutline, SphereStreamer
 
     centres, radii, particle = pile(args.spheres)
     with contextlib.redirect_stdout(io.StringIO()):
         server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
     configure_for_export(server)
+    run_javascript(server, assets.read_text("view.js"))  # as the app: sphere points shaded as spheres
     counted = Bytes(server)
     t0 = time.perf_counter()
     streamer = SphereStreamer(server, "/pile", sphere_budget=budget)
@@ -81,8 +88,8 @@ def main() -> None:
     top = float(centres[:, 2].max() + 30)
     CellOutline(server, (3000.0, 3000.0), top)
     view = frame_pile((3000.0, 3000.0), top, aspect=4 / 3)
-    points = sum(1 for c in streamer._chunks if c.points)
-    print(f"{args.spheres:,} spheres, budget {budget}: {streamer.n_chunks} chunks ({points} as points); "
+    points = sum(1 for c in streamer._chunks if c.impostors)
+    print(f"{args.spheres:,} spheres, budget {budget}: {streamer.n_chunks} chunks ({points} as sphere points); "
           f"server: {t1 - t0:.2f} s to stream, {counted.total / args.spheres:.1f} bytes per sphere "
           f"({counted.total / 1e6:.1f} MB in {counted.messages} messages)", flush=True)
     if args.no_browser:
@@ -124,6 +131,12 @@ def main() -> None:
         if "done" in drawn:
             print(f"client: drawn after {drawn['done'] - t2:.1f} s (first preview after {drawn['first'] - t2:.1f} s); "
                   f"longest main-thread stall {max(stalls):.2f} s over {len(stalls)} probes", flush=True)
+            client = next(iter(server.get_clients().values()))
+            client.camera.position, client.camera.look_at = tuple(view.position), tuple(view.look_at)
+            time.sleep(2.0)
+            frames = page.evaluate("window.__sdbdView.measure(3)")
+            print(f"client: one frame of the framed pile (800 x 600) takes {min(frames) / 1000:.2f} s "
+                  f"(3 frames: {', '.join(f'{t / 1000:.2f}' for t in frames)} s)", flush=True)
         else:
             print(f"client: not drawn within {args.timeout:.0f} s ({drawn.get('error', 'still loading')}); "
                   f"longest main-thread stall {max(stalls):.2f} s", flush=True)

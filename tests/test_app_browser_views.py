@@ -206,7 +206,7 @@ def test_values_typed_fast_are_the_values_the_next_run_uses(browser, warm_numba)
         page, _ = open_page(browser, app)
         # this browser draws in software (SwiftShader): it says so, and fewer spheres are meshes
         wait_for(lambda: app.streamer.sphere_budget == SOFTWARE_SPHERE_BUDGET, timeout=30)
-        budget = page.get_by_role("textbox", name="Spheres drawn as spheres", exact=True)
+        budget = page.get_by_role("textbox", name="Spheres drawn as meshes", exact=True)
         wait_for(lambda: budget.input_value() == str(SOFTWARE_SPHERE_BUDGET), timeout=30)
         seed = page.get_by_role("textbox", name="Seed", exact=True)
         count = page.get_by_role("textbox", name="Particles", exact=True)

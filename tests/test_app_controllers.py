@@ -66,7 +66,8 @@ def test_run_control_starts_the_page_settings_and_refuses_a_bad_one(parts):
     wait_for(lambda: run.publish() == 0 and parts.pile.particles_shown == 6)
     assert parts.pile.streamer.count == 6 * 7
     assert parts.server.scene.shown("/pile/chunk_")  # the spheres reached the scene
-    assert any("done" in text for text, *_ in gui.said("show_status"))
+    # the status line is refreshed at most STATUS_RATE times a second: the next publish says done
+    wait_for(lambda: run.publish() == 0 and any("done" in text for text, *_ in gui.said("show_status")))
 
 
 def test_run_control_keeps_an_uploaded_cluster_and_previews_it(parts):

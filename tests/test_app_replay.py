@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from sdbd.app.framing import UNIT as UNIT_
 from sdbd.app.replay import Replay
 from sdbd.deposition import Config, Deposition
 from sdbd.descent.state import EVENT_NAMES
@@ -180,3 +181,30 @@ def test_timeline_words_and_highlights(traces):
                 point, direction = during.axis
                 assert np.linalg.norm(direction) == pytest.approx(1.0)
                 np.testing.assert_allclose(point, replay.motion(k).point)
+
+
+def test_a_particle_across_the_cell_boundary_is_drawn_whole(wrapped):
+    """Dropped at x = 5, the particle straddles the cell's x = 0 face: the replay draws it as
+    one rigid body with its centre in the cell and its periodic image across the face, each copy
+    whole (its spheres were wrapped one by one before: a sphere alone on the far side)."""
+    from sdbd.app.replay_control import moment
+    from sdbd.app.replay_scene import IMAGES, ReplayScene
+
+    from .fakes import FakeServer
+
+    replay = Replay(wrapped, (3000.0, 3000.0))
+    scene = ReplayScene(FakeServer(), replay, np.zeros((0, 3)), np.zeros(0))
+    k = len(replay.radii)
+    for position, copies in ((0.0, 2), (float(replay.n_events), None)):
+        scene.show(position, moment(replay, position)[1])
+        drawn = np.asarray(scene.particle.batched_positions, dtype=np.float64).reshape(IMAGES, k, 3) / UNIT_
+        used = np.asarray(scene.particle.batched_scales).reshape(IMAGES, k).any(axis=1)
+        body = replay.pose_at(position).spheres(replay.offsets)  # the rigid body, not wrapped
+        for copy in drawn[used]:  # each copy is the body shifted by whole periods
+            shift = (copy - body)[:, :2]
+            assert np.abs(shift - shift[0]).max() < 0.01
+            np.testing.assert_allclose(shift[0] / 3000.0, np.round(shift[0] / 3000.0), atol=1e-5)
+        centres = drawn[used].mean(axis=1)
+        assert ((centres[:, 0] >= 0) & (centres[:, 0] < 3000)).sum() == 1  # one copy has its centre in the cell
+        if copies is not None:
+            assert used.sum() == copies  # the particle and its image across x = 0

@@ -17,7 +17,15 @@ viser = pytest.importorskip("viser")
 from sdbd.app.export import free_port
 from sdbd.app.colours import UNKNOWN, colour_map, particle_colours
 from sdbd.app.framing import UNIT, frame_pile
-from sdbd.app.scene import CellOutline, SphereStreamer, cell_segments
+from sdbd.app.scene import (
+    RADIUS_CLASS_WIDTH,
+    SPHERES_MARKER,
+    CellOutline,
+    SphereStreamer,
+    cell_segments,
+    radius_classes,
+    whole_images,
+)
 
 
 @pytest.fixture(scope="module")
@@ -135,7 +143,7 @@ def test_chunk_boundaries(server, recorder):
     streamer.append(*_spheres(16, 1))  # sphere 16 opens chunk 2; chunks 0 and 1 stay as they are
     assert streamer.flush() == [2]
 
-    handles = [c.handle for c in streamer._chunks]
+    handles = [c.handles[0] for c in streamer._chunks]
     assert [len(h.batched_positions) for h in handles] == [8, 8, 1]
     assert np.allclose(handles[0].batched_positions, centres[:8] * UNIT, rtol=1e-6)
     assert np.allclose(handles[1].batched_positions[:7], centres[8:15] * UNIT, rtol=1e-6)
@@ -152,7 +160,7 @@ def test_colour_modes(server, recorder):
     recorder.take()
 
     def shown():
-        return np.concatenate([c.handle.batched_colors for c in streamer._chunks])
+        return np.concatenate([c.handles[0].batched_colors for c in streamer._chunks])
 
     assert np.array_equal(shown(), particle_colours(particle))
     assert len({tuple(c) for c in particle_colours(np.arange(10))}) == 10  # neighbours differ
@@ -190,7 +198,7 @@ def test_prefix_and_dimming(server, recorder):
     recorder.take()
     streamer.show_prefix(12)  # the pile as particle 12 found it
     streamer.flush()
-    handles = [c.handle for c in streamer._chunks]
+    handles = [c.handles[0] for c in streamer._chunks]
     assert [h.visible for h in handles] == [True, True, False, False]
     assert len(handles[1].batched_positions) == 2
     before = handles[0].batched_colors.copy()
@@ -235,27 +243,57 @@ def test_cell_outline_and_camera(server):
     assert np.isclose(np.linalg.norm(view.wxyz), 1.0)
 
 
-def test_beyond_the_sphere_budget_the_oldest_chunks_are_points(server, recorder):
+def test_beyond_the_sphere_budget_the_oldest_chunks_are_sphere_points(server, recorder):
     streamer = _streamer(server, chunk_size=100, sphere_budget=200)
     centres, radii, particle = _spheres(0, 450)
     streamer.append(centres, radii, particle)
     streamer.flush()
     made = ("PointCloudMessage", "BatchedMeshesMessage")
-    kinds = {m["name"].rsplit("/", 1)[-1]: m["type"] for m in recorder.take() if m["type"] in made}
+
+    def kinds(messages) -> dict:
+        """Kind of each chunk sent (its sphere points: one cloud per radius class)."""
+        out = {}
+        for m in messages:
+            if m["type"] in made:
+                chunk = m["name"].rsplit("/", 1)[-1].split(SPHERES_MARKER)[0]
+                out.setdefault(chunk, set()).add(m["type"])
+        return out
+
     # the last two chunks (the filling one included) hold the budget's 200 spheres
-    assert kinds == {"chunk_0000": "PointCloudMessage", "chunk_0001": "PointCloudMessage",
-                     "chunk_0002": "PointCloudMessage", "chunk_0003": "BatchedMeshesMessage",
-                     "chunk_0004": "BatchedMeshesMessage"}
-    cloud = streamer._chunks[0].handle
-    np.testing.assert_allclose(cloud.points, centres[:100] * UNIT, rtol=1e-6)
-    assert cloud.point_size == pytest.approx(2 * radii[:100].mean() * UNIT, rel=1e-6)
+    assert kinds(recorder.take()) == {"chunk_0000": {"PointCloudMessage"}, "chunk_0001": {"PointCloudMessage"},
+                                      "chunk_0002": {"PointCloudMessage"}, "chunk_0003": {"BatchedMeshesMessage"},
+                                      "chunk_0004": {"BatchedMeshesMessage"}}
+    chunk = streamer._chunks[0]
+    assert len(chunk.handles) > 1  # radii from 25 to 30: several classes of one point size each
+    drawn = np.concatenate([cloud.points for cloud in chunk.handles]) / UNIT
+    np.testing.assert_allclose(np.sort(drawn, axis=0), np.sort(centres[:100], axis=0), rtol=1e-6)
+    for cloud, members in zip(chunk.handles, chunk.classes):
+        # the point size is the radius (viser draws a point twice its size across)
+        np.testing.assert_allclose(radii[:100][members] * UNIT, cloud.point_size, rtol=2 * RADIUS_CLASS_WIDTH)
+        assert SPHERES_MARKER in cloud.name  # static/view.js shades these as spheres
     # the pile grows: the chunk that fell out of the budget becomes points, nothing else is resent
     streamer.append(*_spheres(450, 100))
     streamer.flush()
     sent = recorder.take()
-    kinds = {m["name"].rsplit("/", 1)[-1]: m["type"] for m in sent if m["type"] in made}
-    assert kinds == {"chunk_0003": "PointCloudMessage", "chunk_0005": "BatchedMeshesMessage"}
-    assert _chunk_names(sent) == {"chunk_0003", "chunk_0004", "chunk_0005"}  # 0004 was filling
+    assert kinds(sent) == {"chunk_0003": {"PointCloudMessage"}, "chunk_0005": {"BatchedMeshesMessage"}}
+    assert {n.split(SPHERES_MARKER)[0] for n in _chunk_names(sent)} == {"chunk_0003", "chunk_0004", "chunk_0005"}
+
+
+def test_radius_classes_and_whole_images():
+    radii = np.array([30.0, 30.0, 15.0, 30.0])
+    assert [(r, list(m)) for r, m in radius_classes(radii)] == [(15.0, [2]), (30.0, [0, 1, 3])]
+    many = np.linspace(20.0, 40.0, 50)
+    for radius, members in radius_classes(many):
+        assert np.all(np.abs(many[members] / radius - 1) <= RADIUS_CLASS_WIDTH)
+    # a dimer across x = 0 of a 600-wide cell, its spheres wrapped one by one
+    centres = np.array([[590.0, 300.0, 30.0], [20.0, 300.0, 30.0]])
+    copies = whole_images(centres, np.full(2, 30.0), (600.0, 600.0))
+    assert len(copies) == 2
+    for copy in copies:
+        assert copy[1, 0] - copy[0, 0] == pytest.approx(30.0)  # whole: its spheres side by side
+    assert sorted(copy[:, 0].mean() for copy in copies) == pytest.approx([5.0, 605.0])  # in the cell, and its image
+    inside = np.array([[300.0, 300.0, 30.0], [330.0, 300.0, 30.0]])
+    assert len(whole_images(inside, np.full(2, 30.0), (600.0, 600.0))) == 1
 
 
 def test_the_first_sphere_a_ray_meets():

@@ -72,7 +72,7 @@ def file_packing(path, per_particle: int = 13) -> Packing:
 
 def streamed(app) -> tuple[np.ndarray, np.ndarray]:
     """Centres and radii (engine units) of the instances the streamer sent to the scene."""
-    handles = [chunk.handle for chunk in app.streamer._chunks]
+    handles = [chunk.handles[0] for chunk in app.streamer._chunks]
     centres = np.concatenate([h.batched_positions for h in handles]) / UNIT
     radii = np.concatenate([h.batched_scales for h in handles]) / UNIT
     return centres, radii
@@ -377,7 +377,7 @@ def test_malformed_pile_file_shows_the_message_and_changes_nothing(app, position
     wait_for(lambda: app.worker.status().state == DONE)
     wait_for(lambda: app.run.publish() == 0 and app.streamer.count == 40 * 13)
     before = app.streamer.arrays()
-    run, chunks = app.worker.run_id, [chunk.handle for chunk in app.streamer._chunks]
+    run, chunks = app.worker.run_id, [chunk.handles[0] for chunk in app.streamer._chunks]
 
     upload(app.gui.gui_open, "../evil dir/bad.txt", b"0 0 30 30\n1 2 3\n")
     message = app.gui.gui_message.content
@@ -391,7 +391,7 @@ def test_malformed_pile_file_shows_the_message_and_changes_nothing(app, position
     assert "/tmp" not in message
 
     assert app.pile.opened is None and app.worker.run_id == run
-    assert [chunk.handle for chunk in app.streamer._chunks] == chunks
+    assert [chunk.handles[0] for chunk in app.streamer._chunks] == chunks
     for old, new in zip(before, app.streamer.arrays()):
         np.testing.assert_array_equal(old, new)
 
@@ -456,3 +456,21 @@ def test_selecting_a_particle_shows_what_the_engine_reported(app, positions_file
     app.selection.select(3)
     assert "read from a file: no descent record" in app.gui.gui_selection.content
     assert app.gui.gui_replay_selected.disabled
+
+
+def test_opening_a_downloaded_pile_sets_the_fields_to_its_parameters(tmp_path):
+    app = App(RunSettings(particle="cube", n="2", count="12", seed="7", dphi="0.02", cell="900"),
+              port=0, quiet=True, tick=0.05, analysis_interval=60.0)
+    try:
+        wait_for(lambda: app.worker.status().state == DONE)
+        data = app.exports.pile_file(None)
+        form = app.gui.form
+        form.gui_particle.value, form.gui_seed.value, form.gui_count.value = "rod", 1, 500
+        upload(app.gui.gui_open, "cubes.npz", data)
+        assert app.pile.opened is not None and app.pile.opened.name == "cubes.npz"
+        assert form.gui_particle.value == "cube" and form.gui_parameters[("cube", "n")].value == 2
+        assert (form.gui_seed.value, form.gui_count.value, form.gui_dphi.value, form.gui_cell.value) == (7, 12, 0.02, 900.0)
+        click(app.gui.gui_start)  # Start new pile makes that pile again
+        assert app.worker.config.seed == 7 and len(app.worker.config.shape.radii) == 8
+    finally:
+        app.close()

@@ -121,7 +121,7 @@ def test_a_cluster_upload_is_previewed_without_a_mesh():
 
 def _colours_by_particle(app) -> dict[int, set]:
     """Colours the streamer sent, per particle."""
-    colours = np.concatenate([chunk.handle.batched_colors for chunk in app.streamer._chunks])
+    colours = np.concatenate([chunk.handles[0].batched_colors for chunk in app.streamer._chunks])
     _, _, particle, _ = app.streamer.arrays()
     out: dict[int, set] = {}
     for p, c in zip(particle, colours):
