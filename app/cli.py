@@ -33,7 +33,7 @@ def _pile_arguments(parser: argparse.ArgumentParser, count: int) -> None:
 
 def _load_arguments(parser: argparse.ArgumentParser, what: str) -> None:
     parser.add_argument("--load", metavar="PILEFILE", help=f"{what} this pile file (.npz) or positions file (.gz ok) instead of depositing")
-    parser.add_argument("--per-particle", type=int, metavar="K", help="spheres per particle of a positions file (--load; default 1)")
+    parser.add_argument("--per-particle", type=int, metavar="K", help="spheres per particle of a positions file (--load; default: as the run's details/state<TAG> beside positions/positions<TAG> says, else 1)")
 
 
 def settings_from_args(args: argparse.Namespace) -> RunSettings:

@@ -433,7 +433,7 @@ def help_markdown() -> str:
 
     lines = []
     for name, entry in LIBRARY.items():
-        parameters = "; ".join(f"*{p.name}* {p.meaning} (default {p.default:g})" for p in entry.parameters)
+        parameters = "; ".join(f"*{p.name}* {p.meaning}, {p.allowed.removesuffix(' is allowed')} (default {p.default:g})" for p in entry.parameters)
         lines.append(f"  - **{name}**: {entry.description}" + (f"; {parameters}" if parameters else ""))
     return assets.read_text("help.md").replace("{library}", "\n".join(lines))
 

@@ -22,7 +22,7 @@ from sdbd import Config, ConfigError, Shape
 
 from .figures import RunLine, status_markdown
 from .pile_view import OpenedPile
-from .settings import RunSettings, describe_config, mesh_keywords
+from .settings import RunSettings, describe_config, mesh_options
 from .upload_files import convert_mesh, is_mesh, packing_from_upload, upload_metadata, upload_name
 from .worker import DONE, ERROR, IDLE, PAUSED, PAUSING, RUNNING, STARTING, STOPPED
 
@@ -225,7 +225,7 @@ class RunControl:
             if is_mesh(kept.name):
                 self.gui.show_message(f"Converting the mesh **{kept.name}**…")
                 with self.uploads.named(kept) as path:
-                    fit = convert_mesh(path, mesh_keywords(self.gui.mesh_options()))
+                    fit = convert_mesh(path, mesh_options(self.gui.mesh_options()))
                 shape, mesh = fit.shape, fit.mesh
             else:
                 with self.uploads.named(kept) as path:

@@ -64,6 +64,10 @@ OPTIONS: tuple[Option, ...] = (
     Option("species", "--species", "--species"),
     Option("boundary", "--boundary", "--boundary"),
     Option("rng", "--rng", "--rng", widget="choice", label="Random stream", choices=("reference", "numpy")),
+    # The container, floor and drop-source options of sdbd deposit (issue 21) join here: one
+    # Option each (a generic ``widget``, or a line in sdbd.app.settings_form.OPTION_FIELDS and
+    # its own fields) and one RunSettings field; serve, screenshot and the equivalent command
+    # follow from this list.
 )
 #: Options of ``sdbd deposit`` that are about its output files, not the pile: the app has none.
 DEPOSIT_ONLY = ("--pile", "--checkpoint", "--every", "--resume", "--quiet")
@@ -303,14 +307,13 @@ def add_run_arguments(parser: argparse.ArgumentParser, count: int) -> None:
         "--load, the periods LX LY of a positions file's cell (one value: square)")
 
 
-def mesh_keywords(options: dict) -> dict:
-    """The keywords of `sdbd.mesh.convert` for the mesh options of `RunSettings` (texts, as
-    ``sdbd deposit`` takes them), parsed as ``sdbd deposit`` parses them."""
-    from types import SimpleNamespace
+def mesh_options(options: dict):
+    """The `sdbd.mesh.MeshOptions` of the mesh options of `RunSettings` (texts, as ``sdbd
+    deposit`` takes them), parsed as ``sdbd deposit`` parses them."""
+    from sdbd.mesh import MeshOptions
 
-    from sdbd.mesh import conversion_options
-
-    return conversion_options(SimpleNamespace(**{name: options.get(name) for name in MESH_OPTIONS}))
+    numbers = {name: options.get(name) for name in MESH_OPTIONS if name != "no_volume_match"}
+    return MeshOptions.parse(**numbers, match_volume=not options.get("no_volume_match"))
 
 
 def cell_periods(args: argparse.Namespace) -> tuple[float, float] | None:

@@ -105,9 +105,9 @@ class SettingsForm:
         for name, entry in LIBRARY.items():
             for parameter in entry.parameters:
                 self.gui_parameters[(name, parameter.name)] = gui.add_number(
-                    parameter.name, parameter.default, min=parameter.lower, max=parameter.upper,
+                    parameter.name, parameter.default, min=_bound(parameter.low), max=_bound(parameter.high),
                     step=1 if parameter.integer else _step(parameter.default),
-                    hint=f"{name}: {parameter.meaning}", visible=False)
+                    hint=f"{name}: {parameter.meaning}, {parameter.allowed.removesuffix(' is allowed')}", visible=False)
         self.gui_upload = gui.add_upload_button(
             "Upload cluster or mesh", icon=None,
             hint="a text file, one sphere per line: x y z R ('#' comments), or a mesh (STL, OBJ, PLY; needs sdbd[mesh])")
@@ -467,6 +467,11 @@ class SettingsForm:
         for path, name in names.items():
             command = command.replace(path, name)
         self.gui_command.content = f"The same pile from a terminal (in this folder):\n\n`{command}`"
+
+
+def _bound(value: float) -> float | None:
+    """A parameter's range end as a number field's min or max (None: open-ended)."""
+    return float(value) if math.isfinite(value) else None
 
 
 def _step(default: float) -> float:

@@ -146,15 +146,16 @@ def mesh_support_problem() -> str | None:
     return None
 
 
-def convert_mesh(path: Path, options: dict):
-    """The `sdbd.mesh.MeshFit` of a mesh file with the conversion keywords ``options``;
-    `ConfigError` naming the mesh when the mesh extra needs a restart first."""
+def convert_mesh(path: Path, options=None):
+    """The `sdbd.mesh.MeshFit` of a mesh file with the `sdbd.mesh.MeshOptions` ``options``
+    (None: the defaults); `ConfigError` naming the mesh when the mesh extra needs a restart
+    first."""
     from sdbd.mesh import convert
 
     problem = mesh_support_problem()
     if problem is not None:
         raise ConfigError("mesh", path.name, problem)
-    return convert(path, **options)
+    return convert(path, options)
 
 
 # ---- piles ------------------------------------------------------------------------------------
@@ -183,10 +184,10 @@ def pile_file_species(path) -> tuple[np.ndarray, tuple[str, ...]] | None:
     ``sdbd deposit --pile`` (a mixture or a size distribution), or None (none recorded, or a
     positions file)."""
     from sdbd.packing_files import load_pile
+    from sdbd.reading import head
 
-    with open(path, "rb") as handle:
-        if handle.read(4) != b"PK\x03\x04":
-            return None
+    if head(path, "pile file") != b"PK\x03\x04":
+        return None
     _, metadata = load_pile(path)
     if "particle_species" not in metadata or "species" not in metadata:
         return None
@@ -197,10 +198,10 @@ def pile_file_species(path) -> tuple[np.ndarray, tuple[str, ...]] | None:
 def pile_file_metadata(path) -> dict:
     """The metadata a pile file records (empty for a positions file)."""
     from sdbd.packing_files import load_pile
+    from sdbd.reading import head
 
-    with open(path, "rb") as handle:
-        if handle.read(4) != b"PK\x03\x04":
-            return {}
+    if head(path, "pile file") != b"PK\x03\x04":
+        return {}
     return dict(load_pile(path)[1])
 
 

@@ -26,7 +26,9 @@ from pathlib import Path
 
 import numpy as np
 
+from .config import SIZE_TABLE_BYTES, parse_number
 from .errors import ConfigError
+from .reading import read_text
 from .shapes import Shape
 
 KINDS = ("uniform", "normal", "lognormal", "table")
@@ -183,10 +185,7 @@ class SpeciesDraw:
 def read_size_table(path: str | os.PathLike) -> SizeDistribution:
     """A size table file: lines ``size fraction`` ('#' comments, blank lines ignored)."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8", errors="replace")
-    except OSError as error:
-        raise ConfigError("size table", str(path), f"a readable file ({error.strerror})") from None
+    text = read_text(path, "size table", SIZE_TABLE_BYTES)
     sizes, fractions = [], []
     for number, raw in enumerate(text.splitlines(), start=1):
         fields = raw.split("#", 1)[0].split()
@@ -236,10 +235,11 @@ def _split_top(text: str) -> list[str]:
     return [p.strip() for p in parts if p.strip()]
 
 
-def parse_species(spec: str, fraction: str | float, n: int = 3, mesh_options: dict | None = None) -> Species:
+def parse_species(spec: str, fraction: str | float, n: int = 3) -> Species:
     """A species from its command-line spec and fraction: ``SHAPE[:key=value,...]`` with the
     shape's parameters (`sdbd.shape_library`), ``size=DIST`` for its size distribution, and for
-    ``mesh:path=FILE`` the conversion options of `sdbd.mesh.convert`."""
+    ``mesh:path=FILE`` the conversion options of `sdbd.mesh.MeshOptions` (``diameter`` for its
+    ``size``)."""
     from .shape_library import build
 
     text = str(spec).strip()
@@ -257,21 +257,18 @@ def parse_species(spec: str, fraction: str | float, n: int = 3, mesh_options: di
     except (TypeError, ValueError):
         raise ConfigError("species fraction", fraction, "a number in (0, 1]") from None
     if name.strip().lower() == "mesh":
-        from .mesh import convert
+        from .mesh import MeshOptions, convert
 
         if "path" not in parameters:
             raise ConfigError("species", spec, "mesh:path=FILE[,diameter=D,spheres=K]")
         path = parameters.pop("path")
-        options = dict(mesh_options or {})
+        options = {}
         for key, value_text in parameters.items():
             if key not in ("diameter", "scale", "spheres", "precision", "resolution"):
                 raise ConfigError(f"species {spec}", key, "mesh options: path, diameter, scale, spheres, precision, resolution")
-            try:
-                number = float(value_text)
-            except ValueError:
-                raise ConfigError(f"species {spec}: {key}", value_text, "a number") from None
-            options["size" if key == "diameter" else key] = int(number) if key in ("spheres", "resolution") else number
-        shape = convert(path, **options).shape
+            kind = int if key in ("spheres", "resolution") else float
+            options["size" if key == "diameter" else key] = parse_number(f"species {spec}: {key}", value_text, kind)
+        shape = convert(path, MeshOptions(**options)).shape
     else:
         shape = build(label, n)
     return Species(shape, value, size, label=text)

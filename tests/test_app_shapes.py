@@ -27,7 +27,7 @@ def test_every_library_shape_is_in_the_dropdown_and_builds():
 def shape_from_upload(name: str, content: bytes) -> Shape:
     """The shape an uploaded mesh becomes with the default conversion (as the page converts it)."""
     with uploaded(name, content, "mesh.stl") as path:
-        return convert_mesh(path, {}).shape
+        return convert_mesh(path).shape
 
 
 @pytest.mark.skipif(not mesh_available(), reason="needs sdbd[mesh]")
@@ -77,6 +77,7 @@ def _capsule_stl() -> bytes:
     return data.getvalue()
 
 
+@pytest.mark.slow  # a mesh conversion in the app
 @pytest.mark.skipif(not mesh_available(), reason="needs sdbd[mesh]")
 def test_app_shows_an_uploaded_mesh_and_its_cluster_until_a_pile_starts(warm_numba):
     from sdbd.app.server import App
@@ -222,7 +223,7 @@ def upload(name, content):
     path = pathlib.Path(tempfile.mkdtemp()) / name
     path.write_bytes(content)
     try:
-        return f"converted: {len(convert_mesh(path, {}).shape.radii)} spheres"
+        return f"converted: {len(convert_mesh(path).shape.radii)} spheres"
     except ConfigError as error:
         return f"refused: {error}"
 '''

@@ -9,9 +9,10 @@ import functools
 from numba.core.errors import TypingError
 
 import sdbd.app.server as server
-from sdbd.app.worker import ERROR, Worker, cannot_start
-from sdbd import Config, Shape
 from sdbd.app.settings import RunSettings
+from sdbd.app.worker import ERROR, Worker, cannot_start
+from sdbd.config import Config
+from sdbd.shape_library import sphere
 
 from .waiting import wait_for
 
@@ -47,12 +48,12 @@ def test_cannot_start_finds_import_and_compile_errors_in_the_chain():
 def test_worker_reports_a_start_failure_as_fatal():
     reports = []
     worker = Worker(deposition_factory=_NoLinearAlgebra, on_error=lambda *a: reports.append(a))
-    worker.start(Config(shape=Shape.sphere(), count=3))
+    worker.start(Config(shape=sphere(), count=3))
     wait_for(lambda: worker.status().state == ERROR)
     wait_for(lambda: reports)
     assert reports == [("ImportError: scipy 0.16+ is required for linear algebra", True)]
     worker = Worker(deposition_factory=_BadValue, on_error=lambda *a: reports.append(a))
-    worker.start(Config(shape=Shape.sphere(), count=3))
+    worker.start(Config(shape=sphere(), count=3))
     wait_for(lambda: len(reports) == 2)
     assert reports[1] == ("ValueError: a value the GUI can change", False)
 
