@@ -27,6 +27,9 @@ SELECTED_COLOUR = (255, 214, 0)
 HIGHLIGHT_SCALE = 1.04
 #: Opacity of the pile ghosted around a selected particle.
 GHOST_OPACITY = 0.18
+#: How far the pile's colours are blended towards grey while a particle is selected and shown
+#: with the pile: the highlight stands out also where the palette has a yellow of its own.
+SELECTED_DIM = 0.5
 
 
 class Selection:
@@ -66,6 +69,7 @@ class Selection:
         self.index = index
         copies = whole_images(centres[mine], radii[mine], pile.box)  # the particle whole, and its images
         self._highlight(np.concatenate(copies), np.tile(radii[mine], len(copies)))
+        pile.streamer.set_dimmed(SELECTED_DIM)
         record = pile.records.get(index)
         lines = [f"**particle {index:,}**"]
         top = float(np.max(centres[mine, 2] + radii[mine])) if mine.any() else None
@@ -126,6 +130,7 @@ class Selection:
     def hide_highlight(self) -> None:
         """Remove the highlight and show the pile again (a replay shows the particle itself)."""
         self._highlight(np.zeros((0, 3)), np.zeros(0))
+        self.pile.streamer.set_dimmed(0.0)
         if self.display != "pile":
             self.set_display("pile")
 

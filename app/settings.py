@@ -131,7 +131,14 @@ class RunSettings:
         arguments = self.deposit_arguments(tag)
         cut = arguments.index("--")
         ordered = arguments[cut + 1:] + arguments[:cut]  # positionals first, as people write it
-        return "sdbd deposit " + " ".join(shlex.quote(a) for a in ordered)
+        words = []
+        for argument in ordered:
+            flag, equals, value = argument.partition("=")
+            if argument.startswith("--") and equals and not value.startswith("-"):
+                words += [flag, value]  # --flag value, as people write it (a value like -1 keeps the =)
+            else:
+                words.append(argument)
+        return "sdbd deposit " + " ".join(shlex.quote(w) for w in words)
 
     def config(self) -> Config:
         """The validated `Config`, made as ``sdbd deposit`` makes it (`ConfigError` with the

@@ -214,17 +214,25 @@ def coloured(image: np.ndarray) -> int:
     return int(np.sum(rgb.max(axis=1) - rgb.min(axis=1) > 40))
 
 
+def yellow_mask(image: np.ndarray) -> np.ndarray:
+    """Where the image shows the selection's yellow, lit or in shade (the hue: red and green
+    high, blue low)."""
+    rgb = image.astype(int)
+    r, g, b = rgb[..., 0], rgb[..., 1], rgb[..., 2]
+    return (r > 40) & (g > 0.6 * r) & (g < 1.1 * r) & (b < 0.55 * r) & (rgb.max(axis=-1) - rgb.min(axis=-1) > 40)
+
+
 def yellow(image: np.ndarray) -> int:
-    """Pixels of the selection's yellow, lit or in shade (the hue: red and green high, blue low)."""
-    rgb = image.reshape(-1, 3).astype(int)
-    r, g, b = rgb[:, 0], rgb[:, 1], rgb[:, 2]
-    return int(np.sum((r > 40) & (g > 0.6 * r) & (g < 1.1 * r) & (b < 0.55 * r) & (rgb.max(axis=1) - rgb.min(axis=1) > 40)))
+    """Pixels of the selection's yellow."""
+    return int(yellow_mask(image).sum())
 
 
 def test_a_selected_particle_is_unmistakable(browser, finished, tmp_path):
-    """All spheres of the selected particle turn yellow; *alone* hides the pile, *ghosted*
+    """All spheres of the selected particle turn yellow and nothing else in the view looks like
+    them (the pile is dimmed: the palette's own yellow fades); *alone* hides the pile, *ghosted*
     shows the particle through it. (The translucent shell of before turned ~150 pixels yellow
-    or tinted, its front sphere only.)"""
+    or tinted, its front sphere only; without the dimming the palette's yellow particles looked
+    selected too.)"""
     app = finished
     page, client = open_page(browser, app)
     try:
@@ -242,8 +250,10 @@ def test_a_selected_particle_is_unmistakable(browser, finished, tmp_path):
         for name, image in (("selected", selected), ("alone", alone), ("ghosted", ghosted)):
             Image.fromarray(image).save(tmp_path / f"selection-{name}.png")  # to look at
         assert yellow(alone) > 150 and yellow(alone) > 0.8 * coloured(alone)  # the particle alone
-        turned = yellow(selected) - yellow(before)  # (the palette has a yellow too)
-        assert turned > 0.6 * yellow(alone), (turned, yellow(alone))  # its spheres are yellow where seen
+        assert yellow(before) > 0  # the palette has a yellow of its own
+        particle, shown = yellow_mask(alone), yellow_mask(selected)
+        assert (shown & particle).sum() > 0.6 * particle.sum(), ((shown & particle).sum(), particle.sum())  # its spheres, yellow where seen
+        assert (shown & ~particle).sum() < 0.25 * particle.sum(), ((shown & ~particle).sum(), particle.sum())  # nothing else
         assert yellow(ghosted) > 0.8 * yellow(alone)  # seen through the ghosted pile
         pile = np.abs(ghosted.astype(int) - alone.astype(int)).sum(axis=-1) > 20
         assert pile.sum() > 3 * yellow(alone)  # the pile is still there, ghosted

@@ -16,7 +16,7 @@ from sdbd.app.pile_view import PileView
 from sdbd.app.replay_control import ReplayControl
 from sdbd.app.run import RunControl
 from sdbd.app.scene import CellOutline, ParticlePreview, SphereStreamer
-from sdbd.app.selection import Selection
+from sdbd.app.selection import SELECTED_DIM, Selection
 from sdbd.app.settings import RunSettings
 from sdbd.app.upload_files import UploadFolder
 from sdbd.app.worker import DONE, Worker
@@ -134,12 +134,13 @@ def test_selection_highlights_every_sphere_of_the_particle():
     assert selection.select(1) == 1
     marker = server.scene.shown("/selected")["/selected"]
     assert len(marker.batched_positions) == 2  # both spheres of particle 1
+    assert pile.streamer._dim == SELECTED_DIM  # the rest of the pile dimmed meanwhile
     (text, replayable), = gui.said("show_selection")
     assert "particle 1" in text and replayable
     selection.replay(None)
     assert replayed == [1]
     selection.clear()
-    assert not server.scene.shown("/selected")
+    assert not server.scene.shown("/selected") and pile.streamer._dim == 0.0
 
 
 def test_replay_control_traces_shows_and_closes_without_a_server(warm_numba):

@@ -80,7 +80,14 @@ def test_the_equivalent_command_line():
     settings = RunSettings(particle="trimer:angle=90", count="200", seed="4",
                            species=(), size_distribution="uniform(1,0.1)")
     assert settings.deposit_command() == ("sdbd deposit 0.01 4 3 trimer:angle=90 200 1 page "
-                                          "'--size-distribution=uniform(1,0.1)'")
+                                          "--size-distribution 'uniform(1,0.1)'")
+    # the command runs as shown: the shell's words are deposit's arguments
+    import shlex
+
+    from sdbd.app.cli import build_parser
+
+    args = build_parser().parse_args(shlex.split(settings.deposit_command())[1:])
+    assert (args.size_distribution, args.particle, args.count) == ("uniform(1,0.1)", "trimer:angle=90", "200")
 
 
 # ---- the page against sdbd deposit ------------------------------------------------------------
