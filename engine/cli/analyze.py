@@ -62,8 +62,9 @@ def add_parser(subparsers) -> None:
 
 
 def say_per_particle(args: argparse.Namespace, packing) -> None:
-    """On stderr: how a positions file read without ``--per-particle`` was grouped into
-    particles (its state file's count, or one sphere each)."""
+    """On stderr, once the command has done its work (an error stays the only line): how a
+    positions file read without ``--per-particle`` was grouped into particles (its state file's
+    count, or one sphere each)."""
     import sys
 
     if args.per_particle is None and not is_pile_file(args.file):
@@ -206,7 +207,6 @@ def run(args: argparse.Namespace) -> int:
     if args.plots:
         outputs.probe("plots", str(Path(args.plots) / "phi_profile.png"))
     packing = read_packing(args.file, args.per_particle, args.cell)
-    say_per_particle(args, packing)
     analysis = analyse(packing)
     summary = analysis.summary()
     species = read_species(args.file)
@@ -229,4 +229,5 @@ def run(args: argparse.Namespace) -> int:
             raise ConfigError("plots", args.plots, f"a folder the plots can be written to ({outputs.failure(str(name), error)})") from None
         for path in written:
             console.print(f"wrote {path}")
+    say_per_particle(args, packing)
     return 0

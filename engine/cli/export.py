@@ -33,10 +33,10 @@ def run(args: argparse.Namespace) -> int:
     outputs.probe("out", args.out)
     outputs.check_distinct({"FILE": args.file, "out": args.out})
     packing = read_packing(args.file, args.per_particle, args.cell)
-    say_per_particle(args, packing)
     try:
         export(packing, args.out, format=args.format)
     except OSError as error:
         raise ConfigError("out", args.out, f"a file that can be written ({outputs.failure(args.out, error)})") from None
     print(f"wrote {args.out}: {packing.n_spheres} spheres, {packing.n_particles} particles")
+    say_per_particle(args, packing)
     return 0
