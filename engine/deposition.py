@@ -28,7 +28,7 @@ import numpy as np
 from .config import Config
 from .descent.batch import GROW, REDROP, STOP, Dropping, Outcomes, Particles, settle_many
 from .descent.settle import settle, start_height, wrapped_positions
-from .descent.state import COLLAPSED, STALLED, STATE, STOPPED, TRACE_EVENT, make_rules
+from .descent.state import COLLAPSED, STALLED, STATE, STOPPED, TRACE_EVENT, Body, make_rules
 from .errors import ConfigError
 from .packing import Packing
 from .pile import Pile
@@ -139,19 +139,14 @@ class Deposition:
                     np.empty((size, 3)), np.empty((size, 3, 3)),
                 )
             out_events, out_status, out_contacts, out_centre, out_rotation = self._batch_out
-            pile_size = np.array([self.pile.count, self.pile.top], dtype=np.float64)
-            first, base = self.settled, self.pile.count
-            pile = self.pile.kernel_arrays()
+            first = self.settled
             local, reason = settle_many(
-                Particles(block.offsets, block.radii, block.rotations, block.centres),
+                Particles(block.offsets, block.radii, block.rotations, block.centres, block.start),
                 first - block.start, min(stop, block.stop) - block.start,
                 Dropping(bool(self._single), bool(self.config.redrop), float(self.config.extent),
                          float(DROP_CLEARANCE)),
-                pile, pile_size, self.rules, self.stream.state, self.stop_flag, Outcomes(*self._batch_out),
+                self.pile.kernel_arrays(), self.rules, self.stream.state, self.stop_flag, Outcomes(*self._batch_out),
             )
-            self.pile.count = int(pile_size[0])
-            self.pile.top = float(pile_size[1])
-            pile.particle[base : self.pile.count] += block.start  # the kernel numbers them within the block
             upto = block.start + local
             mine = slice(first - block.start, local)
             self._events[first:upto] = out_events[mine]
@@ -307,12 +302,13 @@ class Deposition:
         while True:
             rotation = particle.rotation.copy()
             centre = particle.centre.copy()
-            centre[2] = start_height(particle.offsets, particle.radii, rotation, centre, self.pile.top, DROP_CLEARANCE)
+            body = Body(particle.offsets, particle.radii, rotation, centre)
+            centre[2] = start_height(body, self.pile.top, DROP_CLEARANCE)
             start_rotation, start_centre = rotation.copy(), centre.copy()
             trace_events = np.zeros(trace_rows, dtype=TRACE_EVENT)
             count = settle(
-                particle.offsets, particle.radii, rotation, centre, self._single_sphere(index), self.pile.kernel_arrays(),
-                self.rules, self.stream.state, states, trace_events, stop_flag,
+                body, self.pile.kernel_arrays(), self.rules, self.stream.state, self._single_sphere(index), states,
+                trace_events, stop_flag,
             )
             events += count
             status = int(states[0]["status"])
@@ -323,7 +319,7 @@ class Deposition:
             redrops += 1
             particle = self.source.redrop(self.particles[index])
         world = np.empty((len(particle.radii), 3))
-        wrapped_positions(particle.offsets, rotation, centre, self.pile.grid, world)
+        wrapped_positions(body, self.pile.grid, world)
         settled = Settled(
             index=index,
             centres=world,
