@@ -97,6 +97,8 @@ SIZE_TABLE_BYTES = 10_000_000
 """Largest size table read (``size fraction`` lines)."""
 SPEC_FILE_BYTES = 10_000_000
 """Largest sweep spec (TOML) read, and largest case record (``case.json``) of a sweep folder."""
+STATE_FILE_BYTES = 10_000_000
+"""Largest ``details/state<TAG>`` read for its particle count (one short line per run of a tag)."""
 MESH_FILE_BYTES = 2**28
 """Largest mesh file handed to trimesh (256 MiB: a binary STL of 5 million triangles)."""
 

@@ -133,6 +133,14 @@ ALIASES = {"0": "sphere", "1": "spiky", "2": "cube", "spherocylinder": "rod", "c
            "spiral": "helix", "hexapod": "spiky"}
 
 
+def library_help() -> str:
+    """The library's shapes and their parameters in one line, for ``--help`` texts:
+    ``sphere, spiky (n), cube (n), rod (aspect, spheres), ...``."""
+    return ", ".join(
+        name + (f" ({', '.join(p.name for p in entry.parameters)})" if entry.parameters else "")
+        for name, entry in LIBRARY.items())
+
+
 def _jittered_shape(name: str, centres, radii, centre_of_mass=None) -> Shape:
     """A jittered library shape, jitter 1e-4 of its smallest sphere diameter."""
     radii = np.asarray(radii, dtype=np.float64)
