@@ -14,7 +14,7 @@ from rich.table import Table
 from ..analysis import Analysis, analyse
 from ..atomic import atomic_write
 from ..errors import ConfigError
-from ..packing_files import load_pile, read_packing
+from ..packing_files import is_pile_file, load_pile, read_packing, spheres_per_particle
 from ..reading import head
 from ..segregation import SpeciesFigures, species_figures
 from . import outputs
@@ -61,6 +61,17 @@ def add_parser(subparsers) -> None:
     parser.add_argument("--plots", metavar="DIR", help="write phi(z), contact and orientation PNGs")
 
 
+def say_per_particle(args: argparse.Namespace, packing) -> None:
+    """On stderr, once the command has done its work (an error stays the only line): how a
+    positions file read without ``--per-particle`` was grouped into particles (its state file's
+    count, or one sphere each)."""
+    import sys
+
+    if args.per_particle is None and not is_pile_file(args.file):
+        print(f"sdbd {args.command}: {args.file}: {spheres_per_particle(args.file, packing.n_spheres)[1]}",
+              file=sys.stderr)
+
+
 def add_input_arguments(parser: argparse.ArgumentParser) -> None:
     """FILE, --per-particle and --cell: how to read a packing (shared with ``export``)."""
     parser.add_argument("file", metavar="FILE", help="pile file (.npz) or positions file (.gz ok)")
@@ -68,7 +79,8 @@ def add_input_arguments(parser: argparse.ArgumentParser) -> None:
         "--per-particle",
         type=int,
         metavar="K",
-        help="spheres per particle in a positions file (default 1; 13 for spiky n = 3)",
+        help="spheres per particle in a positions file (13 for spiky n = 3; default: as the run's "
+        "details/state<TAG> beside positions/positions<TAG> says, else 1)",
     )
     parser.add_argument(
         "--cell",
@@ -217,4 +229,5 @@ def run(args: argparse.Namespace) -> int:
             raise ConfigError("plots", args.plots, f"a folder the plots can be written to ({outputs.failure(str(name), error)})") from None
         for path in written:
             console.print(f"wrote {path}")
+    say_per_particle(args, packing)
     return 0
