@@ -94,27 +94,29 @@ def append_spheres(pile, centres, radii, particle):
 
 
 @njit(cache=True)
-def count_overlaps(pile, count, tolerance):
-    """Pairs ``i < j`` of the first ``count`` spheres of `PileArrays` ``pile`` with
-    ``|si - sj| < Ri + Rj - tolerance`` (minimum image in x, y), and their deepest overlap. A pair
-    that overlaps lies in neighbouring cells (cells are at least ``2 rmax`` wide), so each sphere
-    visits the 3 x 3 x 3 cells around its own (fewer distinct ones when a period holds fewer
-    than 3 cells). The walk is written out here (see `sdbd.neighbours`)."""
+def count_overlaps(pile, first, count, tolerance):
+    """Pairs ``i < j`` with ``first <= j < count`` of the spheres of `PileArrays` ``pile`` with
+    ``|si - sj| < Ri + Rj - tolerance`` (minimum image in x, y), and their deepest overlap: each of
+    the spheres ``first .. count-1`` against those before it, so counts of consecutive ranges add
+    up to the count of the whole pile. A pair that overlaps lies in neighbouring cells (cells are
+    at least ``2 rmax`` wide), so each sphere visits the 3 x 3 x 3 cells around its own (fewer
+    distinct ones when a period holds fewer than 3 cells). The walk is written out here (see
+    `sdbd.neighbours`)."""
     grid = pile.grid
     centres, radii, head, next_in_cell = pile.centres, pile.radii, pile.head, pile.next_in_cell
     cells_x, cells_y, cells_z = grid.cells_x, grid.cells_y, head.shape[2]
     pairs = 0
     worst = 0.0
-    for i in range(count):
-        ix, iy, iz = cell_of(centres[i, 0], centres[i, 1], centres[i, 2], grid)
+    for j in range(first, count):
+        jx, jy, jz = cell_of(centres[j, 0], centres[j, 1], centres[j, 2], grid)
         for sx in range(min(3, cells_x)):
-            cx = around(ix, sx, cells_x)
+            cx = around(jx, sx, cells_x)
             for sy in range(min(3, cells_y)):
-                cy = around(iy, sy, cells_y)
-                for cz in range(max(iz - 1, 0), min(iz + 2, cells_z)):
-                    j = head[cx, cy, cz]
-                    while j >= 0:
-                        if j > i and j < count:
+                cy = around(jy, sy, cells_y)
+                for cz in range(max(jz - 1, 0), min(jz + 2, cells_z)):
+                    i = head[cx, cy, cz]
+                    while i >= 0:
+                        if i < j:
                             dx = minimum_image(centres[j, 0] - centres[i, 0], grid.period_x)
                             dy = minimum_image(centres[j, 1] - centres[i, 1], grid.period_y)
                             dz = centres[j, 2] - centres[i, 2]
@@ -122,7 +124,7 @@ def count_overlaps(pile, count, tolerance):
                             if gap < -tolerance:
                                 pairs += 1
                                 worst = max(worst, -gap)
-                        j = next_in_cell[j]
+                        i = next_in_cell[i]
     return pairs, worst
 
 
@@ -210,11 +212,13 @@ class Pile:
         spheres it holds now never change."""
         return Packing(self.centres, self.radii, self.particle, self.box)
 
-    def overlaps(self, tolerance: float) -> tuple[int, float]:
+    def overlaps(self, tolerance: float, first: int = 0) -> tuple[int, float]:
         """``(pairs, worst)``: sphere pairs (minimum image) overlapping by more than
-        ``tolerance``, and the deepest overlap (0 for none). Found on the grid, without extra
-        memory; the same pairs as `sdbd.analysis.overlap_audit` counts."""
-        return count_overlaps(self.kernel_arrays(), self.count, float(tolerance))
+        ``tolerance``, and the deepest overlap (0 for none), of the pile or, from ``first`` on, of
+        the pairs whose later sphere is ``first`` or later (what spheres added since ``first``
+        add to the count). Found on the grid, without extra memory; the same pairs as
+        `sdbd.analysis.overlap_audit` counts."""
+        return count_overlaps(self.kernel_arrays(), int(first), self.count, float(tolerance))
 
     def reserve_height(self, z: float) -> None:
         """Grid cells up to height ``z``."""

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import re
 import signal
 import sys
 import threading
@@ -23,7 +24,10 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from ..atomic import append_line
 from ..checkpoint import load_checkpoint, save_checkpoint
-from ..config import CLUSTER_FILE_BYTES, MESH_FILE_BYTES, Cell, Config, default_input, parse_number, positions_text_limit
+from ..config import (
+    CLUSTER_FILE_BYTES, INPUT_FILE_BYTES, MESH_FILE_BYTES, SIZE_TABLE_BYTES, Cell, Config, default_input, parse_number,
+    positions_text_limit,
+)
 from ..deposition import Deposition
 from ..errors import ConfigError
 from ..mesh import MeshOptions, convert
@@ -33,6 +37,7 @@ from ..reading import file_digest
 from ..shape_library import library_help
 from ..shapes import Shape
 from . import outputs
+from .streaming import OverlapTally, PositionsWriter
 
 _POSITIONAL = (
     ("dphi", "Δφ step in radians, in (0, pi/2), e.g. 0.01"),
@@ -97,8 +102,8 @@ def add_mesh_arguments(parser, flag: str, text: str) -> None:
     group.add_argument("--no-volume-match", action="store_true", help="keep multisphere's radii (by default they are offset so the union has the mesh's volume)")
 
 
-def particle_configuration(args) -> tuple[dict, str]:
-    """The shape keywords of `Config` (shape, size, species) and an id for checkpoints."""
+def particle_configuration(args) -> tuple[dict, dict]:
+    """The shape keywords of `Config` (shape, size, species) and the mesh conversion options."""
     options = mesh_options(args)
     chosen = [flag for flag, value in (("--custom", args.custom), ("--mesh", args.mesh), ("--species", args.species)) if value]
     if len(chosen) > 1:
@@ -109,16 +114,13 @@ def particle_configuration(args) -> tuple[dict, str]:
     if args.species:
         n = parse_number("n", args.n, int)
         keywords["species"] = tuple(parse_species(spec, fraction, n) for spec, fraction in args.species)
-        shape_id = "species:" + ";".join(f"{spec}@{fraction}" for spec, fraction in args.species)
     elif args.mesh:
         fit = convert(args.mesh, options)
         keywords["shape"] = fit.shape
-        shape_id = "mesh:" + file_digest(args.mesh, "mesh", MESH_FILE_BYTES) + ":" + options.text()
         if not args.quiet:
             print("\n".join(f"mesh {args.mesh}: {line}" for line in fit.report.lines()), file=sys.stderr)
     elif args.custom:
         keywords["shape"] = Shape.from_file(args.custom)
-        shape_id = "custom:" + file_digest(args.custom, "custom", CLUSTER_FILE_BYTES)
     else:
         n = parse_number("n", args.n, int)
         text = str(args.particle).strip()
@@ -129,16 +131,37 @@ def particle_configuration(args) -> tuple[dict, str]:
             if error.parameter != "shape":
                 raise
             raise ConfigError("particle", text, "0 (sphere), 1 (spiky), 2 (cube) or " + error.allowed) from None
-        shape_id = f"{keywords['shape'].name}:{len(keywords['shape'].radii)}"
-        if not isinstance(particle, int):
-            shape_id = f"{text}:{n}"
     if args.size_distribution:
         size = parse_size(args.size_distribution)
         if args.species:
             raise ConfigError("size-distribution", args.size_distribution, "a size per species in a mixture (SHAPE:...,size=DIST)")
         keywords["size"] = size
-        shape_id += "|size:" + size.describe()
-    return keywords, shape_id
+    return keywords, options
+
+
+_MESH_IN_SPEC = re.compile(r"(?:^|[:,])\s*path\s*=\s*([^,]*)")
+"""The mesh file of a species spec ``mesh:path=FILE,...``."""
+
+
+def input_files(args, config: Config) -> dict[str, str]:
+    """The SHA-256 of every file the run read, by what it is: the input file, --custom, --mesh,
+    --boundary, each size table and each species' mesh (for a checkpoint's identity)."""
+    files = {}
+    if Path("input").exists() and not Path("input").is_dir():
+        files["input"] = file_digest("input", "input", INPUT_FILE_BYTES)
+    for name, path, limit in (("custom", args.custom, CLUSTER_FILE_BYTES), ("mesh", args.mesh, MESH_FILE_BYTES),
+                              ("boundary", args.boundary, positions_text_limit())):
+        if path:
+            files[name] = file_digest(path, name, limit)
+    sizes = [config.size] + [s.size for s in config.species]
+    for size in sizes:
+        if size is not None and size.kind == "table":
+            files[f"size table {size.source}"] = file_digest(size.source, "size table", SIZE_TABLE_BYTES)
+    for spec, _ in args.species or ():
+        if spec.strip().lower().startswith("mesh:"):
+            for path in _MESH_IN_SPEC.findall(spec.partition(":")[2]):
+                files[f"mesh {path.strip()}"] = file_digest(path.strip(), "species mesh", MESH_FILE_BYTES)
+    return files
 
 
 @contextlib.contextmanager
@@ -226,8 +249,9 @@ def run_in_worker(work, *args) -> None:
 
 
 def configuration(args: argparse.Namespace, cell: Cell | None = None) -> tuple[Config, dict, object]:
-    """The validated configuration, its fingerprint (for checkpoints) and the input file;
-    ``cell`` replaces the input file's cell (the app's square cell side)."""
+    """The validated configuration, what a checkpoint's identity adds to it (`sdbd.checkpoint`:
+    the digests of the files read, the mesh options) and the input file; ``cell`` replaces the
+    input file's cell (the app's square cell side)."""
     dphi = parse_number("dphi", args.dphi, float)
     seed = parse_number("seed", args.seed, int)
     count = parse_number("count", args.count, int)
@@ -237,12 +261,11 @@ def configuration(args: argparse.Namespace, cell: Cell | None = None) -> tuple[C
     inputs = default_input(".")
     if cell is not None:
         inputs = replace(inputs, cell=cell)
-    keywords, shape_id = particle_configuration(args)
-    boundary, boundary_id = None, None
+    keywords, options = particle_configuration(args)
+    boundary = None
     if args.boundary:
         fixed = read_positions(args.boundary, 1, inputs.cell.box)
         boundary = (fixed.centres, fixed.radii)
-        boundary_id = file_digest(args.boundary, "boundary", positions_text_limit())
     try:
         config = Config(
             count=count, dphi=dphi, seed=seed, redrop=bool(redrop), cell=inputs.cell,
@@ -258,17 +281,7 @@ def configuration(args: argparse.Namespace, cell: Cell | None = None) -> tuple[C
         else:
             where = "cell (the default; no input file sets nx, dx, ny, dy)"
         raise ConfigError(where, error.value, error.allowed) from None
-    fingerprint = {
-        "dphi": dphi,
-        "seed": seed,
-        "shape": shape_id,
-        "count": count,
-        "redrop": redrop,
-        "rng": args.rng,
-        "boundary": boundary_id,
-        "cell": [inputs.cell.nx, inputs.cell.ny, inputs.cell.dx, inputs.cell.dy],
-    }
-    return config, fingerprint, inputs
+    return config, {"files": input_files(args, config), "mesh options": options.given()}, inputs
 
 
 def species_metadata(run: Deposition) -> dict:
@@ -301,9 +314,12 @@ def check_outputs(names: dict[str, str]) -> None:
         outputs.probe(label, name, append=label in ("state file", "cms file"))
 
 
-def write_outputs(run: Deposition, inputs, tag: str, pile_file: str | None) -> list[str]:
-    """The original's three files (positions overwritten atomically, state and cms appended) and
-    the pile file; each is written even when another fails. Returns the failures (path: reason)."""
+def write_outputs(run: Deposition, inputs, tag: str, pile_file: str | None, writer: PositionsWriter,
+                  tally: OverlapTally) -> list[str]:
+    """The original's three files (positions renamed into place by ``writer``, which wrote it
+    during the run; state and cms appended) and the pile file; each is written even when another
+    fails (a positions file the writer could not write is written whole once more). Returns the
+    failures (path: reason)."""
     packing = run.packing()  # the pile's own arrays, not a copy
     failures: list[str] = []
 
@@ -314,11 +330,12 @@ def write_outputs(run: Deposition, inputs, tag: str, pile_file: str | None) -> l
             failures.append(outputs.failure(name, error))
 
     positions = inputs.positions_prefix + tag
-    attempt(positions, lambda: write_positions(positions, packing))
-    overlaps, _ = run.pile.overlaps(run.config.tolerances.overlap)
+    if writer.finish(run.pile.count) is not None:
+        attempt(positions, lambda: write_positions(positions, packing))
+    tally.update()
     state = inputs.details_prefix + tag
     attempt(state, lambda: append_line(
-        state, f"  Number of complex particles:  {run.settled}  Number of intersections  {overlaps}"
+        state, f"  Number of complex particles:  {run.settled}  Number of intersections  {tally.pairs}"
     ))
     cms = inputs.cms_prefix + tag
     attempt(cms, lambda: append_line(cms, format(packing.filling_height(), ".15g")))
@@ -329,31 +346,55 @@ def write_outputs(run: Deposition, inputs, tag: str, pile_file: str | None) -> l
     return failures
 
 
-def deposit_loop(deposition: Deposition, args, every: int, fingerprint: dict, advance, failures: list) -> None:
+MAX_CHUNK = 4096
+"""Most particles settled in one kernel call of `deposit_loop` (the chunk adapts to ~0.1-0.5 s)."""
+
+
+class CheckpointAborted(Exception):
+    """A stop came while a checkpoint was written: the write is dropped, the last one stays."""
+
+
+def deposit_loop(deposition: Deposition, args, every: int, recorded: dict, advance, failures: list,
+                 writer: PositionsWriter, tally: OverlapTally) -> None:
     """Settle particles in adaptive chunks (~0.1-0.5 s per kernel call) until done or stopped,
-    saving a checkpoint every ``every`` particles; a checkpoint that cannot be written stops the
-    run (its reason goes to ``failures``)."""
+    handing each chunk's spheres to ``writer`` and ``tally`` and saving a checkpoint (with
+    ``recorded``: the files read, see `configuration`) every ``every`` particles; a checkpoint
+    that cannot be written stops the run (its reason goes to ``failures``); a stop while one is
+    written drops it (the one before stays)."""
     config = deposition.config
     chunk = 1
+    tally.update()  # the boundary's spheres and a resumed run's
+    writer.advance(deposition.pile.count, lambda: deposition.stop_requested)
     while not deposition.done and not deposition.stop_requested:
         if args.checkpoint:
             chunk = min(chunk, every - deposition.settled % every)
         began = time.perf_counter()
         deposition.run(chunk)
         took = time.perf_counter() - began
-        chunk = min(4096, 2 * chunk) if took < 0.1 else max(1, chunk // 2) if took > 0.5 else chunk
+        chunk = min(MAX_CHUNK, 2 * chunk) if took < 0.1 else max(1, chunk // 2) if took > 0.5 else chunk
+        tally.update()
+        writer.advance(deposition.pile.count, lambda: deposition.stop_requested)
         advance(deposition.settled, config.count)
         if args.checkpoint and deposition.settled % every == 0 and not deposition.stop_requested:
             try:
-                save_checkpoint(args.checkpoint, deposition, fingerprint)
+                save_checkpoint(args.checkpoint, deposition, recorded, abort=_aborting(deposition))
+            except CheckpointAborted:
+                pass
             except OSError as error:
                 failures.append(outputs.failure(args.checkpoint, error))
                 deposition.request_stop()
 
 
+def _aborting(deposition: Deposition):
+    def check() -> None:
+        if deposition.stop_requested:
+            raise CheckpointAborted
+    return check
+
+
 def run(args: argparse.Namespace) -> int:
     outputs.check_tag(args.tag)
-    config, fingerprint, inputs = configuration(args)
+    config, recorded, inputs = configuration(args)
     every = parse_number("every", args.every, int)
     if every < 1:
         raise ConfigError("every", args.every, "a whole number >= 1 is allowed")
@@ -366,15 +407,20 @@ def run(args: argparse.Namespace) -> int:
         try:
             deposition = Deposition(config)  # draws every particle: seconds for a million
             if args.resume:
-                load_checkpoint(args.checkpoint, deposition, fingerprint)
+                load_checkpoint(args.checkpoint, deposition, recorded)
         except KeyboardInterrupt:
             print("sdbd deposit: interrupted before the first particle settled; nothing written", file=sys.stderr)
             return stopper.exit_code
         stopper.attach(deposition)
         start = time.perf_counter()
-        with progress_bar("depositing", enabled=not args.quiet and sys.stderr.isatty()) as advance:
-            run_in_worker(deposit_loop, deposition, args, every, fingerprint, advance, failures)
-            failures += write_outputs(deposition, inputs, args.tag, args.pile)
+        writer = PositionsWriter(names["positions file"], deposition.pile)
+        tally = OverlapTally(deposition.pile, config.tolerances.overlap)
+        try:
+            with progress_bar("depositing", enabled=not args.quiet and sys.stderr.isatty()) as advance:
+                run_in_worker(deposit_loop, deposition, args, every, recorded, advance, failures, writer, tally)
+                failures += write_outputs(deposition, inputs, args.tag, args.pile, writer, tally)
+        finally:
+            writer.discard()  # after finish: nothing left; after an exception: the temporary file
     elapsed = time.perf_counter() - start
     if failures:
         print(
