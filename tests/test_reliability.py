@@ -208,7 +208,7 @@ def test_a_stop_signal_ends_a_long_descent_at_once(tmp_path, warm_numba, tools):
     """Cubes at the smallest Δφ: one particle can take seconds, so the run ends promptly only
     because the kernel watches the stop flag mid-descent (tests/test_descent_paths.py shows the
     kernel's side in-process). The bound here is loose, for a shared machine: the ≤ 1.5 s target
-    is measured by benchmarks/reliability.py, not by a timed test."""
+    is measured by benchmarks/stop_latency.py, not by a timed test."""
     returned, took = _stop(tools, tmp_path, [repr(DPHI_MIN), "1", "5", "2", "200", "1", "d"], signal.SIGTERM, 98)
     assert returned == 143
     print(f"\nSIGTERM mid-descent: stopped and written {took:.2f} s after the signal")
