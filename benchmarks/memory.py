@@ -3,8 +3,9 @@
     python benchmarks/memory.py [--repeats 2] [--quick] [--original]
 
 Peak resident set size (``os.wait4``) of `sdbd deposit` runs at two pile sizes; the bytes per
-fixed sphere are the difference of the peaks over the difference of the sphere counts, and the
-base is what is left at zero spheres. Cases: spheres (one sphere a particle), spiky n = 3 (13).
+fixed sphere are the difference of the peaks over the difference of the sphere counts (read from
+the positions file), and the base is what is left at zero spheres. Cases: spheres (one sphere a
+particle), spiky n = 3 (13), a 50/50 spiky n = 3 / cube n = 3 mixture (13 or 26; sdbd only).
 ``--original`` measures the original program the same way.
 """
 
@@ -14,20 +15,22 @@ import argparse
 import statistics
 
 from _process import deposit_arguments, measure, original_command, sdbd_command, work_folder
+from polydisperse import MIXTURE, spheres_written
 
-# label, shape, n, spheres per particle, (small, large) particle counts, quick counts
+# label, shape, n, sdbd's extra options, (small, large) particle counts, quick counts
 CASES = [
-    ("spheres", "spheres", 1, 1, (100_000, 1_000_000), (20_000, 200_000)),
-    ("spiky", "spiky", 3, 13, (2000, 20_000), (500, 5000)),
+    ("spheres", "spheres", 1, [], (100_000, 1_000_000), (20_000, 200_000)),
+    ("spiky", "spiky", 3, [], (2000, 20_000), (500, 5000)),
+    ("spiky/cube mixture", "spiky", 3, MIXTURE, (2000, 20_000), (500, 5000)),
 ]
 
 
-def peak(command_of, shape: str, n: int, count: int, repeats: int, folder) -> float:
-    """Median peak resident bytes of ``repeats`` runs."""
-    return statistics.median(
-        measure(command_of(deposit_arguments(shape, n, count, tag=f"m{count}")), folder).peak_mb * 1e6
-        for _ in range(repeats)
-    )
+def peak(command_of, shape: str, n: int, count: int, repeats: int, folder, extra) -> tuple[float, int]:
+    """Median peak resident bytes of ``repeats`` runs, and the spheres of the pile."""
+    tag = f"m{count}"
+    peaks = [measure(command_of(deposit_arguments(shape, n, count, tag=tag)) + extra, folder).peak_mb * 1e6
+             for _ in range(repeats)]
+    return statistics.median(peaks), spheres_written(folder, tag)
 
 
 def main() -> None:
@@ -35,21 +38,23 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=2, help="runs per size (median; default 2)")
     parser.add_argument("--quick", action="store_true", help="piles 5x smaller")
     parser.add_argument("--original", action="store_true", help="also the original program")
-    parser.add_argument("--cases", nargs="*", default=[case[0] for case in CASES], help="spheres, spiky (default both)")
+    parser.add_argument("--cases", nargs="*", default=[case[0] for case in CASES], help="spheres, spiky, 'spiky/cube mixture' (default all)")
     args = parser.parse_args()
     programs = [("sdbd", sdbd_command)] + ([("original", original_command)] if args.original else [])
     folder = work_folder()
     measure(sdbd_command(deposit_arguments("spiky", 3, 20, tag="warm")), folder)  # numba cache filled
     print("| program | case | spheres (small, large) | peak MB (small, large) | bytes per fixed sphere | base MB |")
     print("| --- | --- | --- | --- | --- | --- |")
-    for label, shape, n, per_particle, full, quick in CASES:
+    for label, shape, n, extra, full, quick in CASES:
         if label not in args.cases:
             continue
         small, large = quick if args.quick else full
         for name, command_of in programs:
-            low = peak(command_of, shape, n, small, args.repeats, folder)
-            high = peak(command_of, shape, n, large, args.repeats, folder)
-            spheres = (small * per_particle, large * per_particle)
+            if extra and name == "original":
+                continue
+            low, low_spheres = peak(command_of, shape, n, small, args.repeats, folder, extra)
+            high, high_spheres = peak(command_of, shape, n, large, args.repeats, folder, extra)
+            spheres = (low_spheres, high_spheres)
             per_sphere = (high - low) / (spheres[1] - spheres[0])
             base = low - per_sphere * spheres[0]
             print(

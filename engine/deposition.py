@@ -157,6 +157,11 @@ class Config:
         return radius
 
 
+def _is_single_sphere(shape: Shape) -> bool:
+    """Whether particles of ``shape`` are single spheres (no collapse detection, spec §6.1)."""
+    return len(shape.radii) == 1 and shape.name == "sphere"
+
+
 def _is_int(value) -> bool:
     return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
 
@@ -300,7 +305,7 @@ class Deposition:
         # the whole pile at once (Config checked it fits): pages are taken only as spheres are added
         self.pile.reserve(self._first_sphere + int(self.particles.sphere_counts.sum(dtype=np.int64)))
         shapes = [config.shape] if config.mixture is None else [s.shape for s in config.mixture]
-        self._single = all(len(s.radii) == 1 and s.name == "sphere" for s in shapes)
+        self._species_single = np.array([_is_single_sphere(s) for s in shapes], dtype=np.bool_)
         self._events = np.full(config.count, -1, dtype=np.int64)
         self._status = np.full(config.count, -1, dtype=np.int8)
         self._contacts = np.full(config.count, -1, dtype=np.int8)
@@ -350,12 +355,6 @@ class Deposition:
         start = self.settled
         centres_of_mass = np.empty((stop - start, 3))
         rotations = np.empty((stop - start, 3, 3))
-        if not self.particles.uniform:  # the batch kernel takes blocks of one shape
-            while self.settled < stop and not self.stop_requested:
-                if not self._step_kept(start, centres_of_mass, rotations):
-                    break
-            done = self.settled - start
-            return SettledParticles(self, start, centres_of_mass[:done], rotations[:done])
         while self.settled < stop and not self.stop_requested:
             self._mark_stream()
             block = self.particles.block_of(self.settled)
@@ -370,10 +369,10 @@ class Deposition:
             first, base = self.settled, self.pile.count
             pile = self.pile.kernel_arrays()
             local, reason = settle_many(
-                Particles(block.offsets, block.radii, block.rotations, block.centres),
+                Particles(block.offsets, block.radii, block.sphere_starts, block.rotations, block.centres,
+                          self._species_single[block.species]),
                 first - block.start, min(stop, block.stop) - block.start,
-                Dropping(bool(self._single), bool(self.config.redrop), float(self.config.extent),
-                         float(DROP_CLEARANCE)),
+                Dropping(bool(self.config.redrop), float(self.config.extent), float(DROP_CLEARANCE)),
                 pile, pile_size, self.rules, self.stream.state, self.stop_flag, Outcomes(*self._batch_out),
             )
             self.pile.count = int(pile_size[0])
@@ -515,12 +514,6 @@ class Deposition:
         return self.pile.packing()
 
     # -- internals --
-    def _single_sphere(self, index: int) -> bool:
-        """Whether particle ``index`` is a single sphere (no collapse detection, spec §6.1)."""
-        mixture = self.config.mixture
-        shape = self.config.shape if mixture is None else mixture[self.species[index]].shape
-        return len(shape.radii) == 1 and shape.name == "sphere"
-
     def _source(self, stream: RandomStream) -> ParticleSource:
         config = self.config
         return ParticleSource(config.shape, config.cell.box, stream, config.drop_position, config.mixture)
@@ -537,8 +530,9 @@ class Deposition:
             centre[2] = start_height(particle.offsets, particle.radii, rotation, centre, self.pile.top, DROP_CLEARANCE)
             start_rotation, start_centre = rotation.copy(), centre.copy()
             trace_events = np.zeros(trace_rows, dtype=TRACE_EVENT)
+            single = bool(self._species_single[self.species[index]])
             count = settle(
-                particle.offsets, particle.radii, rotation, centre, self._single_sphere(index), self.pile.kernel_arrays(),
+                particle.offsets, particle.radii, rotation, centre, single, self.pile.kernel_arrays(),
                 self.rules, self.stream.state, states, trace_events, stop_flag,
             )
             events += count

@@ -13,7 +13,8 @@ order:
 3. then the original's: shape jitter, drop position x, y, rotation (`sdbd.source`).
 
 A run of one species without a size distribution therefore makes exactly the original's draws.
-All factors are bounded (`SizeDistribution.upper`), so the grid and the search radius can follow
+`SpeciesDraw` makes these draws in Python, `draw_species` the same ones (the same arithmetic, bit
+for bit) in compiled code, for the blocks of particles of `sdbd.source`. All factors are bounded (`SizeDistribution.upper`), so the grid and the search radius can follow
 the largest particle.
 """
 
@@ -23,10 +24,13 @@ import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
 from .errors import ConfigError
+from .jit import helper
+from .random_stream import symmetric, uniform
 from .shapes import Shape
 
 KINDS = ("uniform", "normal", "lognormal", "table")
@@ -176,6 +180,99 @@ class SpeciesDraw:
         index = 0 if len(self.species) == 1 else _pick(self.cumulative, stream.uniform())
         size = self.species[index].size
         return index, (1.0 if size is None else size.draw(stream))
+
+
+# ------------------------------------------------------------------- the same draws, compiled
+
+#: Size laws as the compiled draw reads them (`SpeciesTable.size_kind`).
+NO_SIZE, UNIFORM, NORMAL, LOGNORMAL, TABLE = (np.int64(code) for code in range(5))
+_KIND_CODES = {"uniform": UNIFORM, "normal": NORMAL, "lognormal": LOGNORMAL, "table": TABLE}
+
+
+class SpeciesTable(NamedTuple):
+    """The species of a run as `draw_species` reads them, one entry per species: the cumulative
+    number fractions (``cumulative``), the size law (``size_kind``: `NO_SIZE`, `UNIFORM`, ...) and
+    its numbers, each computed here as `SizeDistribution.draw` computes it: ``mean``, ``spread``,
+    ``uniform_width`` (sqrt(3) spread), ``lower``, ``upper``, the lognormal's ``mu`` and
+    ``sigma``; a table's sizes and cumulative fractions are rows ``table_starts[s] ..
+    table_starts[s + 1] - 1`` of ``table_sizes`` and ``table_cumulative``."""
+
+    cumulative: np.ndarray
+    size_kind: np.ndarray
+    mean: np.ndarray
+    spread: np.ndarray
+    uniform_width: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    mu: np.ndarray
+    sigma: np.ndarray
+    table_starts: np.ndarray
+    table_sizes: np.ndarray
+    table_cumulative: np.ndarray
+
+
+def species_table(species: tuple[Species, ...]) -> SpeciesTable:
+    """The `SpeciesTable` of ``species`` (the same numbers `SpeciesDraw.draw` uses)."""
+    count = len(species)
+    kind = np.full(count, NO_SIZE, dtype=np.int64)
+    numbers = {name: np.zeros(count) for name in ("mean", "spread", "uniform_width", "lower", "upper", "mu", "sigma")}
+    sizes, cumulative, starts = [], [], [0]
+    for s, one in enumerate(species):
+        size = one.size
+        if size is not None:
+            kind[s] = _KIND_CODES[size.kind]
+            numbers["mean"][s], numbers["spread"][s] = size.mean, size.spread
+            numbers["lower"][s], numbers["upper"][s] = size.lower, size.upper
+            numbers["uniform_width"][s] = math.sqrt(3.0) * size.spread
+            if size.kind == "lognormal":
+                sigma2 = math.log1p((size.spread / size.mean) ** 2)
+                numbers["mu"][s] = math.log(size.mean) - 0.5 * sigma2
+                numbers["sigma"][s] = math.sqrt(sigma2)
+            if size.kind == "table":
+                sizes.extend(float(v) for v in size.sizes)
+                cumulative.extend(np.cumsum(size.fractions).tolist())
+        starts.append(len(sizes))
+    return SpeciesTable(
+        np.cumsum([one.fraction for one in species]), kind, **numbers,
+        table_starts=np.array(starts, dtype=np.int64), table_sizes=np.array(sizes, dtype=np.float64),
+        table_cumulative=np.array(cumulative, dtype=np.float64),
+    )
+
+
+@helper
+def _pick_in(cumulative, first, stop, u):
+    """`_pick` on ``cumulative[first:stop]`` (non-decreasing): the index after the entries <= u."""
+    i = first
+    while i < stop and cumulative[i] <= u:
+        i += 1
+    return min(i - first, stop - first - 1)
+
+
+@helper
+def draw_species(table, state):
+    """``(species, factor)`` of the next particle from the stream ``state``: the draws and the
+    arithmetic of `SpeciesDraw.draw` (steps 1 and 2 of the order above)."""
+    species = np.int64(0)
+    if len(table.cumulative) > 1:
+        species = _pick_in(table.cumulative, 0, len(table.cumulative), uniform(state))
+    kind = table.size_kind[species]
+    if kind == NO_SIZE:
+        return species, 1.0
+    if kind == UNIFORM:
+        return species, table.mean[species] + table.uniform_width[species] * symmetric(state)
+    if kind == TABLE:
+        first, stop = table.table_starts[species], table.table_starts[species + 1]
+        return species, table.table_sizes[first + _pick_in(table.table_cumulative, first, stop, uniform(state))]
+    while True:
+        u1 = uniform(state)
+        u2 = uniform(state)
+        z = math.sqrt(-2.0 * math.log1p(-u1)) * math.cos(2.0 * math.pi * u2)
+        if kind == NORMAL:
+            factor = table.mean[species] + table.spread[species] * z
+        else:
+            factor = math.exp(table.mu[species] + table.sigma[species] * z)
+        if table.lower[species] <= factor <= table.upper[species]:
+            return species, factor
 
 
 # ---------------------------------------------------------------------------------- parsing

@@ -9,8 +9,10 @@ they are used.
 
 `DrawnParticles` makes all N draws up front too, but keeps only the stream state at the start of
 each block of particles and redraws a block when it is needed (the same draws give the same
-particles): a few bytes per particle instead of a rotation, a centre and K offsets. Particles of
-a mixture or a size distribution are kept as drawn (their sphere counts and sizes differ).
+particles): a few bytes per particle instead of a rotation, a centre and K offsets. The draws of
+a block are compiled (`_draw_block`), one shape or a mixture with size distributions alike; a
+block stacks its particles' spheres with per-particle starts, since a mixture's particles differ
+in sphere count and size.
 """
 
 from __future__ import annotations
@@ -18,15 +20,16 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from .errors import ConfigError
 from .geometry import cross, dot, norm, scale, sub, unit
 from .jit import helper, njit
-from .mixture import Species, SpeciesDraw
-from .random_stream import STATE_SIZE, RandomStream, symmetric
-from .shapes import Shape, _jittered, generate
+from .mixture import Species, SpeciesDraw, draw_species, species_table
+from .random_stream import STATE_SIZE, RandomStream, symmetric, uniform
+from .shapes import Shape, generate
 
 #: Spheres per block of particles drawn, stored and redrawn together (`DrawnParticles`).
 BLOCK_SPHERES = 16384
@@ -100,51 +103,106 @@ class Particle:
 
 @dataclass(frozen=True, eq=False)
 class ParticleBlock:
-    """Particles ``start .. start + B - 1`` as drawn, stacked by particle (the batch kernel's input).
+    """Particles ``start .. start + B - 1`` as drawn, their spheres stacked (the batch kernel's
+    input): particle ``start + i`` has the spheres ``sphere_starts[i] .. sphere_starts[i + 1] - 1``
+    (K each for one shape; a mixture's or a size distribution's particles differ).
 
     Attributes
     ----------
     start : index of the first particle.
-    offsets : (B, K, 3) float64, as `Particle.offsets`.
-    radii : (B, K) float64.
+    offsets : (S, 3) float64, as `Particle.offsets`, particle after particle.
+    radii : (S,) float64.
+    sphere_starts : (B + 1,) int64.
     rotations : (B, 3, 3) float64.
     centres : (B, 3) float64, as `Particle.centre`.
+    species : (B,) int32, as `Particle.species`.
     """
 
     start: int
     offsets: np.ndarray
     radii: np.ndarray
+    sphere_starts: np.ndarray
     rotations: np.ndarray
     centres: np.ndarray
+    species: np.ndarray
 
     @property
     def stop(self) -> int:
-        return self.start + len(self.radii)
+        return self.start + len(self.rotations)
 
     def particle(self, index: int) -> Particle:
         """Particle ``index`` (``start <= index < stop``), viewing the block's arrays."""
         i = index - self.start
-        return Particle(self.offsets[i], self.radii[i], self.rotations[i], self.centres[i])
+        spheres = slice(int(self.sphere_starts[i]), int(self.sphere_starts[i + 1]))
+        return Particle(
+            self.offsets[spheres], self.radii[spheres], self.rotations[i], self.centres[i], int(self.species[i])
+        )
+
+
+class Templates(NamedTuple):
+    """The species' ideal clusters as the compiled draw reads them: species ``s`` has the spheres
+    ``starts[s] .. starts[s + 1] - 1`` of ``centres`` (T, 3) and ``radii`` (T,), jittered when
+    ``jitter[s]``, by ``jitter_size[s]``."""
+
+    centres: np.ndarray
+    radii: np.ndarray
+    starts: np.ndarray
+    jitter: np.ndarray
+    jitter_size: np.ndarray
+
+
+class Draws(NamedTuple):
+    """What the stream gives a block of B particles (`_draw_block`), before their centres of
+    mass are known: each particle's species and size factor, its spheres jittered in the template
+    frame and not yet scaled (rows ``sphere_starts[i] .. sphere_starts[i + 1] - 1`` of ``centres``
+    and ``radii``, which have room for B times the largest template), its drop position (ddx, ddy)
+    and its rotation."""
+
+    species: np.ndarray  # (B,) int32
+    factor: np.ndarray  # (B,)
+    sphere_starts: np.ndarray  # (B + 1,) int64
+    centres: np.ndarray  # (room, 3)
+    radii: np.ndarray  # (room,)
+    drops: np.ndarray  # (B, 2)
+    rotations: np.ndarray  # (B, 3, 3)
 
 
 @njit(cache=True, nogil=True)
-def _draw_block(template_centres, template_radii, jitter, eps, lx, ly, state, centres, radii, drops, rotations):
-    """Draw ``len(rotations)`` particles from ``state`` in the reference's order: perturbations
-    (when ``jitter``, of size ``eps``; into ``centres`` (B, K, 3) and ``radii`` (B, K)), the drop position
-    ``(ddx, ddy)`` (into ``drops`` (B, 2)), the rotation (into ``rotations`` (B, 3, 3))."""
-    for i in range(len(rotations)):
-        if jitter:
-            jittered_centres, jittered_radii = _jittered(template_centres, template_radii, eps, state)
-            for k in range(len(jittered_radii)):
+def _draw_block(table, templates, lx, ly, state, draws):
+    """Draw ``len(draws.rotations)`` particles from ``state`` into the `Draws` ``draws``, in the
+    documented order: the species and size factor (`sdbd.mixture.draw_species` on the
+    `SpeciesTable` ``table``); when the species' template (`Templates`) is jittered, per sphere
+    the shifts z, y, x and the radius (as `sdbd.shapes._jittered`); the drop position (ddx, ddy);
+    the rotation."""
+    sphere = 0
+    for i in range(len(draws.rotations)):
+        species, factor = draw_species(table, state)
+        draws.species[i] = species
+        draws.factor[i] = factor
+        draws.sphere_starts[i] = sphere
+        jitter = templates.jitter[species]
+        eps = templates.jitter_size[species]
+        for t in range(templates.starts[species], templates.starts[species + 1]):
+            if jitter:
+                dz = eps * symmetric(state)
+                dy = eps * symmetric(state)
+                dx = eps * symmetric(state)
+                draws.centres[sphere, 0] = templates.centres[t, 0] + dx
+                draws.centres[sphere, 1] = templates.centres[t, 1] + dy
+                draws.centres[sphere, 2] = templates.centres[t, 2] + dz
+                draws.radii[sphere] = templates.radii[t] - eps * uniform(state)
+            else:
                 for x in range(3):
-                    centres[i, k, x] = jittered_centres[k, x]
-                radii[i, k] = jittered_radii[k]
-        drops[i, 0] = lx / 2 + lx / 2 * symmetric(state)
-        drops[i, 1] = ly / 2 + ly / 2 * symmetric(state)
+                    draws.centres[sphere, x] = templates.centres[t, x]
+                draws.radii[sphere] = templates.radii[t]
+            sphere += 1
+        draws.drops[i, 0] = lx / 2 + lx / 2 * symmetric(state)
+        draws.drops[i, 1] = ly / 2 + ly / 2 * symmetric(state)
         rotation = random_rotation(state)
-        for a in range(3):
+        for a in range(3):  # element by element: numba's array-slice assignment costs seconds to compile
             for b in range(3):
-                rotations[i, a, b] = rotation[a, b]
+                draws.rotations[i, a, b] = rotation[a, b]
+    draws.sphere_starts[len(draws.rotations)] = sphere
 
 
 class ParticleSource:
@@ -180,6 +238,25 @@ class ParticleSource:
         self.stream = stream
         self.drop_position = drop_position
         self.species = None if species is None else SpeciesDraw(tuple(species))
+        # what a block draw reads: one shape is a mixture of one species without a size (the
+        # same draws); a centre of mass that no draw moves is computed once per species
+        kinds = (Species(shape, 1.0),) if species is None else tuple(species)
+        self._shapes = [kind.shape for kind in kinds]
+        self._table = species_table(kinds)
+        self._templates = Templates(
+            np.concatenate([s.centres for s in self._shapes]).astype(np.float64),
+            np.concatenate([s.radii for s in self._shapes]).astype(np.float64),
+            np.cumsum([0] + [len(s.radii) for s in self._shapes]).astype(np.int64),
+            np.array([s.jitter for s in self._shapes], dtype=np.bool_),
+            np.array([s.jitter_size for s in self._shapes], dtype=np.float64),
+        )
+        self._fixed_cm = [
+            s.centre_of_mass_of(np.array(s.centres), np.array(s.radii)) if not s.jitter or s.centre_of_mass is not None
+            else None
+            for s in self._shapes
+        ]
+        #: spheres of the largest particle
+        self.largest = max(len(s.radii) for s in self._shapes)
 
     def _drop_xy(self) -> tuple[float, float]:
         """The next drop position (ddx, ddy): x drawn first, then y."""
@@ -231,42 +308,55 @@ class ParticleSource:
     def draw_block(self, start: int, count: int) -> ParticleBlock:
         """The next ``count`` particles, numbered from ``start``, stacked: the same particles as
         ``count`` `draw` calls (the same draws, the same arithmetic), in one kernel call."""
-        if self.species is not None:
-            raise ValueError("particles of a mixture or a size distribution are drawn one by one (draw)")
         if self.drop_position is not None:  # a Python callable draws: one particle at a time
             drawn = self.draw_all(count)
             return ParticleBlock(
                 start,
-                np.array([p.offsets for p in drawn]),
-                np.array([p.radii for p in drawn]),
-                np.array([p.rotation for p in drawn]),
-                np.array([p.centre for p in drawn]),
+                np.concatenate([p.offsets for p in drawn]).reshape(-1, 3),
+                np.concatenate([p.radii for p in drawn]),
+                np.cumsum([0] + [len(p.radii) for p in drawn]).astype(np.int64),
+                np.array([p.rotation for p in drawn]).reshape(-1, 3, 3),
+                np.array([p.centre for p in drawn]).reshape(-1, 3),
+                np.array([p.species for p in drawn], dtype=np.int32),
             )
-        shape = self.shape
-        spheres = len(shape.radii)
-        centres = np.empty((count, spheres, 3))
-        radii = np.empty((count, spheres))
-        drops = np.empty((count, 2))
-        rotations = np.empty((count, 3, 3))
-        template_centres = np.ascontiguousarray(shape.centres, dtype=np.float64)
-        template_radii = np.ascontiguousarray(shape.radii, dtype=np.float64)
-        _draw_block(
-            template_centres, template_radii, bool(shape.jitter), float(shape.jitter_size), self.box[0], self.box[1],
-            self.stream.state, centres, radii, drops, rotations,
+        return self.finish(start, self.draws(self.stream.state, count))
+
+    def draws(self, state: np.ndarray, count: int) -> Draws:
+        """The stream's part of the next ``count`` particles drawn from ``state`` (625,), which
+        moves on (`_draw_block`); `finish` makes them a block."""
+        draws = Draws(
+            np.empty(count, np.int32), np.empty(count), np.empty(count + 1, np.int64),
+            np.empty((count * self.largest, 3)), np.empty(count * self.largest),
+            np.empty((count, 2)), np.empty((count, 3, 3)),
         )
-        if shape.jitter:
-            # cm as `draw` computes it (numpy's summation order), particle by particle
-            cm = np.array([shape.centre_of_mass_of(c.copy(), r.copy()) for c, r in zip(centres, radii)])
-            cm = cm.reshape(count, 3)
-        else:
-            centres[:] = template_centres
-            radii[:] = template_radii
-            cm = np.tile(shape.centre_of_mass_of(template_centres, template_radii), (count, 1))
-        offsets = centres - cm[:, None, :]
-        stacked_centres = np.zeros((count, 3))
-        stacked_centres[:, 0] = drops[:, 0] + cm[:, 0]
-        stacked_centres[:, 1] = drops[:, 1] + cm[:, 1]
-        return ParticleBlock(start, offsets, radii, rotations, stacked_centres)
+        _draw_block(self._table, self._templates, self.box[0], self.box[1], state, draws)
+        return draws
+
+    def finish(self, start: int, draws: Draws) -> ParticleBlock:
+        """The `ParticleBlock` of ``draws``, numbered from ``start``: centres of mass as `draw`
+        computes them (numpy's summation order, particle by particle where the jitter moves it),
+        then the size factor and the offsets, element by element as `draw` does."""
+        count = len(draws.rotations)
+        starts = draws.sphere_starts
+        total = int(starts[count])
+        cm = np.empty((count, 3))
+        for s, fixed in enumerate(self._fixed_cm):
+            mine = draws.species == s
+            if fixed is not None:
+                cm[mine] = fixed
+                continue
+            shape = self._shapes[s]
+            for i in np.flatnonzero(mine):
+                spheres = slice(starts[i], starts[i + 1])
+                cm[i] = shape.centre_of_mass_of(draws.centres[spheres].copy(), draws.radii[spheres].copy())
+        owner = np.repeat(np.arange(count), np.diff(starts))
+        cm *= draws.factor[:, None]
+        factor = draws.factor[owner]
+        offsets = draws.centres[:total] * factor[:, None] - cm[owner]
+        centres = np.zeros((count, 3))
+        centres[:, 0] = draws.drops[:, 0] + cm[:, 0]
+        centres[:, 1] = draws.drops[:, 1] + cm[:, 1]
+        return ParticleBlock(start, offsets, draws.radii[:total] * factor, starts, draws.rotations, centres, draws.species)
 
     def redrop(self, particle: Particle) -> Particle:
         """``particle`` (pass it as drawn) placed anew after a collapse (spec §7.4).
@@ -293,13 +383,12 @@ class DrawnParticles(Sequence):
     Only the stream state at the start of each block of particles is stored; a block is redrawn
     from it when asked for (the same draws: the same particles, bit for bit), and the last block
     asked for is kept. A user ``drop_position`` may keep state of its own, so then every block
-    is kept as drawn instead. A mixture's or size distribution's particles (``source.species``)
-    differ in sphere count and size: they are kept as drawn, one `Particle` each (``uniform`` is
-    then False and there are no blocks).
+    is kept as drawn instead. A block holds ``block_size`` particles, as many of the largest
+    particle as fit in `BLOCK_SPHERES` spheres.
 
     Attributes
     ----------
-    uniform : whether every particle has the shape's spheres (blocks for the batch kernel).
+    uniform : whether every particle has the shape's spheres (no species or sizes are drawn).
     species : (count,) int32, each particle's species (zeros without a mixture).
     sphere_counts : (count,) int32, spheres per particle.
     """
@@ -308,23 +397,30 @@ class DrawnParticles(Sequence):
         self._source = source
         self._count = int(count)
         self.uniform = source.species is None
-        if not self.uniform:
-            self._drawn = source.draw_all(self._count)
-            self.species = np.array([p.species for p in self._drawn], dtype=np.int32)
-            self.sphere_counts = np.array([len(p.radii) for p in self._drawn], dtype=np.int32)
-            return
-        self.species = np.zeros(self._count, dtype=np.int32)
-        self.sphere_counts = np.full(self._count, len(source.shape.radii), dtype=np.int32)
-        self.block_size = max(1, BLOCK_SPHERES // len(source.shape.radii))
+        self.block_size = max(1, BLOCK_SPHERES // source.largest)
         blocks = -(-self._count // self.block_size)
         self._keep_all = source.drop_position is not None
         self._kept: dict[int, ParticleBlock] = {}
         self._states = np.empty((blocks, STATE_SIZE), dtype=np.uint32)
+        if self.uniform:  # the same for every particle: no memory per particle
+            self.species = np.broadcast_to(np.int32(0), (self._count,))
+            self.sphere_counts = np.broadcast_to(np.int32(source.largest), (self._count,))
+        else:
+            self.species = np.empty(self._count, dtype=np.int32)
+            self.sphere_counts = np.empty(self._count, dtype=np.int32)
         for b in range(blocks):
             self._states[b] = source.stream.state
-            block = source.draw_block(b * self.block_size, self._block_length(b))
+            first, length = b * self.block_size, self._block_length(b)
             if self._keep_all or b == 0:
+                block = source.draw_block(first, length)
                 self._kept[b] = block
+                species, starts = block.species, block.sphere_starts
+            else:  # only the stream's part: the block is finished when it is redrawn
+                draws = source.draws(source.stream.state, length)
+                species, starts = draws.species, draws.sphere_starts
+            if not self.uniform:
+                self.species[first : first + length] = species
+                self.sphere_counts[first : first + length] = np.diff(starts)
 
     def _block_length(self, b: int) -> int:
         return min(self.block_size, self._count - b * self.block_size)
@@ -336,15 +432,11 @@ class DrawnParticles(Sequence):
         """The block holding particle ``index``, redrawn from its saved stream state if needed."""
         if not 0 <= index < self._count:
             raise IndexError(f"particle {index} of {self._count}")
-        if not self.uniform:
-            raise ValueError("a mixture's particles have no blocks")
         b = index // self.block_size
         block = self._kept.get(b)
         if block is None:
-            stream = self._source.stream.copy()
-            stream.state[:] = self._states[b]
-            again = ParticleSource(self._source.shape, self._source.box, stream)
-            block = again.draw_block(b * self.block_size, self._block_length(b))
+            state = self._states[b].copy()
+            block = self._source.finish(b * self.block_size, self._source.draws(state, self._block_length(b)))
             self._kept = {b: block}
         return block
 
@@ -354,6 +446,4 @@ class DrawnParticles(Sequence):
         index = int(index)
         if index < 0:
             index += self._count
-        if not self.uniform:
-            return self._drawn[index]
         return self.block_of(index).particle(index)

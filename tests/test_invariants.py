@@ -8,6 +8,7 @@ import pytest
 from sdbd.config import TOLERANCES, Cell
 from sdbd.deposition import Config, Deposition
 from sdbd.descent.state import COLLAPSED, GROUND, HANGING_ONE, HANGING_TWO, STALLED
+from sdbd.mixture import SizeDistribution, Species
 from sdbd.shapes import Shape
 from sdbd.source import random_rotation
 
@@ -206,12 +207,17 @@ def test_random_rotations_are_isotropic_and_proper():
     assert abs((third[:, 2] ** 2).mean() - 1 / 3) < 0.02
 
 
-@pytest.mark.parametrize("shape, count", [(Shape.sphere(), 500), (Shape.spiky(3), 120), (Shape.cube(3), 40)])
-def test_batched_run_equals_step_by_step(shape, count):
-    """`Deposition.run` (many particles per kernel call) and `step` give bit-identical piles,
-    events and final states."""
-    batched = Deposition(Config(shape=shape, count=count, cell=CELL, seed=5))
-    stepped = Deposition(Config(shape=shape, count=count, cell=CELL, seed=5))
+@pytest.mark.parametrize("particles, count", [
+    ({"shape": Shape.sphere()}, 500), ({"shape": Shape.spiky(3)}, 120), ({"shape": Shape.cube(3)}, 40),
+    ({"shape": Shape.sphere(), "size": SizeDistribution("lognormal", 1.0, 0.3)}, 400),
+    ({"species": (Species(Shape.spiky(3), 0.4), Species(Shape.cube(2), 0.3, SizeDistribution("normal", 1.0, 0.1)),
+                  Species(Shape.sphere(), 0.3, SizeDistribution("uniform", 1.2, 0.1)))}, 100),
+])
+def test_batched_run_equals_step_by_step(particles, count):
+    """`Deposition.run` (many particles per kernel call, of one shape or of a mixture with sizes)
+    and `step` give bit-identical piles, events and final states."""
+    batched = Deposition(Config(**particles, count=count, cell=CELL, seed=5))
+    stepped = Deposition(Config(**particles, count=count, cell=CELL, seed=5))
     a = batched.run()
     b = [stepped.step() for _ in range(count)]
     assert np.array_equal(batched.packing().centres, stepped.packing().centres)

@@ -13,6 +13,7 @@ from sdbd.checkpoint import load_checkpoint, save_checkpoint
 from sdbd.config import Cell
 from sdbd.deposition import Config, Deposition
 from sdbd.errors import ConfigError
+from sdbd.mixture import SizeDistribution, Species
 from sdbd.packing_files import format_positions, write_positions
 from sdbd.pile import Pile
 from sdbd.random_stream import RandomStream
@@ -28,8 +29,19 @@ SHAPES = {
 }
 
 
+#: name -> (species, largest particle's spheres): size distributions and mixtures, drawn in blocks too
+MIXTURES = {
+    "lognormal spheres": ((Species(Shape.sphere(), 1.0, SizeDistribution("lognormal", 1.0, 0.2)),), 1),
+    "sized table spiky": ((Species(Shape.spiky(3), 1.0, SizeDistribution("table", sizes=(0.8, 1.3), fractions=(0.4, 0.6))),), 13),
+    "spiky, cube, spheres": ((Species(Shape.spiky(3), 0.3), Species(Shape.cube(3), 0.5, SizeDistribution("normal", 1.0, 0.1)),
+                              Species(Shape.sphere(), 0.2, SizeDistribution("uniform", 2.0, 0.3))), 26),
+    "rods, dimers": ((Species(Shape.rod(4), 0.5), Species(SHAPES["dimer"], 0.5, SizeDistribution("lognormal", 1.0, 0.1))), 7),
+}
+
+
 def same_particle(a, b) -> bool:
-    return all(np.array_equal(getattr(a, f), getattr(b, f)) for f in ("offsets", "radii", "rotation", "centre"))
+    return all(np.array_equal(getattr(a, f), getattr(b, f)) for f in ("offsets", "radii", "rotation", "centre")) and (
+        a.species == b.species)
 
 
 @pytest.mark.parametrize("name", sorted(SHAPES))
@@ -50,6 +62,27 @@ def test_redrawn_blocks_are_the_particles_drawn_one_by_one(monkeypatch, name):
         drawn.block_of(30)
 
 
+@pytest.mark.parametrize("name", sorted(MIXTURES))
+def test_redrawn_blocks_of_a_mixture_are_the_particles_drawn_one_by_one(monkeypatch, name):
+    """Particles of size distributions and mixtures, drawn and redrawn by block in a kernel, are
+    those `ParticleSource.draw` makes one by one in Python, bit for bit."""
+    species, largest = MIXTURES[name]
+    monkeypatch.setattr(sdbd.source, "BLOCK_SPHERES", 7 * largest)  # 7 particles a block
+    one_by_one = ParticleSource(Shape.sphere(), CELL.box, RandomStream(3), species=species)
+    expected = one_by_one.draw_all(40)
+    source = ParticleSource(Shape.sphere(), CELL.box, RandomStream(3), species=species)
+    drawn = DrawnParticles(source, 40)
+    assert drawn.block_size == 7 and not drawn.uniform
+    assert np.array_equal(source.stream.state, one_by_one.stream.state)
+    assert drawn.species.tolist() == [p.species for p in expected]
+    assert drawn.sphere_counts.tolist() == [len(p.radii) for p in expected]
+    for i in [39, 0, 13, 14, 6, 7, 38, 1, 20]:
+        assert same_particle(drawn[i], expected[i]), i
+    assert np.array_equal(source.stream.state, one_by_one.stream.state)
+    if len(species) > 1:
+        assert len(set(drawn.species.tolist())) == len(species)
+
+
 def test_a_drop_position_with_state_of_its_own_is_kept_not_redrawn(monkeypatch):
     monkeypatch.setattr(sdbd.source, "BLOCK_SPHERES", 4)
 
@@ -68,13 +101,19 @@ def test_a_drop_position_with_state_of_its_own_is_kept_not_redrawn(monkeypatch):
     assert drawn[9].centre[0] == 100.0
 
 
-@pytest.mark.parametrize("name, count", [("sphere", 300), ("spiky3", 60), ("dimer", 100)])
+@pytest.mark.parametrize("name, count", [("sphere", 300), ("spiky3", 60), ("dimer", 100),
+                                         ("lognormal spheres", 300), ("spiky, cube, spheres", 60)])
 def test_runs_across_many_blocks_equal_one_block(monkeypatch, name, count):
     """The batch call site numbers particles across blocks: same pile, particle ids, outcomes."""
-    config = Config(shape=SHAPES[name], count=count, cell=CELL, seed=4)
+    if name in MIXTURES:
+        config = Config(species=MIXTURES[name][0], count=count, cell=Cell.square(1500.0), seed=4)
+        largest = MIXTURES[name][1]
+    else:
+        config = Config(shape=SHAPES[name], count=count, cell=CELL, seed=4)
+        largest = len(SHAPES[name].radii)
     whole = Deposition(config)
     a = whole.run()
-    monkeypatch.setattr(sdbd.source, "BLOCK_SPHERES", 11 * len(SHAPES[name].radii))
+    monkeypatch.setattr(sdbd.source, "BLOCK_SPHERES", 11 * largest)
     blocks = Deposition(config)
     b = list(blocks.run(count // 3)) + list(blocks.run())
     assert blocks.particles.block_size == 11

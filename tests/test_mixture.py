@@ -6,12 +6,13 @@ import math
 
 import numpy as np
 import pytest
+from numba import njit
 
 from sdbd.cli import main
 from sdbd.config import Cell
 from sdbd.deposition import Config, Deposition
 from sdbd.errors import ConfigError
-from sdbd.mixture import SizeDistribution, Species, parse_size, parse_species
+from sdbd.mixture import SizeDistribution, Species, SpeciesDraw, draw_species, parse_size, parse_species, species_table
 from sdbd.random_stream import RandomStream
 from sdbd.shapes import Shape, generate
 from sdbd.source import ParticleSource, random_rotation
@@ -81,6 +82,31 @@ def test_documented_draw_order():
         y = CELL.ly / 2 + CELL.ly / 2 * stream.symmetric() + factor * cm[1]
         np.testing.assert_allclose(particle.centre[:2], [x, y], rtol=1e-15)
         assert np.array_equal(particle.rotation, random_rotation(stream.state))
+
+
+@njit
+def _compiled_draws(table, state, species, factors):
+    for i in range(len(species)):
+        species[i], factors[i] = draw_species(table, state)
+
+
+@pytest.mark.parametrize("size", [
+    SizeDistribution("uniform", 1.3, 0.2), SizeDistribution("normal", 1.0, 0.3), SizeDistribution("lognormal", 1.0, 0.2),
+    SizeDistribution("lognormal", 3.7, 2.5), SizeDistribution("table", sizes=(0.8, 1.0, 1.3), fractions=(0.25, 0.5, 0.25)),
+])
+def test_compiled_species_draws_are_the_python_draws_bit_for_bit(size):
+    """`draw_species` (blocks of particles) makes the draws and the arithmetic of `SpeciesDraw`:
+    the same species, the same factors to the last bit, the stream at the same place (normal and
+    lognormal factors pass through log1p, cos and exp, and redraws outside the tails)."""
+    species = (Species(Shape.sphere(), 0.3, size), Species(Shape.spiky(3), 0.2),
+               Species(Shape.sphere(), 0.5, SizeDistribution("normal", 2.0, 0.7)))
+    python, compiled = RandomStream(3), RandomStream(3)
+    expected = [SpeciesDraw(species).draw(python) for _ in range(20000)]
+    indices, factors = np.empty(20000, np.int64), np.empty(20000)
+    _compiled_draws(species_table(species), compiled.state, indices, factors)
+    assert indices.tolist() == [e[0] for e in expected] and set(indices.tolist()) == {0, 1, 2}
+    assert np.array_equal(factors, [e[1] for e in expected])
+    assert np.array_equal(python.state, compiled.state)
 
 
 def test_same_seed_same_mixture_pile():

@@ -15,29 +15,32 @@ import numpy as np
 
 from ..jit import njit
 from ..pile import insert_spheres
-from .settle import descend, make_scratch, start_height, wrapped_positions
+from .settle import Scratch, descend, make_scratch, start_height, wrapped_positions
 from .state import COLLAPSED, STALLED, STATE, STOPPED, TRACE_EVENT
 
 DONE, REDROP, GROW, DREW, STOP = range(5)
 
 
 class Particles(NamedTuple):
-    """The drawn particles, stacked: body offsets (N, K, 3), radii (N, K), rotations (N, 3, 3),
-    drop centres (N, 3) (x, y of the centre of mass; z is set at the drop)."""
+    """The drawn particles, their spheres stacked: body offsets (S, 3) and radii (S,), particle
+    i's in rows ``sphere_starts[i] .. sphere_starts[i + 1] - 1`` (particles of a mixture or a size
+    distribution differ); rotations (N, 3, 3), drop centres (N, 3) (x, y of the centre of mass; z
+    is set at the drop); ``single`` (N,) bool, single spheres (no contact re-detection)."""
 
     offsets: np.ndarray
     radii: np.ndarray
+    sphere_starts: np.ndarray
     rotations: np.ndarray
     centres: np.ndarray
+    single: np.ndarray
 
 
 class Dropping(NamedTuple):
-    """How the batch drops its particles: ``single`` spheres (no contact re-detection); ``redrop``
-    (stop with REDROP at a collapsed or stalled particle, else freeze it where it stopped);
-    ``reach``, a bound of the distance of any sphere surface from the cm; ``clearance``, the drop
-    height of the lowest sphere above the pile's top."""
+    """How the batch drops its particles: ``redrop`` (stop with REDROP at a collapsed or stalled
+    particle, else freeze it where it stopped); ``reach``, a bound of the distance of any sphere
+    surface from the cm; ``clearance``, the drop height of the lowest sphere above the pile's
+    top."""
 
-    single: bool
     redrop: bool
     reach: float
     clearance: float
@@ -65,7 +68,7 @@ def settle_many(particles, first, last, dropping, pile, pile_size, rules, rng, s
     first, last : int
         The range to settle.
     dropping : Dropping
-        Single spheres or clusters, redrop or freeze, the particles' reach and drop clearance.
+        Redrop or freeze, the particles' reach and drop clearance.
     pile : PileArrays
         The pile, with room for all the particles' spheres.
     pile_size : (2,) float64
@@ -86,17 +89,20 @@ def settle_many(particles, first, last, dropping, pile, pile_size, rules, rng, s
     is restored to before it), GROW (the grid is too low for particle ``next``), DREW (the
     particle before ``next`` drew from the stream) or STOP.
     """
-    single, redrop, reach, clearance = dropping
+    redrop, reach, clearance = dropping
     grid = pile.grid
-    spheres = particles.offsets.shape[1]
+    sphere_starts = particles.sphere_starts
+    largest = 1
+    for i in range(first, last):
+        largest = max(largest, sphere_starts[i + 1] - sphere_starts[i])
     count = int(pile_size[0])
     top = pile_size[1]
     before = rng.copy()  # the stream before particle i: no earlier particle of this call drew
-    world = np.empty((spheres, 3))
+    positions = np.empty((largest, 3))
     no_trace = np.zeros(0, dtype=TRACE_EVENT)
     states = np.zeros(1, dtype=STATE)
     state = states[0]
-    scratch = make_scratch(spheres)
+    room = make_scratch(largest)
     rotation = np.empty((3, 3))
     c = np.empty(3)
     for i in range(first, last):
@@ -109,10 +115,16 @@ def settle_many(particles, first, last, dropping, pile, pile_size, rules, rng, s
             c[a] = particles.centres[i, a]
             for b in range(3):
                 rotation[a, b] = particles.rotations[i, a, b]
-        offsets = particles.offsets[i]
-        radii = particles.radii[i]
+        first_sphere = sphere_starts[i]
+        spheres = sphere_starts[i + 1] - first_sphere
+        offsets = particles.offsets[first_sphere : first_sphere + spheres]
+        radii = particles.radii[first_sphere : first_sphere + spheres]
+        world = positions[:spheres]
+        scratch = Scratch(room.world[:spheres], room.contacts)
         c[2] = start_height(offsets, radii, rotation, c, top, clearance)
-        events = descend(offsets, radii, rotation, c, single, pile, rules, rng, states, no_trace, stop_flag, scratch)
+        events = descend(
+            offsets, radii, rotation, c, particles.single[i], pile, rules, rng, states, no_trace, stop_flag, scratch
+        )
         if state.status == STOPPED or (redrop and (state.status == COLLAPSED or state.status == STALLED)):
             for s in range(len(rng)):
                 rng[s] = before[s]
