@@ -28,9 +28,11 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .config import SIZE_TABLE_BYTES, parse_number
 from .errors import ConfigError
 from .jit import helper
 from .random_stream import symmetric, uniform
+from .reading import read_text
 from .shapes import Shape
 
 KINDS = ("uniform", "normal", "lognormal", "table")
@@ -280,10 +282,7 @@ def draw_species(table, state):
 def read_size_table(path: str | os.PathLike) -> SizeDistribution:
     """A size table file: lines ``size fraction`` ('#' comments, blank lines ignored)."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8", errors="replace")
-    except OSError as error:
-        raise ConfigError("size table", str(path), f"a readable file ({error.strerror})") from None
+    text = read_text(path, "size table", SIZE_TABLE_BYTES)
     sizes, fractions = [], []
     for number, raw in enumerate(text.splitlines(), start=1):
         fields = raw.split("#", 1)[0].split()
@@ -363,11 +362,8 @@ def parse_species(spec: str, fraction: str | float, n: int = 3, mesh_options: di
         for key, value_text in parameters.items():
             if key not in ("diameter", "scale", "spheres", "precision", "resolution"):
                 raise ConfigError(f"species {spec}", key, "mesh options: path, diameter, scale, spheres, precision, resolution")
-            try:
-                number = float(value_text)
-            except ValueError:
-                raise ConfigError(f"species {spec}: {key}", value_text, "a number") from None
-            options["size" if key == "diameter" else key] = int(number) if key in ("spheres", "resolution") else number
+            kind = int if key in ("spheres", "resolution") else float
+            options["size" if key == "diameter" else key] = parse_number(f"species {spec}: {key}", value_text, kind)
         shape = convert(path, **options).shape
     else:
         shape = build(label, n)

@@ -9,8 +9,8 @@ import pytest
 from numba import njit
 
 from sdbd.cli import main
-from sdbd.config import Cell
-from sdbd.deposition import Config, Deposition
+from sdbd.config import Cell, Config
+from sdbd.deposition import Deposition
 from sdbd.errors import ConfigError
 from sdbd.mixture import SizeDistribution, Species, SpeciesDraw, draw_species, parse_size, parse_species, species_table
 from sdbd.random_stream import RandomStream
