@@ -80,6 +80,16 @@ ANALYSIS_BYTES_PER_SPHERE = 1500
 (576 B), plus margin."""
 MEMORY_SHARE = 0.5
 """Share of the machine's physical memory one run may plan to use."""
+MAX_THREADS = 1024
+"""Threads one deposition may settle its pile with (each holds scratch of the grid's columns)."""
+
+
+def available_cores() -> int:
+    """The cores this process may run on (its CPU affinity; the CPU count where that is unknown)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
 
 # ---- files read (`sdbd.reading`): regular files only, each kind bounded in bytes and lines ----
 
@@ -272,6 +282,10 @@ class Config:
     species : tuple of Species, optional
         A mixture (shapes, number fractions, size distributions); replaces ``shape`` and ``size``.
         The draw order of species and sizes is in `sdbd.mixture`.
+    threads : int, optional
+        Threads that settle the pile together (`sdbd.descent.speculative`), 1 to `MAX_THREADS`;
+        1 is the serial kernel, None (the default) the cores this process may use. The pile and
+        every output are the same whatever the number.
     """
 
     shape: Shape = field(default_factory=_default_shape)
@@ -286,6 +300,7 @@ class Config:
     tolerances: Tolerances = TOLERANCES
     size: SizeDistribution | None = None
     species: tuple[Species, ...] = ()
+    threads: int | None = None
 
     def __post_init__(self) -> None:
         import numpy as np
@@ -316,6 +331,8 @@ class Config:
             raise ConfigError("redrop", self.redrop, "0 (freeze) or 1 (redrop) is allowed")
         if self.rng not in ("reference", "numpy"):
             raise ConfigError("rng", self.rng, "'reference' or 'numpy' is allowed")
+        if self.threads is not None and not (_is_int(self.threads) and 1 <= self.threads <= MAX_THREADS):
+            raise ConfigError("threads", self.threads, f"a whole number from 1 to {MAX_THREADS} is allowed")
         for species in self.mixture or ():
             _check_scaled_radii(species, "size" if not self.species else "species size")
         if self.boundary is not None:
@@ -344,6 +361,11 @@ class Config:
 
             return (Species(self.shape, 1.0, self.size),)
         return None
+
+    @property
+    def thread_count(self) -> int:
+        """``threads``, or the cores this process may use when it is None."""
+        return self.threads if self.threads is not None else available_cores()
 
     @property
     def extent(self) -> float:

@@ -26,6 +26,7 @@ import numpy as np
 from .config import Config
 from .descent.batch import GROW, REDROP, STOP, Dropping, Outcomes, Particles, settle_many
 from .descent.settle import settle, start_height, wrapped_positions
+from .descent.speculative import Speculation, make_speculation, numba_threads, settle_speculatively, usable_threads
 from .descent.state import COLLAPSED, STALLED, STATE, STOPPED, TRACE_EVENT, make_rules
 from .errors import ConfigError
 from .packing import Packing
@@ -38,6 +39,8 @@ from .trace import Trace
 
 #: Height above the pile's top at which the lowest sphere of a new particle starts falling.
 DROP_CLEARANCE = 10.0
+#: Particles per thread in a round of the speculative kernel (`sdbd.descent.speculative`).
+WINDOW_PER_THREAD = 4
 #: Redrops of one particle after which it is left where its last descent stopped (a particle that
 #: collapses or stalls wherever it lands must not loop forever).
 REDROP_LIMIT = 1000
@@ -83,6 +86,7 @@ class Deposition:
         self._contacts = np.full(config.count, -1, dtype=np.int8)
         self._redrops = np.full(config.count, -1, dtype=np.int32)
         self._batch_out = None  # the batch kernel's outputs for one block, made on first use
+        self.speculation = None  # the speculative kernel's scratch and counts, made on first use
         # stream state before particle i = that of the last mark at or before i (it changes only
         # when a descent draws: degenerate nudges, redrops)
         self._stream_marks: list[tuple[int, np.ndarray]] = [(0, self.stream.get_state())]
@@ -140,13 +144,19 @@ class Deposition:
             pile_size = np.array([self.pile.count, self.pile.top], dtype=np.float64)
             first, base = self.settled, self.pile.count
             pile = self.pile.kernel_arrays()
-            local, reason = settle_many(
+            arguments = (
                 Particles(block.offsets, block.radii, block.sphere_starts, block.rotations, block.centres,
                           self._species_single[block.species]),
                 first - block.start, min(stop, block.stop) - block.start,
                 Dropping(bool(self.config.redrop), float(self.config.extent), float(DROP_CLEARANCE)),
                 pile, pile_size, self.rules, self.stream.state, self.stop_flag, Outcomes(*self._batch_out),
             )
+            threads = usable_threads(self.config.thread_count)
+            if threads == 1:
+                local, reason = settle_many(*arguments)
+            else:
+                with numba_threads(threads):
+                    local, reason = settle_speculatively(*arguments, self._speculation(threads))
             self.pile.count = int(pile_size[0])
             self.pile.top = float(pile_size[1])
             pile.particle[base : self.pile.count] += block.start  # the kernel numbers them within the block
@@ -169,6 +179,21 @@ class Deposition:
                 break
         done = self.settled - start
         return SettledParticles(self, start, centres_of_mass[:done], rotations[:done])
+
+    def _speculation(self, threads: int) -> Speculation:
+        """The speculative kernel's scratch for ``threads`` threads, made once: a window of
+        `WINDOW_PER_THREAD` particles a thread, room in the read logs for the columns a descent
+        may touch (its particle's footprint and a few more rolling)."""
+        if self.speculation is None or len(self.speculation.workers.states) != threads:
+            grid = self.pile.grid
+            span = 2.0 * (self.config.extent + self.config.rmax)
+            footprint = (span / grid.cell_x + 3.0) * (span / grid.cell_y + 3.0)
+            columns = grid.cells_x * grid.cells_y
+            self.speculation = make_speculation(
+                threads, WINDOW_PER_THREAD * threads, int(self.particles.sphere_counts.max()), columns,
+                int(min(columns, 4.0 * footprint + 64)),
+            )
+        return self.speculation
 
     def _step_kept(self, start: int, centres_of_mass: np.ndarray, rotations: np.ndarray) -> bool:
         """`step`, with the particle's final pose kept in the arrays of the `run` call that began

@@ -15,6 +15,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .descent.reads import Reads, no_reads
 from .errors import ConfigError
 from .jit import helper, njit
 from .packing import Packing
@@ -39,7 +40,9 @@ class Grid(NamedTuple):
 class PileArrays(NamedTuple):
     """What the kernels read and fill: fixed sphere centres (M, 3), radii (M,), particle of each
     (M,), the next sphere of the same cell (M,), the first sphere of each cell (X, Y, Z), the top
-    occupied layer of each column (X, Y), all at full capacity, and the `Grid`."""
+    occupied layer of each column (X, Y), all at full capacity, and the `Grid`; ``reads``, where
+    a descent notes the cells it walks (`sdbd.descent.reads`: a speculative descent's own log,
+    disabled on the serial path)."""
 
     centres: np.ndarray
     radii: np.ndarray
@@ -48,6 +51,7 @@ class PileArrays(NamedTuple):
     head: np.ndarray
     column_top: np.ndarray
     grid: Grid
+    reads: Reads
 
 
 @helper
@@ -150,6 +154,7 @@ class Pile:
         self._next = np.zeros(0, dtype=np.int64)
         self.count = 0
         self.top = 0.0  # highest sphere top (z + R), 0 for an empty pile
+        self._no_reads = no_reads()
 
     @property
     def centres(self) -> np.ndarray:
@@ -165,7 +170,9 @@ class Pile:
 
     def kernel_arrays(self) -> PileArrays:
         """The buffers the kernels read and fill (full capacity; ``count`` spheres are in use)."""
-        return PileArrays(self._centres, self._radii, self._particle, self._next, self.head, self.column_top, self.grid)
+        return PileArrays(
+            self._centres, self._radii, self._particle, self._next, self.head, self.column_top, self.grid, self._no_reads
+        )
 
     def add(self, centres: np.ndarray, radii: np.ndarray, particle) -> None:
         """Append spheres (any x, y; they are wrapped into the cell) as fixed, of ``particle``

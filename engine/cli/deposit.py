@@ -66,6 +66,10 @@ def add_parser(subparsers) -> None:
         "--boundary", metavar="FILE",
         help="fixed spheres placed before deposition ('x y z R' lines: a rough floor, walls); written first in the positions file",
     )
+    parser.add_argument(
+        "--threads", metavar="K",
+        help="threads that settle the pile together (default: the cores this process may use; 1: the serial kernel); the outputs are the same for every K",
+    )
     parser.add_argument("--rng", default="reference", help="'reference' (the original's stream, default) or 'numpy'")
     parser.add_argument("--pile", metavar="FILE", help="also write the pile as an sdbd pile file (.npz)")
     parser.add_argument("--checkpoint", metavar="FILE", help="save a checkpoint to FILE every --every particles")
@@ -226,6 +230,7 @@ def configuration(args: argparse.Namespace) -> tuple[Config, dict, object]:
     redrop = parse_number("redrop", args.redrop, int)
     if redrop not in (0, 1):
         raise ConfigError("redrop", args.redrop, "0 (freeze) or 1 (redrop) is allowed")
+    threads = None if args.threads is None else parse_number("threads", args.threads, int)
     inputs = default_input(".")
     keywords, shape_id = particle_configuration(args)
     boundary, boundary_id = None, None
@@ -236,7 +241,7 @@ def configuration(args: argparse.Namespace) -> tuple[Config, dict, object]:
     try:
         config = Config(
             count=count, dphi=dphi, seed=seed, redrop=bool(redrop), cell=inputs.cell,
-            rng=args.rng, boundary=boundary, **keywords,
+            rng=args.rng, boundary=boundary, threads=threads, **keywords,
         )
     except ConfigError as error:
         if error.parameter == "size":

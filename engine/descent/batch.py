@@ -13,7 +13,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..jit import njit
+from ..jit import helper, njit
 from ..pile import insert_spheres
 from .settle import Scratch, descend, make_scratch, start_height, wrapped_positions
 from .state import COLLAPSED, STALLED, STATE, STOPPED, TRACE_EVENT
@@ -55,6 +55,35 @@ class Outcomes(NamedTuple):
     contacts: np.ndarray
     centre: np.ndarray
     rotation: np.ndarray
+
+
+@helper
+def place(i, offsets, radii, rotation, centre, pile, count, top, world):
+    """Add particle ``i`` at its final pose (``offsets``, ``radii`` in the body frame, ``rotation``,
+    ``centre``) to the pile as spheres ``count ..``, x and y wrapped (``world`` is scratch of its
+    size); returns the pile's new top."""
+    grid = pile.grid
+    wrapped_positions(offsets, rotation, centre, grid, world)
+    for k in range(len(radii)):
+        for x in range(3):
+            pile.centres[count + k, x] = world[k, x]
+        pile.radii[count + k] = radii[k]
+        pile.particle[count + k] = i
+        top = max(top, world[k, 2] + radii[k])
+    insert_spheres(pile, count, count + len(radii))
+    return top
+
+
+@helper
+def record(out, i, events, status, contacts, centre, rotation):
+    """Row ``i`` of the `Outcomes`."""
+    out.events[i] = events
+    out.status[i] = status
+    out.contacts[i] = contacts
+    for a in range(3):
+        out.centre[i, a] = centre[a]
+        for b in range(3):
+            out.rotation[i, a, b] = rotation[a, b]
 
 
 @njit(cache=True, nogil=True)
@@ -131,22 +160,9 @@ def settle_many(particles, first, last, dropping, pile, pile_size, rules, rng, s
             pile_size[0] = count
             pile_size[1] = top
             return i, STOP if state.status == STOPPED else REDROP
-        wrapped_positions(offsets, rotation, c, grid, world)
-        for k in range(spheres):
-            for x in range(3):
-                pile.centres[count + k, x] = world[k, x]
-            pile.radii[count + k] = radii[k]
-            pile.particle[count + k] = i
-            top = max(top, world[k, 2] + radii[k])
-        insert_spheres(pile, count, count + spheres)
+        top = place(i, offsets, radii, rotation, c, pile, count, top, world)
         count += spheres
-        out.events[i] = events
-        out.status[i] = state.status
-        out.contacts[i] = state.contacts
-        for a in range(3):
-            out.centre[i, a] = c[a]
-            for b in range(3):
-                out.rotation[i, a, b] = rotation[a, b]
+        record(out, i, events, state.status, state.contacts, c, rotation)
         if state.draws > 0:
             pile_size[0] = count
             pile_size[1] = top

@@ -11,6 +11,7 @@ import math
 
 from ..jit import helper
 from .neighbours import wrapped_cell
+from .reads import note_column
 from .state import FALL_ON_GROUND, FALL_ON_SPHERE, FIRST, GROUND, NONE, ON_GROUND, clear_tabu, set_contact, set_event
 
 
@@ -45,11 +46,13 @@ def _earliest_hit(world, radii, pile, tabu_sphere, tabu_fixed, eps_z, depth, bou
             for iy in range(iy0, iy1 + 1):
                 wy, shift_y = wrapped_cell(iy, grid.cells_y, grid.period_y)
                 top = pile.column_top[wx, wy]
+                lowest = top  # the lowest layer walked (the top is read in any case)
                 for iz in range(top, max(top - depth, -1), -1):
                     # highest contact height any sphere of this cell (or lower) could give
                     cell_top = grid.z_low + (iz + 1) * grid.cell_z
                     if z - (cell_top + reach) > min(best, bound):
                         break
+                    lowest = iz
                     j = head[wx, wy, iz]
                     while j >= 0:
                         if not (k == tabu_sphere and j == tabu_fixed):
@@ -65,6 +68,7 @@ def _earliest_hit(world, radii, pile, tabu_sphere, tabu_fixed, eps_z, depth, bou
                                     best_k = k
                                     best_j = j
                         j = next_in_cell[j]
+                note_column(pile.reads, wx * grid.cells_y + wy, lowest, top, True)
     return best, best_k, best_j
 
 

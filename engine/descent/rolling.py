@@ -18,6 +18,7 @@ import numpy as np
 from ..geometry import ZERO, Circle, circle_frame, cross, distance_roots, dot, height_roots, point_on_circle, row, sub
 from ..jit import helper
 from .neighbours import arc_box, box_cells, wrapped_cell
+from .reads import note_column
 from .state import NONE
 
 #: Angle added to the arc searched for collisions beyond the earliest candidate known so far, so
@@ -199,6 +200,8 @@ def earliest_collision(cluster, frame, end, excluded, pile, rules, best, kind):
             wx, shift_x = wrapped_cell(ix, grid.cells_x, grid.period_x)
             for iy in range(iy0, iy1 + 1):
                 wy, shift_y = wrapped_cell(iy, grid.cells_y, grid.period_y)
+                if iz0 <= iz1:
+                    note_column(pile.reads, wx * grid.cells_y + wy, iz0, iz1, False)
                 for iz in range(iz0, iz1 + 1):
                     j = head[wx, wy, iz]
                     while j >= 0:

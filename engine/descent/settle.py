@@ -36,6 +36,7 @@ from .falling import fall
 from .modes import ContactList, adopt_mode, contact_list, put_contact, select_mode
 from .neighbours import box_cells, wrapped_cell
 from .one_contact import roll_on_one
+from .reads import note_column
 from .state import (
     COLLAPSED,
     EVENT_LIMIT,
@@ -138,6 +139,8 @@ def redetect(world, radii, centre, pile, state, rules, contacts):
             wx, shift_x = wrapped_cell(ix, grid.cells_x, grid.period_x)
             for iy in range(iy0, iy1 + 1):
                 wy, shift_y = wrapped_cell(iy, grid.cells_y, grid.period_y)
+                if iz0 <= iz1:
+                    note_column(pile.reads, wx * grid.cells_y + wy, iz0, iz1, False)
                 for iz in range(iz0, iz1 + 1):
                     j = head[wx, wy, iz]
                     while j >= 0:

@@ -20,7 +20,9 @@ name, PARTICLE number or library spec such as ``"rod:aspect=4"``), ``custom`` (a
 ``mesh`` (a mesh file, or ``{path = FILE, size = D, ...}`` with the conversion options of ``sdbd
 deposit --mesh``) or ``species`` (a mixture: ``[[SHAPE, FRACTION], ...]`` or tables ``{shape,
 fraction, size}``, as ``--species`` takes; a list of mixtures is swept); ``size`` is a size
-distribution as ``--size-distribution`` takes. They are parsed by the engine's own parsers
+distribution as ``--size-distribution`` takes; ``threads`` (one number, 1 by default) is the
+threads each case settles its pile with (``--threads``): the pile does not depend on it, so it is
+neither swept nor part of a case's identity. They are parsed by the engine's own parsers
 (`sdbd.mixture`, `sdbd.mesh`, the deposit command's mesh options). Every case is validated
 here, before anything runs, by building its engine `Config`; an error names the block, the key,
 the value and what is allowed (`ConfigError`).
@@ -56,7 +58,8 @@ from ..shape_library import ALIASES, LIBRARY
 from ..shapes import Shape
 
 KEYS = (
-    "shape", "custom", "mesh", "species", "size", "n", "dphi", "count", "cell", "redrop", "rng", "boundary", "seed",
+    "shape", "custom", "mesh", "species", "size", "n", "dphi", "count", "cell", "redrop", "rng", "boundary", "threads",
+    "seed",
 )
 """Parameter keys in expansion order (seed last, so the seeds of one case are adjacent)."""
 PARTICLE_KEYS = ("shape", "custom", "mesh", "species")
@@ -74,8 +77,9 @@ _SPECIES_ALLOWED = (
     "a mixture: a list of [SHAPE, FRACTION] pairs or {shape, fraction, size} tables "
     "(e.g. [[\"spiky:n=3\", 0.5], [\"cube:n=3\", 0.5]]), or a list of such mixtures (swept)"
 )
-DEFAULTS = {"n": 3, "dphi": 0.01, "count": 1000, "cell": 3000.0, "redrop": 1, "rng": "reference", "seed": 1}
-"""Values of the keys a block leaves out (the engine's defaults; n = 3 as the default spiky)."""
+DEFAULTS = {"n": 3, "dphi": 0.01, "count": 1000, "cell": 3000.0, "redrop": 1, "rng": "reference", "threads": 1, "seed": 1}
+"""Values of the keys a block leaves out (the engine's defaults; n = 3 as the default spiky; one
+thread a case, so that a sweep's cases running side by side do not oversubscribe the cores)."""
 _RANGE_KEYS = {"n", "dphi", "count", "cell", "seed"}
 _TABLES = ("defaults", "grid", "cases")
 
@@ -175,6 +179,8 @@ def _values(where: str, key: str, value) -> list:
         if isinstance(value, list) and value and all(_is_mixture(item) for item in value):
             return value
         raise ConfigError(f"{where}.{key}", value, _SPECIES_ALLOWED)
+    if key == "threads" and isinstance(value, (list, dict)):
+        raise ConfigError(f"{where}.{key}", value, "one whole number (the pile does not depend on it: it is not swept)")
     if isinstance(value, list):
         if not value:
             raise ConfigError(f"{where}.{key}", value, "a non-empty list")
@@ -256,7 +262,7 @@ def _case(where: str, values: dict, files: "_FileCache") -> Case:
     try:
         config = Config(
             count=values["count"], dphi=values["dphi"], seed=values["seed"], redrop=bool(redrop), cell=cell,
-            rng=values["rng"], boundary=boundary, size=size, **particle.keywords,
+            rng=values["rng"], boundary=boundary, size=size, threads=values["threads"], **particle.keywords,
         )
     except ConfigError as error:
         key = _config_key(error.parameter, values)
