@@ -17,25 +17,26 @@ from sdbd.mixture import SizeDistribution, Species
 from sdbd.packing_files import format_positions, write_positions
 from sdbd.pile import Pile
 from sdbd.random_stream import RandomStream
+from sdbd.shape_library import cube, rod, sphere, spiky
 from sdbd.shapes import Shape
 from sdbd.source import DrawnParticles, ParticleSource
 
 CELL = Cell.square(900.0)
 SHAPES = {
-    "sphere": Shape.sphere(),
-    "spiky3": Shape.spiky(3),
-    "cube3": Shape.cube(3),
+    "sphere": sphere(),
+    "spiky3": spiky(3),
+    "cube3": cube(3),
     "dimer": Shape.custom([(0, 0, 0), (60.5, 0, 0)], [30.0, 29.0], jitter=True),
 }
 
 
 #: name -> (species, largest particle's spheres): size distributions and mixtures, drawn in blocks too
 MIXTURES = {
-    "lognormal spheres": ((Species(Shape.sphere(), 1.0, SizeDistribution("lognormal", 1.0, 0.2)),), 1),
-    "sized table spiky": ((Species(Shape.spiky(3), 1.0, SizeDistribution("table", sizes=(0.8, 1.3), fractions=(0.4, 0.6))),), 13),
-    "spiky, cube, spheres": ((Species(Shape.spiky(3), 0.3), Species(Shape.cube(3), 0.5, SizeDistribution("normal", 1.0, 0.1)),
-                              Species(Shape.sphere(), 0.2, SizeDistribution("uniform", 2.0, 0.3))), 26),
-    "rods, dimers": ((Species(Shape.rod(4), 0.5), Species(SHAPES["dimer"], 0.5, SizeDistribution("lognormal", 1.0, 0.1))), 7),
+    "lognormal spheres": ((Species(sphere(), 1.0, SizeDistribution("lognormal", 1.0, 0.2)),), 1),
+    "sized table spiky": ((Species(spiky(3), 1.0, SizeDistribution("table", sizes=(0.8, 1.3), fractions=(0.4, 0.6))),), 13),
+    "spiky, cube, spheres": ((Species(spiky(3), 0.3), Species(cube(3), 0.5, SizeDistribution("normal", 1.0, 0.1)),
+                              Species(sphere(), 0.2, SizeDistribution("uniform", 2.0, 0.3))), 26),
+    "rods, dimers": ((Species(rod(4), 0.5), Species(SHAPES["dimer"], 0.5, SizeDistribution("lognormal", 1.0, 0.1))), 7),
 }
 
 
@@ -68,9 +69,9 @@ def test_redrawn_blocks_of_a_mixture_are_the_particles_drawn_one_by_one(monkeypa
     those `ParticleSource.draw` makes one by one in Python, bit for bit."""
     species, largest = MIXTURES[name]
     monkeypatch.setattr(sdbd.source, "BLOCK_SPHERES", 7 * largest)  # 7 particles a block
-    one_by_one = ParticleSource(Shape.sphere(), CELL.box, RandomStream(3), species=species)
+    one_by_one = ParticleSource(sphere(), CELL.box, RandomStream(3), species=species)
     expected = one_by_one.draw_all(40)
-    source = ParticleSource(Shape.sphere(), CELL.box, RandomStream(3), species=species)
+    source = ParticleSource(sphere(), CELL.box, RandomStream(3), species=species)
     drawn = DrawnParticles(source, 40)
     assert drawn.block_size == 7 and not drawn.uniform
     assert np.array_equal(source.stream.state, one_by_one.stream.state)
@@ -95,8 +96,8 @@ def test_a_drop_position_with_state_of_its_own_is_kept_not_redrawn(monkeypatch):
 
         return along_x
 
-    expected = ParticleSource(Shape.sphere(), CELL.box, RandomStream(2), counter()).draw_all(10)
-    drawn = DrawnParticles(ParticleSource(Shape.sphere(), CELL.box, RandomStream(2), counter()), 10)
+    expected = ParticleSource(sphere(), CELL.box, RandomStream(2), counter()).draw_all(10)
+    drawn = DrawnParticles(ParticleSource(sphere(), CELL.box, RandomStream(2), counter()), 10)
     assert all(same_particle(drawn[i], expected[i]) for i in (9, 0, 5))
     assert drawn[9].centre[0] == 100.0
 
@@ -125,7 +126,7 @@ def test_runs_across_many_blocks_equal_one_block(monkeypatch, name, count):
 
 
 def test_outcomes_are_the_settled_values_and_minus_one_for_placed_particles():
-    run = Deposition(Config(shape=Shape.spiky(3), count=30, cell=CELL, seed=2))
+    run = Deposition(Config(shape=spiky(3), count=30, cell=CELL, seed=2))
     settled = run.run(20)
     stepped = run.step()
     run.place_next(stepped.centres + np.array([0.0, 0.0, 200.0]))  # put by hand, not simulated
@@ -145,14 +146,14 @@ def test_outcomes_are_the_settled_values_and_minus_one_for_placed_particles():
 
 
 def test_place_next_takes_exactly_the_particles_spheres():
-    run = Deposition(Config(shape=Shape.spiky(3), count=3, cell=CELL, seed=2))
+    run = Deposition(Config(shape=spiky(3), count=3, cell=CELL, seed=2))
     with pytest.raises(ConfigError, match="13 of each"):
         run.place_next(np.full((12, 3), 100.0))
     assert run.settled == 0 and run.pile.count == 0
 
 
 def test_packing_shares_the_pile_and_never_changes():
-    run = Deposition(Config(shape=Shape.sphere(), count=200, cell=CELL, seed=2))
+    run = Deposition(Config(shape=sphere(), count=200, cell=CELL, seed=2))
     run.run(100)
     packing = run.packing()
     before = packing.centres.copy()
@@ -190,14 +191,14 @@ def test_grid_overlap_count_equals_every_pair_and_the_audit(side):
 
 
 def test_a_deposited_pile_has_no_overlaps():
-    run = Deposition(Config(shape=Shape.spiky(3), count=80, cell=CELL, seed=1))
+    run = Deposition(Config(shape=spiky(3), count=80, cell=CELL, seed=1))
     run.run()
     assert run.pile.overlaps(run.config.tolerances.overlap) == (0, 0.0)
     assert Pile(CELL.box, 30.0).overlaps(0.0) == (0, 0.0)
 
 
 def test_positions_written_in_chunks_are_the_whole_text(monkeypatch, tmp_path):
-    run = Deposition(Config(shape=Shape.spiky(3), count=5, cell=CELL, seed=1))
+    run = Deposition(Config(shape=spiky(3), count=5, cell=CELL, seed=1))
     run.run()
     monkeypatch.setattr(sdbd.packing_files, "WRITE_CHUNK", 7)  # 65 spheres: 10 chunks
     write_positions(tmp_path / "positions", run.packing())
@@ -210,7 +211,7 @@ def test_restore_with_a_boundary_continues_as_the_uninterrupted_run(tmp_path):
     """Restoring puts a checkpoint's particles back at once (boundary spheres first, skipped):
     the run then goes on exactly as one that was never stopped."""
     floor = np.array([(x, 450.0, 30.0) for x in np.arange(30.0, 900.0, 60.0)])
-    config = Config(shape=Shape.spiky(3), count=40, cell=CELL, seed=3, boundary=(floor, np.full(len(floor), 30.0)))
+    config = Config(shape=spiky(3), count=40, cell=CELL, seed=3, boundary=(floor, np.full(len(floor), 30.0)))
     whole = Deposition(config)
     whole.run()
     first = Deposition(config)

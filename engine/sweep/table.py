@@ -10,7 +10,7 @@ from ..atomic import atomic_write
 from ..config import positions_text_limit
 from ..errors import ConfigError
 from ..reading import read_text
-from .spec import Case
+from .identity import Case
 
 PARAMETER_COLUMNS = (
     "shape", "n", "dphi", "seed", "count", "redrop", "lx", "ly", "rng", "custom", "boundary",
