@@ -447,3 +447,25 @@ def test_boundary_spheres_come_first_and_carry_the_pile(tmp_path, warm_numba, to
     nearest = np.linalg.norm(delta, axis=-1).min(axis=1)
     assert nearest.min() > 60 - 1e-6  # nothing passes through the row
     assert np.count_nonzero(nearest < 60 + 1e-6) > 10  # some rolled off it, touching it
+
+
+def test_the_pile_file_alone(tmp_path, monkeypatch, capsys):
+    """``--pile FILE --no-positions`` writes the pile file, the state and cms lines, and no
+    positions text; the pile file holds the spheres of the positions file of the same run."""
+    from sdbd.packing_files import load_pile
+
+    args = ("0.01", "4", "3", "0", "120", "1")
+    code, _, err = deposit(tmp_path, monkeypatch, capsys, *args, "text", "--quiet")
+    assert code == 0, err
+    text = np.loadtxt(tmp_path / "positions" / "positionstext")
+    code, _, err = deposit(tmp_path, monkeypatch, capsys, *args, "alone", "--pile", "alone.npz", "--no-positions", "--quiet")
+    assert code == 0, err
+    assert not (tmp_path / "positions" / "positionsalone").exists()
+    packing, _ = load_pile(tmp_path / "alone.npz")
+    assert packing.centres.shape == (120, 3)
+    assert np.allclose(np.column_stack([packing.centres, packing.radii]), text, rtol=1e-12, atol=1e-9)
+    assert (tmp_path / "details" / "statealone").read_text() == (tmp_path / "details" / "statetext").read_text()
+    assert (tmp_path / "cms" / "cmsalone").read_text() == (tmp_path / "cms" / "cmstext").read_text()
+    code, _, err = deposit(tmp_path, monkeypatch, capsys, *args, "none", "--no-positions", "--quiet")
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "no-positions" in err and "--pile" in err
+    assert not (tmp_path / "details" / "statenone").exists()

@@ -71,6 +71,10 @@ def add_parser(subparsers) -> None:
     )
     parser.add_argument("--rng", default="reference", help="'reference' (the original's stream, default) or 'numpy'")
     parser.add_argument("--pile", metavar="FILE", help="also write the pile as an sdbd pile file (.npz)")
+    parser.add_argument(
+        "--no-positions", action="store_true",
+        help="do not write the positions text file (with --pile: the pile file alone holds the pile; 10^8 spheres are ~5 GB of text)",
+    )
     parser.add_argument("--checkpoint", metavar="FILE", help="save a checkpoint to FILE every --every particles")
     parser.add_argument("--every", metavar="K", default="100", help="checkpoint interval in particles (default 100)")
     parser.add_argument("--resume", action="store_true", help="continue from --checkpoint FILE")
@@ -281,11 +285,8 @@ def species_metadata(run: Deposition) -> dict:
 
 def output_names(inputs, tag: str, args: argparse.Namespace) -> dict[str, str]:
     """The files this run writes, by the name the errors use."""
-    names = {
-        "positions file": inputs.positions_prefix + tag,
-        "state file": inputs.details_prefix + tag,
-        "cms file": inputs.cms_prefix + tag,
-    }
+    names = {} if args.no_positions else {"positions file": inputs.positions_prefix + tag}
+    names.update({"state file": inputs.details_prefix + tag, "cms file": inputs.cms_prefix + tag})
     if args.pile:
         names["--pile"] = args.pile
     if args.checkpoint:
@@ -300,9 +301,10 @@ def check_outputs(names: dict[str, str]) -> None:
         outputs.probe(label, name, append=label in ("state file", "cms file"))
 
 
-def write_outputs(run: Deposition, inputs, tag: str, pile_file: str | None) -> list[str]:
-    """The original's three files (positions overwritten atomically, state and cms appended) and
-    the pile file; each is written even when another fails. Returns the failures (path: reason)."""
+def write_outputs(run: Deposition, inputs, tag: str, pile_file: str | None, positions_text: bool = True) -> list[str]:
+    """The original's three files (positions overwritten atomically unless not ``positions_text``,
+    state and cms appended) and the pile file; each is written even when another fails. Returns
+    the failures (path: reason)."""
     packing = run.packing()  # the pile's own arrays, not a copy
     failures: list[str] = []
 
@@ -312,8 +314,9 @@ def write_outputs(run: Deposition, inputs, tag: str, pile_file: str | None) -> l
         except OSError as error:
             failures.append(outputs.failure(name, error))
 
-    positions = inputs.positions_prefix + tag
-    attempt(positions, lambda: write_positions(positions, packing))
+    if positions_text:
+        positions = inputs.positions_prefix + tag
+        attempt(positions, lambda: write_positions(positions, packing))
     overlaps, _ = run.pile.overlaps(run.config.tolerances.overlap)
     state = inputs.details_prefix + tag
     attempt(state, lambda: append_line(
@@ -358,6 +361,8 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError("every", args.every, "a whole number >= 1 is allowed")
     if args.resume and not args.checkpoint:
         raise ConfigError("resume", True, "--resume needs --checkpoint FILE")
+    if args.no_positions and not args.pile:
+        raise ConfigError("no-positions", True, "--no-positions needs --pile FILE (the pile must be written somewhere)")
     names = output_names(inputs, args.tag, args)
     check_outputs(names)
     failures: list[str] = []
@@ -373,7 +378,7 @@ def run(args: argparse.Namespace) -> int:
         start = time.perf_counter()
         with progress_bar("depositing", enabled=not args.quiet and sys.stderr.isatty()) as advance:
             run_in_worker(deposit_loop, deposition, args, every, fingerprint, advance, failures)
-            failures += write_outputs(deposition, inputs, args.tag, args.pile)
+            failures += write_outputs(deposition, inputs, args.tag, args.pile, not args.no_positions)
     elapsed = time.perf_counter() - start
     if failures:
         print(
@@ -387,7 +392,7 @@ def run(args: argparse.Namespace) -> int:
             f"{deposition.settled} particles in {elapsed:.1f} s, "
             f"{deposition.total_events / max(deposition.settled, 1):.2f} events per particle, "
             f"{deposition.redrops} redrops; H = {deposition.packing().filling_height():.6g}; "
-            f"wrote {names['positions file']}",
+            f"wrote {names.get('positions file', args.pile)}",
             file=sys.stderr,
         )
     if stopper.caught:
