@@ -14,9 +14,10 @@ from typing import NamedTuple
 import numpy as np
 
 from ..jit import helper, njit
-from ..pile import insert_spheres
-from .settle import Scratch, descend, make_scratch, start_height, wrapped_positions
-from .state import COLLAPSED, STALLED, STATE, STOPPED, TRACE_EVENT
+from ..neighbours import layer_of
+from ..pile import append_spheres
+from .settle import Descent, Scratch, descend, make_scratch, start_height, wrapped_positions
+from .state import COLLAPSED, STALLED, STATE, STOPPED, TRACE_EVENT, Body
 
 DONE, REDROP, GROW, DREW, STOP = range(5)
 
@@ -25,7 +26,9 @@ class Particles(NamedTuple):
     """The drawn particles, their spheres stacked: body offsets (S, 3) and radii (S,), particle
     i's in rows ``sphere_starts[i] .. sphere_starts[i + 1] - 1`` (particles of a mixture or a size
     distribution differ); rotations (N, 3, 3), drop centres (N, 3) (x, y of the centre of mass; z
-    is set at the drop); ``single`` (N,) bool, single spheres (no contact re-detection)."""
+    is set at the drop); ``single`` (N,) bool, single spheres (no contact re-detection); and
+    ``start``, the run's index of particle 0 of them (the pile records each sphere's particle by
+    that index)."""
 
     offsets: np.ndarray
     radii: np.ndarray
@@ -33,6 +36,7 @@ class Particles(NamedTuple):
     rotations: np.ndarray
     centres: np.ndarray
     single: np.ndarray
+    start: int
 
 
 class Dropping(NamedTuple):
@@ -58,20 +62,20 @@ class Outcomes(NamedTuple):
 
 
 @helper
-def place(i, offsets, radii, rotation, centre, pile, count, top, world):
-    """Add particle ``i`` at its final pose (``offsets``, ``radii`` in the body frame, ``rotation``,
-    ``centre``) to the pile as spheres ``count ..``, x and y wrapped (``world`` is scratch of its
-    size); returns the pile's new top."""
-    grid = pile.grid
-    wrapped_positions(offsets, rotation, centre, grid, world)
-    for k in range(len(radii)):
-        for x in range(3):
-            pile.centres[count + k, x] = world[k, x]
-        pile.radii[count + k] = radii[k]
-        pile.particle[count + k] = i
-        top = max(top, world[k, 2] + radii[k])
-    insert_spheres(pile, count, count + len(radii))
-    return top
+def body_of(particles, i, rotation, centre):
+    """Particle ``i``'s `Body`: its offsets and radii (rows of the stacked spheres), posed by
+    ``rotation`` and ``centre`` (scratch the descent updates)."""
+    first_sphere = particles.sphere_starts[i]
+    last_sphere = particles.sphere_starts[i + 1]
+    return Body(particles.offsets[first_sphere:last_sphere], particles.radii[first_sphere:last_sphere], rotation, centre)
+
+
+@helper
+def place(particles, i, body, pile, world):
+    """Add particle ``i`` at the final pose of its `Body` to the pile, x and y wrapped (``world``
+    is scratch of its size)."""
+    wrapped_positions(body, pile.grid, world)
+    append_spheres(pile, world, body.radii, particles.start + i)
 
 
 @helper
@@ -87,7 +91,7 @@ def record(out, i, events, status, contacts, centre, rotation):
 
 
 @njit(cache=True, nogil=True)
-def settle_many(particles, first, last, dropping, pile, pile_size, rules, rng, stop_flag, out):
+def settle_many(particles, first, last, dropping, pile, rules, rng, stop_flag, out):
     """Settle particles ``first .. last-1`` onto the pile in order and add them to it.
 
     Parameters
@@ -99,9 +103,8 @@ def settle_many(particles, first, last, dropping, pile, pile_size, rules, rng, s
     dropping : Dropping
         Redrop or freeze, the particles' reach and drop clearance.
     pile : PileArrays
-        The pile, with room for all the particles' spheres.
-    pile_size : (2,) float64
-        ``[spheres in the pile, pile top (highest z + R)]``, updated on return.
+        The pile, with room for all the particles' spheres; each settled particle is added to it
+        (`sdbd.pile.append_spheres`: its arrays, grid, size and top).
     rules : Rules
         Step, tolerances and limits.
     rng : (625,) uint32
@@ -124,8 +127,6 @@ def settle_many(particles, first, last, dropping, pile, pile_size, rules, rng, s
     largest = 1
     for i in range(first, last):
         largest = max(largest, sphere_starts[i + 1] - sphere_starts[i])
-    count = int(pile_size[0])
-    top = pile_size[1]
     before = rng.copy()  # the stream before particle i: no earlier particle of this call drew
     positions = np.empty((largest, 3))
     no_trace = np.zeros(0, dtype=TRACE_EVENT)
@@ -135,38 +136,24 @@ def settle_many(particles, first, last, dropping, pile, pile_size, rules, rng, s
     rotation = np.empty((3, 3))
     c = np.empty(3)
     for i in range(first, last):
-        highest = top + clearance + 2.0 * reach + grid.rmax
-        if int((highest - grid.z_low) / grid.cell_z) >= pile.head.shape[2]:
-            pile_size[0] = count
-            pile_size[1] = top
+        top = pile.top[0]
+        if layer_of(top + clearance + 2.0 * reach + grid.rmax, grid) >= pile.head.shape[2]:
             return i, GROW
         for a in range(3):  # element by element: array-slice assignment costs seconds to compile
             c[a] = particles.centres[i, a]
             for b in range(3):
                 rotation[a, b] = particles.rotations[i, a, b]
-        first_sphere = sphere_starts[i]
-        spheres = sphere_starts[i + 1] - first_sphere
-        offsets = particles.offsets[first_sphere : first_sphere + spheres]
-        radii = particles.radii[first_sphere : first_sphere + spheres]
-        world = positions[:spheres]
-        scratch = Scratch(room.world[:spheres], room.contacts)
-        c[2] = start_height(offsets, radii, rotation, c, top, clearance)
-        events = descend(
-            offsets, radii, rotation, c, particles.single[i], pile, rules, rng, states, no_trace, stop_flag, scratch
-        )
+        body = body_of(particles, i, rotation, c)
+        spheres = len(body.radii)
+        descent = Descent(particles.single[i], states, no_trace, stop_flag, Scratch(room.world[:spheres], room.contacts))
+        c[2] = start_height(body, top, clearance)
+        events = descend(body, pile, rules, rng, descent)
         if state.status == STOPPED or (redrop and (state.status == COLLAPSED or state.status == STALLED)):
             for s in range(len(rng)):
                 rng[s] = before[s]
-            pile_size[0] = count
-            pile_size[1] = top
             return i, STOP if state.status == STOPPED else REDROP
-        top = place(i, offsets, radii, rotation, c, pile, count, top, world)
-        count += spheres
+        place(particles, i, body, pile, positions[:spheres])
         record(out, i, events, state.status, state.contacts, c, rotation)
         if state.draws > 0:
-            pile_size[0] = count
-            pile_size[1] = top
             return i + 1, DREW
-    pile_size[0] = count
-    pile_size[1] = top
     return last, DONE

@@ -53,10 +53,11 @@ from numba.typed import List
 
 from ..jit import helper, njit
 from ..pile import PileArrays
-from .batch import DONE, DREW, GROW, REDROP, STOP, place, record, settle_many
+from ..neighbours import layer_of
+from .batch import DONE, DREW, GROW, REDROP, STOP, body_of, place, record, settle_many
 from .modes import ContactList
 from .reads import Reads, start_descent
-from .settle import Scratch, descend, start_height
+from .settle import Descent, Scratch, descend, start_height
 from .state import COLLAPSED, STALLED, STATE, STOPPED, TRACE_EVENT
 
 
@@ -209,7 +210,7 @@ def _speculate(particles, t, dropping, pile, pile_top, rules, rng, stop_flag, sp
     clearance = dropping.clearance
     reads = _worker_reads(workers, t)
     view = PileArrays(pile.centres, pile.radii, pile.particle, pile.next_in_cell, pile.head, pile.column_top,
-                      pile.grid, reads)
+                      pile.grid, pile.size, pile.top, reads)
     stream = workers.stream[t]
     for w in range(len(rng)):
         stream[w] = rng[w]  # the stream is only read when a descent draws, and then not kept
@@ -231,16 +232,12 @@ def _speculate(particles, t, dropping, pile, pile_top, rules, rng, stop_flag, sp
             c[a] = particles.centres[i, a]
             for b in range(3):
                 rotation[a, b] = particles.rotations[i, a, b]
-        first_sphere = particles.sphere_starts[i]
-        spheres = particles.sphere_starts[i + 1] - first_sphere
-        offsets = particles.offsets[first_sphere : first_sphere + spheres]
-        radii = particles.radii[first_sphere : first_sphere + spheres]
-        c[2] = start_height(offsets, radii, rotation, c, pile_top, clearance)
+        body = body_of(particles, i, rotation, c)
+        spheres = len(body.radii)
+        descent = Descent(particles.single[i], states, no_trace, stop_flag, Scratch(workers.world[t, :spheres], contacts))
+        c[2] = start_height(body, pile_top, clearance)
         start_descent(reads)
-        slots.events[s] = descend(
-            offsets, radii, rotation, c, particles.single[i], view, rules, stream, states, no_trace, stop_flag,
-            Scratch(workers.world[t, :spheres], contacts),
-        )
+        slots.events[s] = descend(body, view, rules, stream, descent)
         slots.status[s] = state.status
         slots.contacts[s] = state.contacts
         slots.draws[s] = state.draws
@@ -305,7 +302,7 @@ def _parallel_phase(particles, dropping, pile, pile_top, rules, rng, stop_flag, 
 
 
 @njit(cache=True, nogil=True)
-def settle_speculatively(particles, first, last, dropping, pile, pile_size, rules, rng, stop_flag, out, speculation):
+def settle_speculatively(particles, first, last, dropping, pile, rules, rng, stop_flag, out, speculation):
     """`sdbd.descent.batch.settle_many` (the same arguments, results and returns) in rounds of
     speculative descents on the threads of the `Speculation` (see the module docstring)."""
     workers, slots, tally = speculation
@@ -321,14 +318,9 @@ def settle_speculatively(particles, first, last, dropping, pile, pile_size, rule
     loads = np.zeros(threads, np.int64)
     for s in range(window):
         slots.particle[s] = -1  # results of an earlier call are of other particles
-    count = int(pile_size[0])
-    top = pile_size[1]
     i = first
     while i < last:
-        highest = top + clearance + 2.0 * reach + grid.rmax
-        if int((highest - grid.z_low) / grid.cell_z) >= pile.head.shape[2]:
-            pile_size[0] = count
-            pile_size[1] = top
+        if layer_of(pile.top[0] + clearance + 2.0 * reach + grid.rmax, grid) >= pile.head.shape[2]:
             return i, GROW
         end = min(i + window, last)
         todo = 0
@@ -336,14 +328,14 @@ def settle_speculatively(particles, first, last, dropping, pile, pile_size, rule
             s = j % window
             if slots.particle[s] != j:
                 slots.particle[s] = j
-                slots.pile_count[s] = count
-                slots.dropped_from[s] = top
+                slots.pile_count[s] = pile.size[0]
+                slots.dropped_from[s] = pile.top[0]
                 slots.todo[todo] = j
                 todo += 1
         for k in range(todo, window):
             slots.todo[k] = -1
         slots.claimed[0] = 0
-        _parallel_phase(particles, dropping, pile, top, rules, rng, stop_flag, speculation)
+        _parallel_phase(particles, dropping, pile, pile.top[0], rules, rng, stop_flag, speculation)
         tally.rounds[0] += 1
         tally.speculated[0] += todo
         for k in range(todo):
@@ -353,10 +345,8 @@ def settle_speculatively(particles, first, last, dropping, pile, pile_size, rule
         while j < end:
             s = j % window
             if slots.status[s] == STOPPED:
-                pile_size[0] = count
-                pile_size[1] = top
                 return j, STOP
-            if slots.dropped_from[s] != top:  # a predecessor rose above it: new start heights
+            if slots.dropped_from[s] != pile.top[0]:  # a predecessor rose above it: new start heights
                 tally.top_changes[0] += 1
                 for k in range(j, end):
                     slots.particle[k % window] = -1
@@ -364,17 +354,9 @@ def settle_speculatively(particles, first, last, dropping, pile, pile_size, rule
                 break
             if slots.draws[s] == 0 and slots.read_count[s] <= room and _unchanged(slots, s, pile):
                 if redrop and (slots.status[s] == COLLAPSED or slots.status[s] == STALLED):
-                    pile_size[0] = count
-                    pile_size[1] = top
                     return j, REDROP
-                first_sphere = particles.sphere_starts[j]
-                spheres = particles.sphere_starts[j + 1] - first_sphere
-                top = place(
-                    j, particles.offsets[first_sphere : first_sphere + spheres],
-                    particles.radii[first_sphere : first_sphere + spheres], slots.rotation[s], slots.centre[s], pile,
-                    count, top, positions[:spheres],
-                )
-                count += spheres
+                body = body_of(particles, j, slots.rotation[s], slots.centre[s])
+                place(particles, j, body, pile, positions[: len(body.radii)])
                 record(out, j, slots.events[s], slots.status[s], slots.contacts[s], slots.centre[s], slots.rotation[s])
                 tally.committed[0] += 1
             elif j > i and slots.draws[s] == 0 and slots.read_count[s] <= room:
@@ -383,11 +365,7 @@ def settle_speculatively(particles, first, last, dropping, pile, pile_size, rule
                 break
             else:  # descend again now, with every predecessor committed: the serial descent
                 tally.serial[0] += 1
-                pile_size[0] = count
-                pile_size[1] = top
-                after, reason = settle_many(particles, j, j + 1, dropping, pile, pile_size, rules, rng, stop_flag, out)
-                count = int(pile_size[0])
-                top = pile_size[1]
+                after, reason = settle_many(particles, j, j + 1, dropping, pile, rules, rng, stop_flag, out)
                 if reason == DONE or reason == DREW:
                     tally.serial_events[0] += out.events[j]
                 slots.particle[s] = -1
@@ -395,6 +373,4 @@ def settle_speculatively(particles, first, last, dropping, pile, pile_size, rule
                     return after, reason
             j += 1
         i = j
-    pile_size[0] = count
-    pile_size[1] = top
     return last, DONE
