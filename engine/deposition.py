@@ -28,20 +28,29 @@ import numpy as np
 from .config import Config
 from .descent.batch import GROW, REDROP, STOP, Dropping, Outcomes, Particles, settle_many
 from .descent.settle import settle, start_height, wrapped_positions
+from .descent.speculative import Speculation, make_speculation, numba_threads, settle_speculatively, usable_threads
 from .descent.state import COLLAPSED, STALLED, STATE, STOPPED, TRACE_EVENT, Body, make_rules
 from .errors import ConfigError
 from .packing import Packing
 from .pile import Pile
 from .random_stream import RandomStream
 from .results import ParticleOutcomes, RunStopped, Settled, SettledParticles
+from .shapes import Shape
 from .source import DrawnParticles, Particle, ParticleSource
 from .trace import Trace
 
 #: Height above the pile's top at which the lowest sphere of a new particle starts falling.
 DROP_CLEARANCE = 10.0
+#: Particles per thread in a round of the speculative kernel (`sdbd.descent.speculative`).
+WINDOW_PER_THREAD = 4
 #: Redrops of one particle after which it is left where its last descent stopped (a particle that
 #: collapses or stalls wherever it lands must not loop forever).
 REDROP_LIMIT = 1000
+
+
+def _is_single_sphere(shape: Shape) -> bool:
+    """Whether particles of ``shape`` are single spheres (no collapse detection, spec §6.1)."""
+    return len(shape.radii) == 1 and shape.name == "sphere"
 
 
 class Deposition:
@@ -73,12 +82,13 @@ class Deposition:
         # the whole pile at once (Config checked it fits): pages are taken only as spheres are added
         self.pile.reserve(self._first_sphere + int(self.particles.sphere_counts.sum(dtype=np.int64)))
         shapes = [config.shape] if config.mixture is None else [s.shape for s in config.mixture]
-        self._single = all(len(s.radii) == 1 and s.name == "sphere" for s in shapes)
+        self._species_single = np.array([_is_single_sphere(s) for s in shapes], dtype=np.bool_)
         self._events = np.full(config.count, -1, dtype=np.int64)
         self._status = np.full(config.count, -1, dtype=np.int8)
         self._contacts = np.full(config.count, -1, dtype=np.int8)
         self._redrops = np.full(config.count, -1, dtype=np.int32)
         self._batch_out = None  # the batch kernel's outputs for one block, made on first use
+        self.speculation = None  # the speculative kernel's scratch and counts, made on first use
         # stream state before particle i = that of the last mark at or before i (it changes only
         # when a descent draws: degenerate nudges, redrops)
         self._stream_marks: list[tuple[int, np.ndarray]] = [(0, self.stream.get_state())]
@@ -123,12 +133,6 @@ class Deposition:
         start = self.settled
         centres_of_mass = np.empty((stop - start, 3))
         rotations = np.empty((stop - start, 3, 3))
-        if not self.particles.uniform:  # the batch kernel takes blocks of one shape
-            while self.settled < stop and not self.stop_requested:
-                if not self._step_kept(start, centres_of_mass, rotations):
-                    break
-            done = self.settled - start
-            return SettledParticles(self, start, centres_of_mass[:done], rotations[:done])
         while self.settled < stop and not self.stop_requested:
             self._mark_stream()
             block = self.particles.block_of(self.settled)
@@ -140,13 +144,19 @@ class Deposition:
                 )
             out_events, out_status, out_contacts, out_centre, out_rotation = self._batch_out
             first = self.settled
-            local, reason = settle_many(
-                Particles(block.offsets, block.radii, block.rotations, block.centres, block.start),
+            arguments = (
+                Particles(block.offsets, block.radii, block.sphere_starts, block.rotations, block.centres,
+                          self._species_single[block.species], block.start),
                 first - block.start, min(stop, block.stop) - block.start,
-                Dropping(bool(self._single), bool(self.config.redrop), float(self.config.extent),
-                         float(DROP_CLEARANCE)),
+                Dropping(bool(self.config.redrop), float(self.config.extent), float(DROP_CLEARANCE)),
                 self.pile.kernel_arrays(), self.rules, self.stream.state, self.stop_flag, Outcomes(*self._batch_out),
             )
+            threads = usable_threads(self.config.thread_count)
+            if threads == 1:
+                local, reason = settle_many(*arguments)
+            else:
+                with numba_threads(threads):
+                    local, reason = settle_speculatively(*arguments, self._speculation(threads))
             upto = block.start + local
             mine = slice(first - block.start, local)
             self._events[first:upto] = out_events[mine]
@@ -166,6 +176,21 @@ class Deposition:
                 break
         done = self.settled - start
         return SettledParticles(self, start, centres_of_mass[:done], rotations[:done])
+
+    def _speculation(self, threads: int) -> Speculation:
+        """The speculative kernel's scratch for ``threads`` threads, made once: a window of
+        `WINDOW_PER_THREAD` particles a thread, room in the read logs for the columns a descent
+        may touch (its particle's footprint and a few more rolling)."""
+        if self.speculation is None or len(self.speculation.workers.states) != threads:
+            grid = self.pile.grid
+            span = 2.0 * (self.config.extent + self.config.rmax)
+            footprint = (span / grid.cell_x + 3.0) * (span / grid.cell_y + 3.0)
+            columns = grid.cells_x * grid.cells_y
+            self.speculation = make_speculation(
+                threads, WINDOW_PER_THREAD * threads, int(self.particles.sphere_counts.max()), columns,
+                int(min(columns, 4.0 * footprint + 64)),
+            )
+        return self.speculation
 
     def _step_kept(self, start: int, centres_of_mass: np.ndarray, rotations: np.ndarray) -> bool:
         """`step`, with the particle's final pose kept in the arrays of the `run` call that began
@@ -283,12 +308,6 @@ class Deposition:
         return self.pile.packing()
 
     # -- internals --
-    def _single_sphere(self, index: int) -> bool:
-        """Whether particle ``index`` is a single sphere (no collapse detection, spec §6.1)."""
-        mixture = self.config.mixture
-        shape = self.config.shape if mixture is None else mixture[self.species[index]].shape
-        return len(shape.radii) == 1 and shape.name == "sphere"
-
     def _source(self, stream: RandomStream) -> ParticleSource:
         config = self.config
         return ParticleSource(config.shape, config.cell.box, stream, config.drop_position, config.mixture)
@@ -306,8 +325,9 @@ class Deposition:
             centre[2] = start_height(body, self.pile.top, DROP_CLEARANCE)
             start_rotation, start_centre = rotation.copy(), centre.copy()
             trace_events = np.zeros(trace_rows, dtype=TRACE_EVENT)
+            single = bool(self._species_single[self.species[index]])
             count = settle(
-                body, self.pile.kernel_arrays(), self.rules, self.stream.state, self._single_sphere(index), states,
+                body, self.pile.kernel_arrays(), self.rules, self.stream.state, single, states,
                 trace_events, stop_flag,
             )
             events += count

@@ -15,6 +15,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .descent.reads import Reads, no_reads
 from .errors import ConfigError
 from .jit import helper, njit
 from .neighbours import around, cell_of, minimum_image, wrap_coordinate
@@ -43,7 +44,8 @@ class PileArrays(NamedTuple):
     occupied layer of each column (X, Y), all at full capacity, the `Grid`, and ``size`` (1,)
     int64, the spheres in use, and ``top`` (1,) float64, the highest sphere top (z + R, 0 for an
     empty pile). The `Pile` that hands them out reads its size and top from them; only `Pile.add`
-    and `append_spheres` change them."""
+    and `append_spheres` change them. ``reads`` is where a descent notes the cells it walks
+    (`sdbd.descent.reads`: a speculative descent's own log, disabled on the serial path)."""
 
     centres: np.ndarray
     radii: np.ndarray
@@ -54,6 +56,7 @@ class PileArrays(NamedTuple):
     grid: Grid
     size: np.ndarray
     top: np.ndarray
+    reads: Reads
 
 
 @njit(cache=True)
@@ -156,6 +159,7 @@ class Pile:
         self._next = np.zeros(0, dtype=np.int64)
         self._size = np.zeros(1, dtype=np.int64)  # written by `add` and the kernels (`append_spheres`)
         self._top = np.zeros(1)
+        self._no_reads = no_reads()
 
     @property
     def count(self) -> int:
@@ -182,7 +186,7 @@ class Pile:
     def kernel_arrays(self) -> PileArrays:
         """The buffers the kernels read and fill (full capacity; ``count`` spheres are in use)."""
         return PileArrays(self._centres, self._radii, self._particle, self._next, self.head, self.column_top, self.grid,
-                          self._size, self._top)
+                          self._size, self._top, self._no_reads)
 
     def add(self, centres: np.ndarray, radii: np.ndarray, particle) -> None:
         """Append spheres (any x, y; they are wrapped into the cell) as fixed, of ``particle``

@@ -73,8 +73,16 @@ def add_parser(subparsers) -> None:
         "--boundary", metavar="FILE",
         help="fixed spheres placed before deposition ('x y z R' lines: a rough floor, walls); written first in the positions file",
     )
+    parser.add_argument(
+        "--threads", metavar="K",
+        help="threads that settle the pile together (default: the cores this process may use; 1: the serial kernel); the outputs are the same for every K",
+    )
     parser.add_argument("--rng", default="reference", help="'reference' (the original's stream, default) or 'numpy'")
     parser.add_argument("--pile", metavar="FILE", help="also write the pile as an sdbd pile file (.npz)")
+    parser.add_argument(
+        "--no-positions", action="store_true",
+        help="do not write the positions text file (with --pile: the pile file alone holds the pile; 10^8 spheres are ~5 GB of text)",
+    )
     parser.add_argument("--checkpoint", metavar="FILE", help="save a checkpoint to FILE every --every particles")
     parser.add_argument("--every", metavar="K", default="100", help="checkpoint interval in particles (default 100)")
     parser.add_argument("--resume", action="store_true", help="continue from --checkpoint FILE")
@@ -258,6 +266,7 @@ def configuration(args: argparse.Namespace, cell: Cell | None = None) -> tuple[C
     redrop = parse_number("redrop", args.redrop, int)
     if redrop not in (0, 1):
         raise ConfigError("redrop", args.redrop, "0 (freeze) or 1 (redrop) is allowed")
+    threads = None if args.threads is None else parse_number("threads", args.threads, int)
     inputs = default_input(".")
     if cell is not None:
         inputs = replace(inputs, cell=cell)
@@ -269,7 +278,7 @@ def configuration(args: argparse.Namespace, cell: Cell | None = None) -> tuple[C
     try:
         config = Config(
             count=count, dphi=dphi, seed=seed, redrop=bool(redrop), cell=inputs.cell,
-            rng=args.rng, boundary=boundary, **keywords,
+            rng=args.rng, boundary=boundary, threads=threads, **keywords,
         )
     except ConfigError as error:
         if error.parameter == "size":
@@ -295,11 +304,8 @@ def species_metadata(run: Deposition) -> dict:
 
 def output_names(inputs, tag: str, args: argparse.Namespace) -> dict[str, str]:
     """The files this run writes, by the name the errors use."""
-    names = {
-        "positions file": inputs.positions_prefix + tag,
-        "state file": inputs.details_prefix + tag,
-        "cms file": inputs.cms_prefix + tag,
-    }
+    names = {} if args.no_positions else {"positions file": inputs.positions_prefix + tag}
+    names.update({"state file": inputs.details_prefix + tag, "cms file": inputs.cms_prefix + tag})
     if args.pile:
         names["--pile"] = args.pile
     if args.checkpoint:
@@ -314,12 +320,12 @@ def check_outputs(names: dict[str, str]) -> None:
         outputs.probe(label, name, append=label in ("state file", "cms file"))
 
 
-def write_outputs(run: Deposition, inputs, tag: str, pile_file: str | None, writer: PositionsWriter,
+def write_outputs(run: Deposition, inputs, tag: str, pile_file: str | None, writer: PositionsWriter | None,
                   tally: OverlapTally) -> list[str]:
     """The original's three files (positions renamed into place by ``writer``, which wrote it
-    during the run; state and cms appended) and the pile file; each is written even when another
-    fails (a positions file the writer could not write is written whole once more). Returns the
-    failures (path: reason)."""
+    during the run, unless there is none: ``--no-positions``; state and cms appended) and the pile
+    file; each is written even when another fails (a positions file the writer could not write is
+    written whole once more). Returns the failures (path: reason)."""
     packing = run.packing()  # the pile's own arrays, not a copy
     failures: list[str] = []
 
@@ -330,7 +336,7 @@ def write_outputs(run: Deposition, inputs, tag: str, pile_file: str | None, writ
             failures.append(outputs.failure(name, error))
 
     positions = inputs.positions_prefix + tag
-    if writer.finish(run.pile.count) is not None:
+    if writer is not None and writer.finish(run.pile.count) is not None:
         attempt(positions, lambda: write_positions(positions, packing))
     tally.update()
     state = inputs.details_prefix + tag
@@ -355,16 +361,17 @@ class CheckpointAborted(Exception):
 
 
 def deposit_loop(deposition: Deposition, args, every: int, recorded: dict, advance, failures: list,
-                 writer: PositionsWriter, tally: OverlapTally) -> None:
+                 writer: PositionsWriter | None, tally: OverlapTally) -> None:
     """Settle particles in adaptive chunks (~0.1-0.5 s per kernel call) until done or stopped,
-    handing each chunk's spheres to ``writer`` and ``tally`` and saving a checkpoint (with
+    handing each chunk's spheres to ``writer`` (if any) and ``tally`` and saving a checkpoint (with
     ``recorded``: the files read, see `configuration`) every ``every`` particles; a checkpoint
     that cannot be written stops the run (its reason goes to ``failures``); a stop while one is
     written drops it (the one before stays)."""
     config = deposition.config
     chunk = 1
     tally.update()  # the boundary's spheres and a resumed run's
-    writer.advance(deposition.pile.count, lambda: deposition.stop_requested)
+    if writer is not None:
+        writer.advance(deposition.pile.count, lambda: deposition.stop_requested)
     while not deposition.done and not deposition.stop_requested:
         if args.checkpoint:
             chunk = min(chunk, every - deposition.settled % every)
@@ -373,7 +380,8 @@ def deposit_loop(deposition: Deposition, args, every: int, recorded: dict, advan
         took = time.perf_counter() - began
         chunk = min(MAX_CHUNK, 2 * chunk) if took < 0.1 else max(1, chunk // 2) if took > 0.5 else chunk
         tally.update()
-        writer.advance(deposition.pile.count, lambda: deposition.stop_requested)
+        if writer is not None:
+            writer.advance(deposition.pile.count, lambda: deposition.stop_requested)
         advance(deposition.settled, config.count)
         if args.checkpoint and deposition.settled % every == 0 and not deposition.stop_requested:
             try:
@@ -400,6 +408,8 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError("every", args.every, "a whole number >= 1 is allowed")
     if args.resume and not args.checkpoint:
         raise ConfigError("resume", True, "--resume needs --checkpoint FILE")
+    if args.no_positions and not args.pile:
+        raise ConfigError("no-positions", True, "--no-positions needs --pile FILE (the pile must be written somewhere)")
     names = output_names(inputs, args.tag, args)
     check_outputs(names)
     failures: list[str] = []
@@ -413,14 +423,15 @@ def run(args: argparse.Namespace) -> int:
             return stopper.exit_code
         stopper.attach(deposition)
         start = time.perf_counter()
-        writer = PositionsWriter(names["positions file"], deposition.pile)
+        writer = None if args.no_positions else PositionsWriter(names["positions file"], deposition.pile)
         tally = OverlapTally(deposition.pile, config.tolerances.overlap)
         try:
             with progress_bar("depositing", enabled=not args.quiet and sys.stderr.isatty()) as advance:
                 run_in_worker(deposit_loop, deposition, args, every, recorded, advance, failures, writer, tally)
                 failures += write_outputs(deposition, inputs, args.tag, args.pile, writer, tally)
         finally:
-            writer.discard()  # after finish: nothing left; after an exception: the temporary file
+            if writer is not None:
+                writer.discard()  # after finish: nothing left; after an exception: the temporary file
     elapsed = time.perf_counter() - start
     if failures:
         print(
@@ -434,7 +445,7 @@ def run(args: argparse.Namespace) -> int:
             f"{deposition.settled} particles in {elapsed:.1f} s, "
             f"{deposition.total_events / max(deposition.settled, 1):.2f} events per particle, "
             f"{deposition.redrops} redrops; H = {deposition.packing().filling_height():.6g}; "
-            f"wrote {names['positions file']}",
+            f"wrote {names.get('positions file', args.pile)}",
             file=sys.stderr,
         )
     if stopper.caught:

@@ -20,7 +20,9 @@ name, PARTICLE number or library spec such as ``"rod:aspect=4"``), ``custom`` (a
 ``mesh`` (a mesh file, or ``{path = FILE, size = D, ...}`` with the conversion options of ``sdbd
 deposit --mesh``) or ``species`` (a mixture: ``[[SHAPE, FRACTION], ...]`` or tables ``{shape,
 fraction, size}``, as ``--species`` takes; a list of mixtures is swept); ``size`` is a size
-distribution as ``--size-distribution`` takes. They are parsed by the engine's own parsers
+distribution as ``--size-distribution`` takes; ``threads`` (one number, 1 by default) is the
+threads each case settles its pile with (``--threads``): the pile does not depend on it, so it is
+neither swept nor part of a case's identity. They are parsed by the engine's own parsers
 (`sdbd.mixture`, `sdbd.mesh`, the deposit command's mesh options). Every case is validated
 before anything runs, by building its engine `Config`; an error names the block, the key, the
 value and what is allowed (`ConfigError`). The number of cases is counted from the lengths of
@@ -155,6 +157,8 @@ def _values(where: str, key: str, value) -> list:
         if isinstance(value, list) and value and all(_is_mixture(item) for item in value):
             return value
         raise ConfigError(f"{where}.{key}", value, _SPECIES_ALLOWED)
+    if key == "threads" and isinstance(value, (list, dict)):
+        raise ConfigError(f"{where}.{key}", value, "one whole number (the pile does not depend on it: it is not swept)")
     if isinstance(value, list):
         if not value:
             raise ConfigError(f"{where}.{key}", value, "a non-empty list")

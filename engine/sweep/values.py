@@ -23,7 +23,8 @@ from ..shapes import Shape
 from .identity import Case, distribution_identity, folder_name, shape_digest
 
 KEYS = (
-    "shape", "custom", "mesh", "species", "size", "n", "dphi", "count", "cell", "redrop", "rng", "boundary", "seed",
+    "shape", "custom", "mesh", "species", "size", "n", "dphi", "count", "cell", "redrop", "rng", "boundary", "threads",
+    "seed",
 )
 """Parameter keys in expansion order (seed last, so the seeds of one case are adjacent)."""
 PARTICLE_KEYS = ("shape", "custom", "mesh", "species")
@@ -33,8 +34,9 @@ MESH_OPTIONS = ("size", "scale", "spheres", "precision", "resolution", "no-volum
 --mesh`` (``size`` is the diameter of the volume-equivalent sphere, as ``--size``)."""
 SPECIES_KEYS = ("shape", "fraction", "size")
 """Keys of a species table of a mixture."""
-DEFAULTS = {"n": 3, "dphi": 0.01, "count": 1000, "cell": 3000.0, "redrop": 1, "rng": "reference", "seed": 1}
-"""Values of the keys a block leaves out (the engine's defaults; n = 3 as the default spiky)."""
+DEFAULTS = {"n": 3, "dphi": 0.01, "count": 1000, "cell": 3000.0, "redrop": 1, "rng": "reference", "threads": 1, "seed": 1}
+"""Values of the keys a block leaves out (the engine's defaults; n = 3 as the default spiky; one
+thread a case, so that a sweep's cases running side by side do not oversubscribe the cores)."""
 
 
 def case_of(where: str, values: dict, files: SpecFiles) -> Case:
@@ -58,7 +60,7 @@ def case_of(where: str, values: dict, files: SpecFiles) -> Case:
     try:
         config = Config(
             count=values["count"], dphi=values["dphi"], seed=values["seed"], redrop=bool(redrop), cell=cell,
-            rng=values["rng"], boundary=boundary, size=size, **particle.keywords,
+            rng=values["rng"], boundary=boundary, size=size, threads=values["threads"], **particle.keywords,
         )
     except ConfigError as error:
         key = _config_key(error.parameter, values)
