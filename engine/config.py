@@ -21,8 +21,12 @@ from .errors import ConfigError
 if TYPE_CHECKING:  # pragma: no cover
     import numpy as np
 
+    from .container import Container
+    from .drop_region import DropRegion, Source
+    from .floor import Floor
     from .mixture import SizeDistribution, Species
     from .shapes import Shape
+    from .surroundings import Surroundings
 
 
 @dataclass(frozen=True)
@@ -273,6 +277,15 @@ class Config:
     species : tuple of Species, optional
         A mixture (shapes, number fractions, size distributions); replaces ``shape`` and ``size``.
         The draw order of species and sizes is in `sdbd.mixture`.
+    container : Container or str, optional
+        Walls of fixed spheres round a cylinder or a box centred in the cell
+        (`sdbd.container`; ``"cylinder:diameter=1200"``).
+    floor : Floor or str, optional
+        ``"flat"`` (the original's sticky ground, the default) or ``"rough"`` (a random close
+        layer of fixed spheres from the seed, `sdbd.floor`).
+    source : Source or str, optional
+        Where the centres of mass are dropped (`sdbd.drop_region`): ``"uniform"`` (the default),
+        ``"point:x=..,y=.."``, ``"disc:..."``, ``"rect:..."``, ``"line:..."``.
     """
 
     shape: Shape = field(default_factory=_default_shape)
@@ -287,12 +300,19 @@ class Config:
     tolerances: Tolerances = TOLERANCES
     size: SizeDistribution | None = None
     species: tuple[Species, ...] = ()
+    container: Container | None = None
+    floor: Floor | None = None
+    source: Source | None = None
 
     def __post_init__(self) -> None:
         import numpy as np
 
+        from .container import Container
+        from .drop_region import Source
+        from .floor import Floor
         from .mixture import SizeDistribution, check_species
         from .shapes import Shape
+        from .surroundings import plan
 
         if not isinstance(self.shape, Shape):
             raise ConfigError("shape", self.shape, "a Shape (sphere, spiky, cube or custom)")
@@ -319,9 +339,27 @@ class Config:
             raise ConfigError("rng", self.rng, "'reference' or 'numpy' is allowed")
         for species in self.mixture or ():
             _check_scaled_radii(species, "size" if not self.species else "species size")
+        for name, kind in (("container", Container), ("floor", Floor), ("source", Source)):
+            value = getattr(self, name)
+            if isinstance(value, str):
+                value = kind.parse(value)
+            if value is not None and not isinstance(value, kind):
+                raise ConfigError(name, value, f"a {kind.__name__} or its text (e.g. {_EXAMPLES[name]})")
+            if (name, getattr(value, "kind", None)) in (("floor", "flat"), ("source", "uniform")):
+                value = None  # the defaults: one run, one identity
+            object.__setattr__(self, name, value)
+        if self.drop_position is not None and (self.source is not None or self.container is not None):
+            given = "source" if self.source is not None else "container"
+            raise ConfigError("drop_position", self.drop_position, f"no drop_position with a {given} (the {given} places the drops)")
         if self.boundary is not None:
             _check_boundary(self.boundary, self.rmax)
         fixed = 0 if self.boundary is None else np.asarray(self.boundary[1]).size
+        object.__setattr__(self, "_surroundings", None)
+        if self.container is not None or self.floor is not None:
+            surroundings = plan(self.container, self.floor, self.cell.box, self.count, self.particle_radii,
+                                self.extent, fixed, heap=self.source is not None)
+            object.__setattr__(self, "_surroundings", surroundings)
+            fixed = surroundings.most
         shapes = [self.shape] if self.mixture is None else [s.shape for s in self.mixture]
         check_memory(self.count, max(len(s.radii) for s in shapes), self.cell.box, self.rmax, fixed)
         needed = 2.0 * (2.0 * self.extent + 3.0 * self.rmax)
@@ -333,6 +371,37 @@ class Config:
                 f"a cell wider than {needed:g} for this particle (periodic images need twice "
                 f"(2 x extent {self.extent:g} + 3 x search margin {self.rmax:g}))",
             )
+        if self.source is not None or self.container is not None:
+            self.drop_region  # checks the source lies in the cell or the container
+
+    @property
+    def surroundings(self) -> Surroundings | None:
+        """The container's walls and the rough floor, planned (`sdbd.surroundings.plan`), or None."""
+        return self._surroundings
+
+    @property
+    def drop_region(self) -> DropRegion | None:
+        """Where the centres of mass are dropped (None: the original's uniform drop)."""
+        from .drop_region import region_of
+        from .surroundings import drop_region
+
+        if self._surroundings is None:
+            return region_of(self.source, self.cell.box, extent=self.extent)
+        return drop_region(self._surroundings, self.source, self.cell.box, self.extent)
+
+    @property
+    def particle_radii(self) -> tuple[float, float]:
+        """Smallest and largest radius of any particle sphere, over all species and sizes (the
+        jitter's shrink included)."""
+        kinds = [(self.shape, None)] if self.mixture is None else [(s.shape, s) for s in self.mixture]
+        least, most = math.inf, 0.0
+        for shape, species in kinds:
+            low = float(shape.radii.min()) - (shape.jitter_size if shape.jitter else 0.0)
+            high = float(shape.radii.max())
+            if species is not None and species.size is not None:
+                low, high = low * species.size.lower, high * species.largest_factor
+            least, most = min(least, low), max(most, high)
+        return least, most
 
     @property
     def mixture(self) -> tuple[Species, ...] | None:
@@ -364,7 +433,13 @@ class Config:
             import numpy as np
 
             radius = max(radius, float(np.max(self.boundary[1])))
+        surroundings = getattr(self, "_surroundings", None)
+        if surroundings is not None:
+            radius = max(radius, surroundings.largest_radius)
         return radius
+
+
+_EXAMPLES = {"container": "'cylinder:diameter=1200'", "floor": "'rough'", "source": "'point:x=1500,y=1500'"}
 
 
 def _is_int(value) -> bool:

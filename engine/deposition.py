@@ -36,9 +36,17 @@ from .random_stream import RandomStream
 from .results import ParticleOutcomes, RunStopped, Settled, SettledParticles
 from .source import DrawnParticles, Particle, ParticleSource
 from .trace import Trace
+from . import surroundings
 
 #: Height above the pile's top at which the lowest sphere of a new particle starts falling.
 DROP_CLEARANCE = 10.0
+
+
+class ContainerOverflow(RuntimeError):
+    """The pile came so near the top of its container's walls that a particle could leave it:
+    the run stops with the particles settled so far (give the container a larger ``height``)."""
+
+
 #: Redrops of one particle after which it is left where its last descent stopped (a particle that
 #: collapses or stalls wherever it lands must not loop forever).
 REDROP_LIMIT = 1000
@@ -56,9 +64,18 @@ class Deposition:
         self.rules = make_rules(config.tolerances, config.dphi)
         self.stop_flag = np.zeros(1, np.int64)  # non-zero: the kernels return within ~1000 events
         self.pile = Pile(config.cell.box, config.rmax)
-        if config.boundary is not None and len(config.boundary[1]):
+        self.fixed_counts: dict[str, int] = {}  # spheres of the walls, the floor, the boundary file
+        if config.surroundings is not None:
+            centres, radii, self.fixed_counts = surroundings.build(config.surroundings, config.cell.box, config.seed, config.boundary)
+            self.pile.add(centres, radii, particle=-1)
+        elif config.boundary is not None and len(config.boundary[1]):
             self.pile.add(config.boundary[0], config.boundary[1], particle=-1)
+            self.fixed_counts = {"boundary": self.pile.count}
         self._first_sphere = self.pile.count
+        # a container's walls must stay above every particle: the highest particle sphere top
+        walls = None if config.surroundings is None else config.surroundings.walls
+        self._wall_top = None if walls is None else walls.top
+        self._particle_top = 0.0
         self.stream = RandomStream(config.seed, config.rng)
         self.source = self._source(self.stream)
         self.particles = DrawnParticles(self.source, config.count)
@@ -131,6 +148,7 @@ class Deposition:
             return SettledParticles(self, start, centres_of_mass[:done], rotations[:done])
         while self.settled < stop and not self.stop_requested:
             self._mark_stream()
+            call_stop = min(stop, self.settled + self._safe_particles())
             block = self.particles.block_of(self.settled)
             if self._batch_out is None:
                 size = min(self.particles.block_size, self.config.count)
@@ -144,7 +162,7 @@ class Deposition:
             pile = self.pile.kernel_arrays()
             local, reason = settle_many(
                 Particles(block.offsets, block.radii, block.rotations, block.centres),
-                first - block.start, min(stop, block.stop) - block.start,
+                first - block.start, min(call_stop, block.stop) - block.start,
                 Dropping(bool(self._single), bool(self.config.redrop), float(self.config.extent),
                          float(DROP_CLEARANCE)),
                 pile, pile_size, self.rules, self.stream.state, self.stop_flag, Outcomes(*self._batch_out),
@@ -162,6 +180,7 @@ class Deposition:
             rotations[first - start : upto - start] = out_rotation[mine]
             self.total_events += int(out_events[mine].sum())
             self.settled = upto
+            self._note_top(base)
             if reason == GROW:
                 self.pile.reserve_height(self.pile.top + DROP_CLEARANCE + 3 * (self.config.extent + self.config.rmax))
             elif reason == REDROP:
@@ -183,6 +202,28 @@ class Deposition:
         rotations[settled.index - start] = settled.rotation
         return True
 
+    def _safe_particles(self) -> int:
+        """How many particles may settle before the walls' top is looked at again: each raises
+        the top of the pile by at most twice the extent, and a particle starts falling at most
+        `DROP_CLEARANCE` plus three extents above it. `ContainerOverflow` when none may."""
+        if self._wall_top is None:
+            return self.config.count
+        extent = self.config.extent
+        room = self._wall_top - (self._particle_top + DROP_CLEARANCE + 3 * extent)
+        if room <= 0:
+            raise ContainerOverflow(
+                f"container: after {self.settled} particles the pile reaches z = {self._particle_top:.6g}, too near "
+                f"the top of its walls ({self._wall_top:.6g}) for the next particle to stay inside; give the "
+                f"container a larger height (height=...)"
+            )
+        return max(1, int(room // (2 * extent)))
+
+    def _note_top(self, first: int) -> None:
+        """Take the particle spheres from ``first`` on into the pile's particle top."""
+        if self._wall_top is not None and self.pile.count > first:
+            tops = self.pile.centres[first:, 2] + self.pile.radii[first:]
+            self._particle_top = max(self._particle_top, float(tops.max()))
+
     def _mark_stream(self) -> None:
         if not np.array_equal(self._stream_marks[-1][1], self.stream.state):
             self._stream_marks.append((self.settled, self.stream.get_state()))
@@ -196,7 +237,9 @@ class Deposition:
         return slice(int(self._sphere_starts[index]), int(self._sphere_starts[index + 1]))
 
     def step(self) -> Settled:
-        """Settle the next particle and add it to the pile (`RunStopped` after `request_stop`)."""
+        """Settle the next particle and add it to the pile (`RunStopped` after `request_stop`;
+        `ContainerOverflow` when the pile is too near the top of its container's walls)."""
+        self._safe_particles()
         self._mark_stream()
         settled = self.simulate_next()
         self.place_next(settled.centres)
@@ -232,8 +275,10 @@ class Deposition:
             raise ConfigError(
                 "spheres", f"{len(centres)} centres, {len(radii)} radii", f"{len(own)} of each (the particle's)"
             )
+        first = self.pile.count
         self.pile.add(centres, radii, particle=self.settled)
         self.settled += 1
+        self._note_top(first)
 
     def restore(self, packing: Packing, stream_state: np.ndarray, events: int, redrops: int) -> None:
         """Continue a run from its saved pile and stream (a checkpoint): the particles of
@@ -249,6 +294,7 @@ class Deposition:
             raise ConfigError("checkpoint", "its particles", "the particles of this configuration")
         # all at once (views, no copies): the same arrays and grid as placing them one by one
         self.pile.add(packing.centres[deposited], packing.radii[deposited], packing.particle[deposited])
+        self._note_top(first)
         self.settled = packing.n_particles
         self.stream.set_state(stream_state)
         if not np.array_equal(self._stream_marks[-1][1], self.stream.state):
@@ -296,7 +342,7 @@ class Deposition:
 
     def _source(self, stream: RandomStream) -> ParticleSource:
         config = self.config
-        return ParticleSource(config.shape, config.cell.box, stream, config.drop_position, config.mixture)
+        return ParticleSource(config.shape, config.cell.box, stream, config.drop_position, config.mixture, config.drop_region)
 
     def _settle(self, particle: Particle, index: int, trace_rows: int, stop_flag: np.ndarray):
         """Settle ``particle`` (redropped as needed) without adding it: ``(Settled, Trace or

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .drop_region import DropRegion
 from .errors import ConfigError
 from .geometry import cross, dot, norm, scale, sub, unit
 from .jit import helper, njit
@@ -152,7 +153,9 @@ class ParticleSource:
 
     ``drop_position``, if given, replaces the uniform draw of (ddx, ddy) = (Lx/2 + Lx/2 s,
     Ly/2 + Ly/2 s) ("changing the source of particles") both at the first drop and at redrops; its
-    result must be two finite numbers and is taken modulo the periods. With ``species`` (a mixture,
+    result must be two finite numbers and is taken modulo the periods. A ``region``
+    (`sdbd.drop_region.DropRegion`: a named source, a container's opening) maps the same two draws
+    onto itself and puts the centre of mass there. With ``species`` (a mixture,
     or one shape with a size distribution) each particle's species and scale factor are drawn
     first (`sdbd.mixture`), and ``shape`` is not used.
     """
@@ -164,6 +167,7 @@ class ParticleSource:
         stream: RandomStream,
         drop_position: DropPosition | None = None,
         species: tuple[Species, ...] | None = None,
+        region: DropRegion | None = None,
     ) -> None:
         try:
             lx, ly = (float(side) for side in box)
@@ -180,6 +184,7 @@ class ParticleSource:
         self.stream = stream
         self.drop_position = drop_position
         self.species = None if species is None else SpeciesDraw(tuple(species))
+        self.region = region
 
     def _drop_xy(self) -> tuple[float, float]:
         """The next drop position (ddx, ddy): x drawn first, then y."""
@@ -216,11 +221,14 @@ class ParticleSource:
             centres, radii, cm = centres * factor, radii * factor, cm * factor
         ddx, ddy = self._drop_xy()
         rotation = random_rotation(self.stream.state)
+        centre = np.array([ddx + cm[0], ddy + cm[1], 0.0])
+        if self.region is not None:
+            centre[:2] = [float(value) for value in self.region.place(ddx, ddy)]
         return Particle(
             offsets=centres - cm,
             radii=radii,
             rotation=rotation,
-            centre=np.array([ddx + cm[0], ddy + cm[1], 0.0]),
+            centre=centre,
             species=species,
         )
 
@@ -266,6 +274,8 @@ class ParticleSource:
         stacked_centres = np.zeros((count, 3))
         stacked_centres[:, 0] = drops[:, 0] + cm[:, 0]
         stacked_centres[:, 1] = drops[:, 1] + cm[:, 1]
+        if self.region is not None:
+            stacked_centres[:, 0], stacked_centres[:, 1] = self.region.place(drops[:, 0], drops[:, 1])
         return ParticleBlock(start, offsets, radii, rotations, stacked_centres)
 
     def redrop(self, particle: Particle) -> Particle:
@@ -277,6 +287,8 @@ class ParticleSource:
         """
         ddx, ddy = self._drop_xy()
         rotation = random_rotation(self.stream.state) @ particle.rotation
+        if self.region is not None:
+            ddx, ddy = (float(value) for value in self.region.place(ddx, ddy))
         return Particle(
             offsets=particle.offsets,
             radii=particle.radii,
@@ -343,7 +355,7 @@ class DrawnParticles(Sequence):
         if block is None:
             stream = self._source.stream.copy()
             stream.state[:] = self._states[b]
-            again = ParticleSource(self._source.shape, self._source.box, stream)
+            again = ParticleSource(self._source.shape, self._source.box, stream, region=self._source.region)
             block = again.draw_block(b * self.block_size, self._block_length(b))
             self._kept = {b: block}
         return block

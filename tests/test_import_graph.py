@@ -24,6 +24,10 @@ DEFERRED = {
     ("sdbd.config", "sdbd.mixture"): "Config checks its size distribution and species",
     ("sdbd.config", "sdbd.analysis"): "Config's boundary audit uses the analysis' pair search",
     ("sdbd.config", "sdbd.reading"): "the input file is read by sdbd.reading, which takes its limits from here",
+    ("sdbd.config", "sdbd.container"): "Config checks its container; the container takes the lengths limits from here",
+    ("sdbd.config", "sdbd.floor"): "Config checks its floor; the floor takes the lengths limits from here",
+    ("sdbd.config", "sdbd.drop_region"): "Config checks its source; the source takes the lengths limits from here",
+    ("sdbd.config", "sdbd.surroundings"): "Config plans its walls and floor, whose memory is counted with the limits here",
     ("sdbd.shapes", "sdbd.analysis"): "the overlap check of clusters above 1000 spheres",
     ("sdbd.shapes", "sdbd.shape_library"): "Shape.from_name: the library builds on sdbd.shapes",
 }
