@@ -73,9 +73,14 @@ class Packing:
         deposited = self.particle[self.particle >= 0]
         return 0 if len(deposited) == 0 else int(deposited.max()) + 1
 
-    def filling_height(self) -> float:
-        """Twice the R^3-weighted mean height of all sphere centres, as the original's cms file."""
-        if self.n_spheres == 0:
+    def filling_height(self, fixed: bool = True) -> float:
+        """Twice the R^3-weighted mean height of all sphere centres, as the original's cms file;
+        of the deposited particles' spheres alone when not ``fixed`` (a container's walls)."""
+        centres, radii = self.centres, self.radii
+        if not fixed:
+            deposited = self.particle >= 0
+            centres, radii = centres[deposited], radii[deposited]
+        if len(radii) == 0:
             return 0.0
-        w = self.radii**3
-        return float(2.0 * np.dot(w, self.centres[:, 2]) / w.sum())
+        w = radii**3
+        return float(2.0 * np.dot(w, centres[:, 2]) / w.sum())

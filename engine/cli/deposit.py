@@ -23,8 +23,11 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from ..atomic import append_line
 from ..checkpoint import load_checkpoint, save_checkpoint
 from ..config import CLUSTER_FILE_BYTES, MESH_FILE_BYTES, Config, default_input, parse_number, positions_text_limit
-from ..deposition import Deposition
+from ..container import Container
+from ..deposition import ContainerOverflow, Deposition
+from ..drop_region import Source
 from ..errors import ConfigError
+from ..floor import Floor
 from ..mesh import MeshOptions, convert
 from ..mixture import parse_size, parse_species
 from ..packing_files import read_positions, save_pile, write_positions
@@ -64,6 +67,18 @@ def add_parser(subparsers) -> None:
     parser.add_argument(
         "--boundary", metavar="FILE",
         help="fixed spheres placed before deposition ('x y z R' lines: a rough floor, walls); written first in the positions file",
+    )
+    parser.add_argument(
+        "--container", metavar="SPEC",
+        help="walls of fixed spheres round the pile, centred in the cell: 'cylinder:diameter=D' or 'box:lx=A,ly=B', optionally ',wall_radius=r,height=H' (default: the particles' sphere radius, a height computed from COUNT); written first in the positions file",
+    )
+    parser.add_argument(
+        "--floor", metavar="SPEC",
+        help="'flat' (the original's sticky ground, default) or 'rough[:radius=r,spacing=s]': a random close layer of fixed spheres from SEED, on which particles roll",
+    )
+    parser.add_argument(
+        "--source", metavar="SPEC",
+        help="where the centres of mass are dropped: 'uniform' (default: the cell, or the container's opening), 'point:x=X,y=Y', 'disc:x=X,y=Y,radius=R', 'rect:x0=..,y0=..,x1=..,y1=..', 'line:x0=..,y0=..,x1=..,y1=..'",
     )
     parser.add_argument("--rng", default="reference", help="'reference' (the original's stream, default) or 'numpy'")
     parser.add_argument("--pile", metavar="FILE", help="also write the pile as an sdbd pile file (.npz)")
@@ -237,10 +252,11 @@ def configuration(args: argparse.Namespace) -> tuple[Config, dict, object]:
         fixed = read_positions(args.boundary, 1, inputs.cell.box)
         boundary = (fixed.centres, fixed.radii)
         boundary_id = file_digest(args.boundary, "boundary", positions_text_limit())
+    surroundings = surroundings_configuration(args)
     try:
         config = Config(
             count=count, dphi=dphi, seed=seed, redrop=bool(redrop), cell=inputs.cell,
-            rng=args.rng, boundary=boundary, **keywords,
+            rng=args.rng, boundary=boundary, **keywords, **surroundings,
         )
     except ConfigError as error:
         if error.parameter == "size":
@@ -262,7 +278,25 @@ def configuration(args: argparse.Namespace) -> tuple[Config, dict, object]:
         "boundary": boundary_id,
         "cell": [inputs.cell.nx, inputs.cell.ny, inputs.cell.dx, inputs.cell.dy],
     }
+    # only when given, so that the checkpoints of runs without them keep their fingerprint
+    fingerprint.update(surroundings_identity(config))
     return config, fingerprint, inputs
+
+
+def surroundings_configuration(args: argparse.Namespace) -> dict:
+    """The container, floor and source keywords of `Config` from ``--container``, ``--floor``,
+    ``--source`` (parsed: a bad one is a `ConfigError` naming it)."""
+    keywords = {}
+    for name, kind in (("container", Container), ("floor", Floor), ("source", Source)):
+        text = getattr(args, name, None)
+        if text is not None:
+            keywords[name] = kind.parse(text)
+    return keywords
+
+
+def surroundings_identity(config: Config) -> dict:
+    """The container, floor and source of ``config`` as their canonical texts, those given only."""
+    return {name: getattr(config, name).text() for name in ("container", "floor", "source") if getattr(config, name) is not None}
 
 
 def species_metadata(run: Deposition) -> dict:
@@ -272,6 +306,21 @@ def species_metadata(run: Deposition) -> dict:
     if mixture is None:
         return {}
     return {"species": [s.name for s in mixture], "particle_species": run.species[: run.settled].tolist()}
+
+
+def fixed_metadata(run: Deposition) -> dict:
+    """How many fixed spheres lead the pile (walls, floor, boundary file) and the container,
+    floor and source that made them, for the pile file (nothing without fixed spheres)."""
+    if not run.fixed_counts:
+        return {}
+    return {"fixed": sum(run.fixed_counts.values()), "fixed_parts": dict(run.fixed_counts), **surroundings_identity(run.config)}
+
+
+def filling_height(run: Deposition) -> float:
+    """The cms file's height: of every sphere, as the original's (a boundary file's spheres
+    count), but of the particles alone in a container or on a rough floor, whose fixed spheres
+    would make it their own height."""
+    return run.packing().filling_height(fixed=run.config.surroundings is None)
 
 
 def output_names(inputs, tag: str, args: argparse.Namespace) -> dict[str, str]:
@@ -315,25 +364,34 @@ def write_outputs(run: Deposition, inputs, tag: str, pile_file: str | None) -> l
         state, f"  Number of complex particles:  {run.settled}  Number of intersections  {overlaps}"
     ))
     cms = inputs.cms_prefix + tag
-    attempt(cms, lambda: append_line(cms, format(packing.filling_height(), ".15g")))
+    attempt(cms, lambda: append_line(cms, format(filling_height(run), ".15g")))
     if pile_file:
         metadata = {"tag": tag, "dphi": run.config.dphi, "seed": run.config.seed}
         metadata.update(species_metadata(run))
+        metadata.update(fixed_metadata(run))
         attempt(pile_file, lambda: save_pile(pile_file, packing, metadata))
     return failures
 
 
-def deposit_loop(deposition: Deposition, args, every: int, fingerprint: dict, advance, failures: list) -> None:
+def deposit_loop(deposition: Deposition, args, every: int, fingerprint: dict, advance, failures: list,
+                 overflow: list | None = None) -> None:
     """Settle particles in adaptive chunks (~0.1-0.5 s per kernel call) until done or stopped,
     saving a checkpoint every ``every`` particles; a checkpoint that cannot be written stops the
-    run (its reason goes to ``failures``)."""
+    run (its reason goes to ``failures``), and so does a pile that reaches the top of its
+    container's walls (the message goes to ``overflow``)."""
     config = deposition.config
     chunk = 1
     while not deposition.done and not deposition.stop_requested:
         if args.checkpoint:
             chunk = min(chunk, every - deposition.settled % every)
         began = time.perf_counter()
-        deposition.run(chunk)
+        try:
+            deposition.run(chunk)
+        except ContainerOverflow as error:
+            if overflow is None:
+                raise
+            overflow.append(str(error))
+            return
         took = time.perf_counter() - began
         chunk = min(4096, 2 * chunk) if took < 0.1 else max(1, chunk // 2) if took > 0.5 else chunk
         advance(deposition.settled, config.count)
@@ -367,9 +425,13 @@ def run(args: argparse.Namespace) -> int:
         stopper.attach(deposition)
         start = time.perf_counter()
         with progress_bar("depositing", enabled=not args.quiet and sys.stderr.isatty()) as advance:
-            run_in_worker(deposit_loop, deposition, args, every, fingerprint, advance, failures)
+            overflow: list[str] = []
+            run_in_worker(deposit_loop, deposition, args, every, fingerprint, advance, failures, overflow)
             failures += write_outputs(deposition, inputs, args.tag, args.pile)
     elapsed = time.perf_counter() - start
+    if overflow:
+        print(f"sdbd deposit: error: {overflow[0]} (wrote the {deposition.settled} particles settled)", file=sys.stderr)
+        return 2
     if failures:
         print(
             f"sdbd deposit: error: could not write {'; '.join(failures)} "
@@ -381,7 +443,7 @@ def run(args: argparse.Namespace) -> int:
         print(
             f"{deposition.settled} particles in {elapsed:.1f} s, "
             f"{deposition.total_events / max(deposition.settled, 1):.2f} events per particle, "
-            f"{deposition.redrops} redrops; H = {deposition.packing().filling_height():.6g}; "
+            f"{deposition.redrops} redrops; H = {filling_height(deposition):.6g}; "
             f"wrote {names['positions file']}",
             file=sys.stderr,
         )

@@ -86,6 +86,9 @@ def folder_name(parameters: dict, identity: dict) -> str:
         parts.append(_safe(parameters["rng"]))
     if parameters["boundary"]:
         parts.append("boundary-" + _safe(Path(parameters["boundary"]).stem))
+    for name in ("container", "floor", "source"):
+        if parameters.get(name):
+            parts.append(_part(parameters[name].replace("=", "").replace(":", "-").replace(",", "-"))[:40])
     parts.append(f"seed{parameters['seed']}")
     return "_".join(parts)[: FOLDER_CHARACTERS - len(digest) - 1] + "_" + digest
 

@@ -14,7 +14,7 @@ from .identity import Case
 
 PARAMETER_COLUMNS = (
     "shape", "n", "dphi", "seed", "count", "redrop", "lx", "ly", "rng", "custom", "boundary",
-    "mesh", "mesh_options", "size", "species",
+    "mesh", "mesh_options", "size", "species", "container", "floor", "source",
 )
 FIGURE_COLUMNS = (
     "bulk_phi", "bulk_phi_error", "filling_height", "mean_contacts", "phi_total", "floor_fraction",
@@ -24,7 +24,8 @@ RUN_COLUMNS = ("events_per_particle", "redrops", "cpu_seconds", "wall_seconds", 
 COLUMNS = PARAMETER_COLUMNS + FIGURE_COLUMNS + RUN_COLUMNS + ("status", "error", "folder")
 _INTEGER_COLUMNS = ("n", "seed", "count", "redrop", "overlaps", "redrops")
 _TEXT_COLUMNS = (
-    "shape", "rng", "custom", "boundary", "mesh", "mesh_options", "size", "species", "bulk_phi_note",
+    "shape", "rng", "custom", "boundary", "mesh", "mesh_options", "size", "species", "container", "floor", "source",
+    "bulk_phi_note",
     "sdbd_version", "status", "error", "folder",
 )
 

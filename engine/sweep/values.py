@@ -13,7 +13,10 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from ..config import CLUSTER_FILE_BYTES, MESH_FILE_BYTES, Cell, Config, positions_text_limit
+from ..container import Container
+from ..drop_region import Source
 from ..errors import ConfigError
+from ..floor import Floor
 from ..mesh import MeshOptions, convert
 from ..mixture import SizeDistribution, parse_size, parse_species
 from ..packing_files import read_positions
@@ -23,7 +26,8 @@ from ..shapes import Shape
 from .identity import Case, distribution_identity, folder_name, shape_digest
 
 KEYS = (
-    "shape", "custom", "mesh", "species", "size", "n", "dphi", "count", "cell", "redrop", "rng", "boundary", "seed",
+    "shape", "custom", "mesh", "species", "size", "n", "dphi", "count", "cell", "redrop", "rng", "boundary",
+    "container", "floor", "source", "seed",
 )
 """Parameter keys in expansion order (seed last, so the seeds of one case are adjacent)."""
 PARTICLE_KEYS = ("shape", "custom", "mesh", "species")
@@ -55,10 +59,11 @@ def case_of(where: str, values: dict, files: SpecFiles) -> Case:
     boundary, boundary_hash = None, None
     if "boundary" in values:
         boundary, boundary_hash = files.boundary(where, values["boundary"], cell)
+    surroundings = _surroundings(where, values)
     try:
         config = Config(
             count=values["count"], dphi=values["dphi"], seed=values["seed"], redrop=bool(redrop), cell=cell,
-            rng=values["rng"], boundary=boundary, size=size, **particle.keywords,
+            rng=values["rng"], boundary=boundary, size=size, **particle.keywords, **surroundings,
         )
     except ConfigError as error:
         key = _config_key(error.parameter, values)
@@ -82,7 +87,23 @@ def case_of(where: str, values: dict, files: SpecFiles) -> Case:
     if size is not None:
         parameters["size"] = _size_label(values["size"], size)
         identity["size"] = size_identity
+    for name in ("container", "floor", "source"):  # only when given: earlier cases keep their identity
+        if getattr(config, name) is not None:
+            parameters[name] = identity[name] = getattr(config, name).text()
     return Case(parameters, identity, config, folder_name(parameters, identity))
+
+
+def _surroundings(where: str, values: dict) -> dict:
+    """The container, floor and source of one combination of values, parsed as ``sdbd deposit
+    --container/--floor/--source`` parse them."""
+    keywords = {}
+    for name, kind in (("container", Container), ("floor", Floor), ("source", Source)):
+        if name in values:
+            try:
+                keywords[name] = kind.parse(values[name])
+            except ConfigError as error:
+                raise ConfigError(f"{where}.{name}", values[name], f"{error.parameter}: {error.allowed}") from None
+    return keywords
 
 
 @dataclass(frozen=True)
@@ -152,6 +173,11 @@ def _config_key(parameter: str, values: dict) -> str:
         return "cell"
     if parameter == "shape":
         return next(key for key in PARTICLE_KEYS if key in values)
+    for name in ("container", "floor", "source"):
+        if parameter.startswith(name) and name in values:
+            return name
+    if parameter == "drop_position":
+        return "source"
     return "boundary" if "boundary" in values else "cell"
 
 
