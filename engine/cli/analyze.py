@@ -12,6 +12,9 @@ from rich.console import Console
 from rich.table import Table
 
 from ..analysis import Analysis, analyse
+from ..analysis.container import deposited, height_profile, radial_profile
+from ..container import Container
+from ..drop_region import Source
 from ..atomic import atomic_write
 from ..errors import ConfigError
 from ..packing_files import load_pile, read_packing
@@ -46,6 +49,9 @@ _LABELS = {
     "below_floor": "spheres below the floor",
     "worst_overlap": "worst overlap",
     "pair_search_note": "pair search note",
+    "core_phi": "core phi (container, beyond 4 diameters from the wall)",
+    "mean_phi": "mean phi over the container",
+    "angle_of_repose_deg": "angle of repose (degrees)",
 }
 
 
@@ -94,7 +100,7 @@ def _table(summary: dict, title: str) -> Table:
     table.add_column("quantity", style="bold")
     table.add_column("value")
     for key, value in summary.items():
-        if value != "":
+        if value != "" and not isinstance(value, dict):
             table.add_row(_LABELS.get(key, key), _text(value))
     return table
 
@@ -189,14 +195,74 @@ def write_species_plots(figures: SpeciesFigures, directory: Path) -> list[Path]:
     return [path]
 
 
+def read_metadata(path) -> dict:
+    """The metadata of a pile file (a container, floor or source among them), {} for others."""
+    if head(path, "file") != b"PK\x03\x04":
+        return {}
+    return load_pile(path)[1]
+
+
+def surroundings_figures(packing, analysis: Analysis, metadata: dict) -> tuple[dict, object, object]:
+    """The container's φ(r), core and mean φ, and a heap's h(r) and angle of repose, for a pile
+    file written with ``--container`` or a point or disc ``--source``: (JSON figures, the
+    `RadialProfile` or None, the `HeightProfile` or None)."""
+    figures, radial, heap = {}, None, None
+    diameter = analysis.bulk.particle_size
+    if metadata.get("container"):
+        container = Container.parse(metadata["container"])
+        radial = radial_profile(packing, container.kind, container.half_widths(), analysis.bulk.lower,
+                                analysis.bulk.upper, diameter)
+        figures["radial_profile"] = {"distance_from_wall": radial.distance.tolist(), "phi": radial.phi.tolist(),
+                                     "slab": [radial.lower, radial.upper]}
+        figures["core_phi"] = radial.core_phi
+        figures["mean_phi"] = radial.mean_phi
+    source = Source.parse(metadata["source"]) if metadata.get("source") else None
+    if source is not None and source.kind in ("point", "disc"):
+        heap = height_profile(packing, (source.x, source.y), diameter)
+        figures["height_profile"] = {"radius": heap.radius.tolist(), "height": heap.height.tolist()}
+        figures["angle_of_repose_deg"] = heap.angle_of_repose_deg
+    return {key: (None if isinstance(value, float) and not np.isfinite(value) else value) for key, value in figures.items()}, radial, heap
+
+
+def write_surroundings_plots(radial, heap, directory: Path) -> list[Path]:
+    """φ(r) from the wall and h(r) about the source as PNGs (those that apply)."""
+    from matplotlib.figure import Figure
+
+    written = []
+    if radial is not None:
+        figure = Figure(figsize=(6, 4), layout="constrained")
+        axes = figure.add_subplot()
+        axes.plot(radial.distance / radial.diameter, radial.phi)
+        axes.axhline(radial.mean_phi, ls="--", label=f"mean phi {radial.mean_phi:.4f}")
+        if np.isfinite(radial.core_phi):
+            axes.axhline(radial.core_phi, ls=":", label=f"core phi {radial.core_phi:.4f}")
+        axes.set(xlabel="distance from the wall / particle diameter", ylabel="packing fraction phi",
+                 title=f"phi(r), slab z in [{radial.lower:.4g}, {radial.upper:.4g}]")
+        axes.legend()
+        written.append(directory / "radial_profile.png")
+        _save(figure, written[-1])
+    if heap is not None:
+        figure = Figure(figsize=(6, 4), layout="constrained")
+        axes = figure.add_subplot()
+        axes.plot(heap.radius, heap.height, marker="o", ms=3)
+        axes.set(xlabel="distance from the source", ylabel="highest sphere top",
+                 title=f"h(r), angle of repose {heap.angle_of_repose_deg:.1f} deg", aspect="equal")
+        written.append(directory / "height_profile.png")
+        _save(figure, written[-1])
+    return written
+
+
 def run(args: argparse.Namespace) -> int:
     """Read the packing, analyse it, print the table (or JSON) and write the plots (their folder
-    is tried first; a failed write names the path)."""
+    is tried first; a failed write names the path). Fixed spheres (walls, floor, boundary) are
+    left out of every figure."""
     if args.plots:
         outputs.probe("plots", str(Path(args.plots) / "phi_profile.png"))
-    packing = read_packing(args.file, args.per_particle, args.cell)
+    packing = deposited(read_packing(args.file, args.per_particle, args.cell))
     analysis = analyse(packing)
     summary = analysis.summary()
+    extra, radial, heap = surroundings_figures(packing, analysis, read_metadata(args.file))
+    summary.update(extra)
     species = read_species(args.file)
     console = Console(stderr=args.json)
     if args.json:
@@ -210,6 +276,7 @@ def run(args: argparse.Namespace) -> int:
     if args.plots:
         try:
             written = write_plots(analysis, Path(args.plots))
+            written += write_surroundings_plots(radial, heap, Path(args.plots))
             if species is not None:
                 written += write_species_plots(species, Path(args.plots))
         except OSError as error:
