@@ -40,9 +40,10 @@ cylinder); clusters interlock, their bounding spheres overlap (spiky n = 3: 1.6)
 WALL_MARGIN = 6.0
 """Particle extents added above the computed fill height: a particle starts falling at most
 3 extents and a clearance above the pile's top, and the walls must reach above it."""
-HEAP_SLOPE = 1.5
-"""Largest slope of a heap's flank assumed by the computed wall height (56 degrees; steeper than
-the angles of repose of sdbd's piles)."""
+HEAP_SLOPE = 2.0
+"""Slope of a heap's flank assumed by the computed wall height (63 degrees): 1500 spheres from a
+disc of radius 5 on a rough floor made a heap of 55.6 degrees (`sdbd analyze`'s
+angle_of_repose_deg, seed 1)."""
 WALL_JITTER = 0.02
 """Each wall sphere is raised by up to this many radii (the same for every run: numpy's PCG64
 seeded with `WALL_STREAM`). Two neighbours of one ring at exactly one height make a slot in

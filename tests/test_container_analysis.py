@@ -78,3 +78,19 @@ def test_analyze_a_container_pile(tmp_path, monkeypatch, capsys):
     assert profile["phi"][0] < 0.3 and len(profile["phi"]) == len(profile["distance_from_wall"])
     assert (tmp_path / "plots" / "radial_profile.png").stat().st_size > 1000
     assert "angle_of_repose_deg" not in figures  # uniform source: no heap
+
+
+def test_analyze_a_heap(tmp_path, monkeypatch, capsys):
+    """From a small disc the spheres make a heap about the source: h(r) falls from the middle
+    outwards and its flank is steep (56 degrees for 1500 spheres, seed 1; here 500)."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "input").write_text("nx: 10\nny: 10\ndx: 120\ndy: 120\n")
+    assert main(["deposit", "0.01", "1", "3", "0", "500", "1", "h", "--source", "disc:x=600,y=600,radius=5",
+                 "--floor", "rough", "--pile", "h.npz", "--quiet"]) == 0
+    capsys.readouterr()
+    assert main(["analyze", "h.npz", "--json"]) == 0
+    figures = json.loads(capsys.readouterr().out)
+    height = np.array(figures["height_profile"]["height"])
+    assert height[:2].max() == height.max() and height[-1] < 0.4 * height.max()
+    assert 40 < figures["angle_of_repose_deg"] < 65
+    assert "radial_profile" not in figures  # no container
