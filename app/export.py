@@ -29,7 +29,8 @@ from pathlib import Path
 import numpy as np
 
 from . import assets
-from .scene import UNIT, CameraView, CellOutline, SphereStreamer, frame_pile
+from .framing import UNIT, CameraView, frame_pile, frame_points
+from .scene import CellOutline, SphereStreamer
 
 log = logging.getLogger("sdbd.app")
 
@@ -190,6 +191,68 @@ def png_bytes(image: np.ndarray) -> bytes:
     return buffer.getvalue()
 
 
+def _font(size: int):
+    """DejaVu Sans (shipped with matplotlib: it has Δ and φ), else Pillow's own font."""
+    from PIL import ImageFont
+
+    try:
+        from matplotlib import font_manager
+
+        return ImageFont.truetype(font_manager.findfont("DejaVu Sans", fallback_to_default=True), size)
+    except Exception:  # pragma: no cover - matplotlib is a dependency
+        return ImageFont.load_default(size=size)
+
+
+def annotate(image: np.ndarray, legend=None, caption: str = "") -> np.ndarray:
+    """The image with a strip below it: the colour mode's legend (`sdbd.app.colours.Legend`: a
+    colour bar with its ticks, or swatches) and a caption line (what the pile is)."""
+    from PIL import Image, ImageDraw
+
+    height, width = image.shape[:2]
+    font = _font(max(11, min(18, width // 60)))
+    line = int(font.size * 1.45)
+    margin = max(8, width // 80)
+    rows = 0
+    if legend is not None:
+        rows += (2 if legend.stops else 0) + (1 if legend.swatches else 0) + 1
+    rows += 1 if caption else 0
+    if rows == 0:
+        return image
+    strip = Image.new("RGB", (width, rows * line + 2 * margin), BACKGROUND)
+    draw = ImageDraw.Draw(strip)
+    y = margin
+    text_colour = (40, 44, 52)
+    if legend is not None and legend.stops:
+        bar = np.asarray(legend.stops, dtype=np.float64)
+        span = width - 2 * margin
+        t = np.linspace(0.0, len(bar) - 1.0, span)
+        low = np.floor(t).astype(int).clip(0, len(bar) - 1)
+        high = np.minimum(low + 1, len(bar) - 1)
+        colours = np.round(bar[low] + (bar[high] - bar[low]) * (t - low)[:, None]).astype(np.uint8)
+        strip.paste(Image.fromarray(np.repeat(colours[None], int(0.7 * line), axis=0)), (margin, y))
+        y += line
+        for k, tick in enumerate(legend.ticks):
+            x = margin + span * k / max(len(legend.ticks) - 1, 1)
+            left = x - draw.textlength(tick, font=font) * (k / max(len(legend.ticks) - 1, 1))
+            draw.text((left, y), tick, fill=text_colour, font=font)
+        y += line
+    if legend is not None and legend.swatches:
+        x = margin
+        for colour, name in legend.swatches:
+            draw.rectangle((x, y + 2, x + line - 6, y + line - 4), fill=tuple(colour))
+            x += line - 2
+            if name:
+                draw.text((x, y), name, fill=text_colour, font=font)
+                x += draw.textlength(name, font=font) + line // 2
+        y += line
+    if legend is not None:
+        draw.text((margin, y), legend.text, fill=text_colour, font=font)
+        y += line
+    if caption:
+        draw.text((margin, y), caption, fill=text_colour, font=font)
+    return np.concatenate([image[..., :3], np.asarray(strip)], axis=0)
+
+
 @dataclass(frozen=True)
 class Camera:
     """A camera given on the command line: ``AZIMUTH,ELEVATION[,ZOOM]`` in degrees."""
@@ -265,8 +328,10 @@ def screenshot(
     contacts=None,
     species=None,
     timeout: float = 600.0,
+    caption: str | None = None,
 ) -> dict:
-    """Write a PNG of the pile; returns timings in seconds (``scene``, ``browser``, ``render``)."""
+    """Write a PNG of the pile (with a ``caption``: and the colour mode's legend, in the strip
+    of `annotate` below it); returns timings in seconds (``scene``, ``browser``, ``render``)."""
 
     camera = camera or Camera()
     top = float(np.max(centres[:, 2] + radii)) if len(radii) else 0.0
@@ -277,8 +342,8 @@ def screenshot(
     server = _private_server()
     try:
         configure_for_export(server)
-        build_pile(server, centres, radii, particle, box, colour=colour, contacts=contacts,
-                   species=species, material="standard", unit=unit)
+        streamer = build_pile(server, centres, radii, particle, box, colour=colour, contacts=contacts,
+                              species=species, material="standard", unit=unit)
         set_camera_range(server.initial_camera, view, extent)
         server.initial_camera.position = view.position
         server.initial_camera.look_at = view.look_at
@@ -292,6 +357,11 @@ def screenshot(
             t3 = time.monotonic()
     finally:
         _stop(server)
+    if caption is not None:
+        from .colours import legend
+
+        radius = float(np.max(radii)) if len(radii) else None
+        image = annotate(image, legend(streamer.colouring, radius), caption)
     write_png(out, image)
     return {"scene": t1 - t0, "browser": t2 - t1, "render": t3 - t2, "spheres": len(radii)}
 
@@ -340,9 +410,12 @@ def _private_server():
 
     import viser
 
+    from .gui import run_javascript
+
     with contextlib.redirect_stdout(io.StringIO()):
         server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
     server.scene.configure_default_lights(enabled=True, cast_shadow=False)
+    run_javascript(server, assets.read_text("view.js"))  # sphere points drawn as spheres (also offline)
     return server
 
 
@@ -385,7 +458,6 @@ def replay_html(replay, pile_centres, pile_radii, box, *, frames_per_event: int 
     centre-of-mass path, and the event text beside the particle; the camera frames the path."""
     from .replay_control import moment
     from .replay_scene import ReplayScene
-    from .scene import frame_points
 
     server = _private_server()
     try:
@@ -422,10 +494,24 @@ def replay_html(replay, pile_centres, pile_radii, box, *, frames_per_event: int 
 class Exports:
     """The app's one-click downloads: the 3D view as PNG, the pile as offline HTML or as an sdbd
     pile file, the replay shown as offline HTML. Each file is sent to the browser that asked and
-    saved at once (no toast with a link); a failure shows one toast in that browser."""
+    saved at once, named by the pile's parameters (`download_stem`); a failure shows one toast
+    in that browser.
 
-    def __init__(self, app) -> None:
-        self.app = app
+    Parameters
+    ----------
+    pile : the `sdbd.app.pile_view.PileView` shown.
+    worker : the engine thread (the deposition's own pile file).
+    gui : the panels (``notify``, ``show_message``, ``replay_timing``, ``png_caption``).
+    replay_state : ``() -> ReplayState | None``: the replay shown.
+    names : the user's name of a kept upload from its path (the pile file's metadata).
+    """
+
+    def __init__(self, pile, worker, gui, replay_state, names=lambda path: path) -> None:
+        self.names = names  # the user's name of a kept upload, from its path
+        self.pile = pile
+        self.worker = worker
+        self.gui = gui
+        self.replay_state = replay_state
 
     def _send(self, client, name: str, data: bytes) -> None:
         if client is not None:
@@ -433,86 +519,110 @@ class Exports:
 
     def _failed(self, client, title: str, error: Exception) -> None:
         log.exception(title)
-        self.app.gui.show_message(f"{title}: {type(error).__name__}: {error}", "error")
-        self.app.gui.notify(client, title, str(error), "error")
+        self.gui.show_message(f"{title}: {type(error).__name__}: {error}", "error")
+        self.gui.notify(client, title, str(error), "error")
+
+    def download_stem(self) -> str:
+        """The name of the pile's downloads, from its parameters: ``spiky-n3-dphi0.01-seed1-4000``
+        (a deposition: shape, n, Δφ, seed, particles settled), or the opened file's stem."""
+        from .settings import file_name_stem
+
+        pile = self.pile
+        if pile.opened is not None:
+            return Path(pile.opened.name).name.split(".")[0] or "pile"
+        stem = file_name_stem(pile.config)
+        settled = pile.particles_shown
+        if settled != pile.config.count:  # a pile still growing, paused or stopped
+            stem += f"-at{settled}"
+        return stem
+
+    def caption(self) -> str:
+        """What the pile shown is, in a line (the PNG's and the HTML page's caption)."""
+        pile = self.pile
+        if pile.opened is not None:
+            return f"{pile.opened.name}; {pile.opened.packing.n_particles:,} particles"
+        from .settings import describe_config
+
+        return describe_config(pile.config) + f"; {pile.particles_shown:,} settled"
 
     def save_view_png(self, client, width: int | None = None, height: int | None = None) -> bytes | None:
         """Render ``client``'s current view of the 3D scene and download it as PNG: the part of
         the canvas the control panel does not cover (the views the app sets put the pile in its
         middle), composited on the background."""
-        from .camera import panel_fraction
+        from .framing import panel_fraction
 
         if client is None:
             return None
         try:
             width = width or int(client.camera.image_width or 1280)
             height = height or int(client.camera.image_height or 960)
-            self.app.gui.notify(client, "Saving the view", "rendering the PNG…")
+            self.gui.notify(client, "Saving the view", "rendering the PNG…")
             rgba = np.asarray(client.get_render(height, width, transport_format="png", timeout=300))
             keep = max(1, int(round(width * (1.0 - panel_fraction(width)))))
             image = composite(rgba[:, :keep])
+            if self.gui.png_annotated():
+                image = annotate(image, self.pile.legend(), self.caption())
             data = png_bytes(image)
-            self._send(client, "sdbd-view.png", data)
-            self.app.gui.notify(client, "Saved the view", f"sdbd-view.png, {keep} x {height} pixels")
+            name = f"{self.download_stem()}-view.png"
+            self._send(client, name, data)
+            self.gui.notify(client, "Saved the view", f"{name}, {image.shape[1]} x {image.shape[0]} pixels")
             return data
         except Exception as error:
             self._failed(client, "Saving the view failed", error)
             return None
 
     def pile_html(self, client) -> str | None:
-        app = self.app
+        pile = self.pile
         try:
-            centres, radii, particle, colours = app.streamer.arrays()
-            if app.replays.state is not None:  # the pile's own colours, not the replay's dimming
-                colours = app.streamer.colouring.colours(centres, radii, particle)
-            if app.opened is not None:
-                caption = f"{app.opened.name}; {app.opened.packing.n_particles:,} particles"
-            else:
-                from .gui import describe_config
-
-                settled = int(particle.max()) + 1 if len(particle) else 0
-                caption = describe_config(app.config) + f"; {settled:,} settled"
-            page = pile_html(centres, radii, particle, app.box, colours=colours, caption=caption)
-            self._send(client, "sdbd-pile.html", page.encode("utf-8"))
+            centres, radii, particle, colours = pile.streamer.arrays()
+            if self.replay_state() is not None:  # the pile's own colours, not the replay's dimming
+                colours = pile.streamer.colouring.colours(centres, radii, particle)
+            page = pile_html(centres, radii, particle, pile.box, colours=colours, caption=self.caption())
+            self._send(client, f"{self.download_stem()}.html", page.encode("utf-8"))
             return page
         except Exception as error:
             self._failed(client, "HTML export failed", error)
             return None
 
     def pile_file(self, client) -> bytes | None:
+        """The pile as an sdbd pile file, with its run's parameters as metadata (opening it
+        again sets the page's fields to them)."""
         from sdbd.packing_files import save_pile
 
-        app = self.app
+        from .settings import settings_metadata
+
+        pile = self.pile
         try:
-            if app.opened is not None:
-                packing = app.opened.packing
-                metadata = {"source": app.opened.name, "settled": packing.n_particles}
+            if pile.opened is not None:
+                packing = pile.opened.packing
+                metadata = {**pile.opened.metadata, "source": pile.opened.name, "settled": packing.n_particles}
             else:
-                packing = app.worker.with_deposition(lambda d: d.packing())
-                config = app.config
+                packing = self.worker.with_deposition(lambda d: d.packing())
+                config = pile.config
                 metadata = {"shape": config.shape.name, "spheres_per_particle": len(config.shape.radii),
                             "count": config.count, "dphi": config.dphi, "seed": config.seed,
-                            "settled": packing.n_particles}
+                            "settled": packing.n_particles,
+                            "settings": settings_metadata(pile.settings, self.names)}
             with tempfile.TemporaryDirectory(prefix="sdbd-") as folder:
                 path = Path(folder) / "pile.npz"
                 save_pile(path, packing, metadata)
                 data = path.read_bytes()
-            self._send(client, "sdbd-pile.npz", data)
+            self._send(client, f"{self.download_stem()}.npz", data)
             return data
         except Exception as error:
             self._failed(client, "Pile download failed", error)
             return None
 
     def replay_html(self, client) -> str | None:
-        app = self.app
-        state = app.replays.state
+        state = self.replay_state()
         if state is None:
             return None
         try:
-            fps, per_event = app.gui.replay_timing()
-            page = replay_html(state.replay, state.pile_centres, state.pile_radii, app.config.cell.box,
+            fps, per_event = self.gui.replay_timing()
+            page = replay_html(state.replay, state.pile_centres, state.pile_radii, self.pile.config.cell.box,
                                frames_per_event=per_event, fps=fps, caption=state.replay.summary())
-            self._send(client, f"sdbd-replay-{state.replay.trace.settled.index}.html", page.encode("utf-8"))
+            name = f"{self.download_stem()}-replay-{state.replay.trace.settled.index}.html"
+            self._send(client, name, page.encode("utf-8"))
             return page
         except Exception as error:
             self._failed(client, "Replay export failed", error)

@@ -8,7 +8,7 @@ from ..errors import ConfigError
 from ..export import SUFFIXES, export
 from ..packing_files import read_packing
 from . import outputs
-from .analyze import add_input_arguments
+from .analyze import add_input_arguments, say_per_particle
 
 
 def add_parser(subparsers) -> None:
@@ -38,4 +38,5 @@ def run(args: argparse.Namespace) -> int:
     except OSError as error:
         raise ConfigError("out", args.out, f"a file that can be written ({outputs.failure(args.out, error)})") from None
     print(f"wrote {args.out}: {packing.n_spheres} spheres, {packing.n_particles} particles")
+    say_per_particle(args, packing)
     return 0
