@@ -63,11 +63,10 @@ OPTIONS: tuple[Option, ...] = (
     Option("size_distribution", "--size-distribution", "--size-distribution"),
     Option("species", "--species", "--species"),
     Option("boundary", "--boundary", "--boundary"),
+    Option("container", "--container", "--container", widget="text", label="Container"),
+    Option("floor", "--floor", "--floor", widget="text", label="Floor"),
+    Option("source", "--source", "--source", widget="text", label="Drop source"),
     Option("rng", "--rng", "--rng", widget="choice", label="Random stream", choices=("reference", "numpy")),
-    # The container, floor and drop-source options of sdbd deposit (issue 21) join here: one
-    # Option each (a generic ``widget``, or a line in sdbd.app.settings_form.OPTION_FIELDS and
-    # its own fields) and one RunSettings field; serve, screenshot and the equivalent command
-    # follow from this list.
 )
 #: Options of ``sdbd deposit`` that are about its output files, not the pile: the app has none.
 DEPOSIT_ONLY = ("--pile", "--checkpoint", "--every", "--resume", "--quiet")
@@ -103,6 +102,9 @@ class RunSettings:
     size_distribution: str | None = None
     species: tuple[tuple[str, str], ...] = ()
     boundary: str | None = None
+    container: str | None = None
+    floor: str | None = None
+    source: str | None = None
     rng: str = "reference"
     cell: str | None = None
 

@@ -316,6 +316,8 @@ class SettingsForm:
         }
         for name, handle in self.gui_generic.items():
             values[name] = text(handle.value) if not isinstance(handle.value, bool) else handle.value
+            if values[name] == "" and getattr(RunSettings, name) is None:
+                values[name] = None  # an empty text field: the option not given
         if particle in LIBRARY:
             spec, n = self._library_spec(particle)
             values.update(particle=spec, n=n)

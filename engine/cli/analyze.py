@@ -13,9 +13,9 @@ from rich.table import Table
 
 from ..analysis import Analysis, analyse
 from ..analysis.container import deposited, height_profile, radial_profile
+from ..atomic import atomic_write
 from ..container import Container
 from ..drop_region import Source
-from ..atomic import atomic_write
 from ..errors import ConfigError
 from ..packing_files import is_pile_file, load_pile, read_packing, spheres_per_particle
 from ..reading import head
