@@ -24,6 +24,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .drop_region import DropRegion
 from .errors import ConfigError
 from .geometry import cross, dot, norm, scale, sub, unit
 from .jit import helper, njit
@@ -210,7 +211,9 @@ class ParticleSource:
 
     ``drop_position``, if given, replaces the uniform draw of (ddx, ddy) = (Lx/2 + Lx/2 s,
     Ly/2 + Ly/2 s) ("changing the source of particles") both at the first drop and at redrops; its
-    result must be two finite numbers and is taken modulo the periods. With ``species`` (a mixture,
+    result must be two finite numbers and is taken modulo the periods. A ``region``
+    (`sdbd.drop_region.DropRegion`: a named source, a container's opening) maps the same two draws
+    onto itself and puts the centre of mass there. With ``species`` (a mixture,
     or one shape with a size distribution) each particle's species and scale factor are drawn
     first (`sdbd.mixture`), and ``shape`` is not used.
     """
@@ -222,6 +225,7 @@ class ParticleSource:
         stream: RandomStream,
         drop_position: DropPosition | None = None,
         species: tuple[Species, ...] | None = None,
+        region: DropRegion | None = None,
     ) -> None:
         try:
             lx, ly = (float(side) for side in box)
@@ -257,6 +261,7 @@ class ParticleSource:
         ]
         #: spheres of the largest particle
         self.largest = max(len(s.radii) for s in self._shapes)
+        self.region = region
 
     def _drop_xy(self) -> tuple[float, float]:
         """The next drop position (ddx, ddy): x drawn first, then y."""
@@ -293,11 +298,14 @@ class ParticleSource:
             centres, radii, cm = centres * factor, radii * factor, cm * factor
         ddx, ddy = self._drop_xy()
         rotation = random_rotation(self.stream.state)
+        centre = np.array([ddx + cm[0], ddy + cm[1], 0.0])
+        if self.region is not None:
+            centre[:2] = [float(value) for value in self.region.place(ddx, ddy)]
         return Particle(
             offsets=centres - cm,
             radii=radii,
             rotation=rotation,
-            centre=np.array([ddx + cm[0], ddy + cm[1], 0.0]),
+            centre=centre,
             species=species,
         )
 
@@ -356,6 +364,8 @@ class ParticleSource:
         centres = np.zeros((count, 3))
         centres[:, 0] = draws.drops[:, 0] + cm[:, 0]
         centres[:, 1] = draws.drops[:, 1] + cm[:, 1]
+        if self.region is not None:
+            centres[:, 0], centres[:, 1] = self.region.place(draws.drops[:, 0], draws.drops[:, 1])
         return ParticleBlock(start, offsets, draws.radii[:total] * factor, starts, draws.rotations, centres, draws.species)
 
     def redrop(self, particle: Particle) -> Particle:
@@ -367,6 +377,8 @@ class ParticleSource:
         """
         ddx, ddy = self._drop_xy()
         rotation = random_rotation(self.stream.state) @ particle.rotation
+        if self.region is not None:
+            ddx, ddy = (float(value) for value in self.region.place(ddx, ddy))
         return Particle(
             offsets=particle.offsets,
             radii=particle.radii,
