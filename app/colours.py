@@ -3,7 +3,10 @@
 Colour modes (`COLOUR_MODES`): by particle (a categorical palette), by height (a colour map over
 ``[0, height_scale]``), by number of contacts (per particle, given by the caller), by deposition
 order (particle index over the run's particle count), by species (a mixture's species index of
-each particle, given by the caller, with the species' names for the legend).
+each particle, given by the caller, with the species' names for the legend). The fixed spheres
+(a container's walls, a rough floor, boundary spheres) have one colour of their own, `FIXED`,
+whatever the mode (``Colouring(mode="fixed")``), and are drawn see-through (`FIXED_OPACITY`) so
+that the pile stays visible behind them.
 
 A `Legend` says what the colours mean (a colour bar with its ticks, or named swatches, and a
 line of text); `legend_html` writes it for the GUI and `sdbd.app.export` draws it into a PNG.
@@ -28,8 +31,11 @@ COLOUR_LABELS = {
 }
 #: Colour of spheres whose value is not known yet (contacts before the first analysis).
 UNKNOWN = np.array([170, 170, 170], dtype=np.uint8)
-#: Colour of the fixed boundary spheres (particle index -1) by particle.
-BOUNDARY = np.array([150, 150, 150], dtype=np.uint8)
+#: Colour of the fixed spheres (particle index -1: walls, a rough floor, boundary spheres) in
+#: every colour mode: a pale blue grey that none of the palettes or colour maps uses.
+FIXED = np.array([185, 205, 230], dtype=np.uint8)
+#: Opacity of the fixed spheres: ghosted, the pile stays visible through a container's walls.
+FIXED_OPACITY = 0.3
 #: Colour the dimmed pile is blended towards during a replay.
 DIM_TOWARDS = np.array([232, 232, 230], dtype=np.float64)
 #: Exponent applied to palette colours (> 1 deepens) to make up for the bright default lights.
@@ -74,7 +80,7 @@ def particle_colours(particle: np.ndarray) -> np.ndarray:
     size = len(PALETTE)
     index = (7 * particle + 5 * (particle // size)) % size
     colours = PALETTE[index]
-    colours[particle < 0] = BOUNDARY
+    colours[particle < 0] = FIXED
     return colours
 
 
@@ -114,6 +120,8 @@ class Colouring:
         """(N, 3) uint8 colours of the spheres."""
         if self.mode == "particle":
             return particle_colours(particle)
+        if self.mode == "fixed":  # the fixed spheres' own streamer (`sdbd.app.pile_view.PileView`)
+            return np.tile(FIXED, (len(particle), 1))
         if self.mode == "height":
             return colour_map(centres[:, 2], 0.0, self.height_scale, "viridis")
         if self.mode == "order":
@@ -150,6 +158,7 @@ class Legend:
     stops: tuple[tuple[int, int, int], ...] = ()
     ticks: tuple[str, ...] = ()
     swatches: tuple[tuple[tuple[int, int, int], str], ...] = ()
+    fixed: str = ""  # the fixed spheres' line (their colour, `FIXED`, before it), when there are any
 
 
 def _rgb(colour) -> tuple[int, int, int]:
@@ -162,9 +171,19 @@ def _bar(name: str, lo: float, hi: float, text: str, integer: bool = False) -> L
     return Legend(text, stops=stops, ticks=ticks)
 
 
-def legend(colouring: Colouring, radius: float | None = None) -> Legend:
+def legend(colouring: Colouring, radius: float | None = None, fixed: int = 0) -> Legend:
     """The legend of ``colouring``; ``radius`` (a sphere's, in the input's length unit) says
-    what a length unit is."""
+    what a length unit is; ``fixed`` fixed spheres shown add their line."""
+    from dataclasses import replace
+
+    item = _mode_legend(colouring, radius)
+    if fixed:
+        item = replace(item, fixed=f"fixed spheres ({fixed:,}: walls, rough floor, boundary), "
+                                  "drawn see-through, not in the figures")
+    return item
+
+
+def _mode_legend(colouring: Colouring, radius: float | None) -> Legend:
     unit = f"length unit of the input; a sphere's radius is {radius:g}" if radius else "length unit of the input"
     mode = colouring.mode
     if mode == "particle":
@@ -213,4 +232,8 @@ def legend_html(item: Legend) -> str:
             f'<div><span style="display:inline-block;width:10px;height:12px;margin-right:4px;'
             f'background:{_hex(c)}"></span>{html.escape(name, quote=False)}</div>' for c, name in item.swatches)
     parts.append(f"<div>{html.escape(item.text, quote=False)}</div>")
+    if item.fixed:
+        parts.append(f'<div><span style="display:inline-block;width:10px;height:12px;margin-right:4px;'
+                     f'background:{_hex(FIXED)}"></span>'
+                     f'{html.escape(item.fixed, quote=False)}</div>')
     return f'<div style="{style}">' + "".join(parts) + "</div>"

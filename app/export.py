@@ -29,8 +29,9 @@ from pathlib import Path
 import numpy as np
 
 from . import assets
+from .colours import FIXED
 from .framing import UNIT, CameraView, frame_pile, frame_points
-from .scene import CellOutline, SphereStreamer
+from .scene import CellOutline, SphereStreamer, fixed_streamer
 
 log = logging.getLogger("sdbd.app")
 
@@ -214,7 +215,7 @@ def annotate(image: np.ndarray, legend=None, caption: str = "") -> np.ndarray:
     margin = max(8, width // 80)
     rows = 0
     if legend is not None:
-        rows += (2 if legend.stops else 0) + (1 if legend.swatches else 0) + 1
+        rows += (2 if legend.stops else 0) + (1 if legend.swatches else 0) + 1 + (1 if legend.fixed else 0)
     rows += 1 if caption else 0
     if rows == 0:
         return image
@@ -247,6 +248,10 @@ def annotate(image: np.ndarray, legend=None, caption: str = "") -> np.ndarray:
         y += line
     if legend is not None:
         draw.text((margin, y), legend.text, fill=text_colour, font=font)
+        y += line
+    if legend is not None and legend.fixed:
+        draw.rectangle((margin, y + 2, margin + line - 6, y + line - 4), fill=tuple(int(c) for c in FIXED))
+        draw.text((margin + line - 2, y), legend.fixed, fill=text_colour, font=font)
         y += line
     if caption:
         draw.text((margin, y), caption, fill=text_colour, font=font)
@@ -294,9 +299,18 @@ class Camera:
 def build_pile(server, centres, radii, particle, box, *, colour: str = "particle",
                particle_count: int | None = None, contacts=None, colours=None, species=None,
                chunk_size: int = 4096, material: str = "standard", lod: str = "off",
-               unit: float = UNIT) -> SphereStreamer:
+               unit: float = UNIT) -> tuple[SphereStreamer, SphereStreamer]:
     """Add a whole pile to ``server``'s scene (chunks, cell outline, floor); ``colours`` (N, 3)
-    uint8, if given, replace the colour mode's."""
+    uint8, if given, replace the colour mode's. Its fixed spheres (particle index -1: walls, a
+    rough floor, boundary spheres) are drawn ghosted (`fixed_streamer`). Returns the particles'
+    streamer and the fixed spheres'."""
+    fixed = np.asarray(particle) < 0
+    ghosts = fixed_streamer(server, chunk_size=chunk_size, material=material, lod=lod, unit=unit)
+    if fixed.any():
+        ghosts.append(centres[fixed], radii[fixed], particle[fixed])
+        ghosts.flush()
+        centres, radii, particle = centres[~fixed], radii[~fixed], particle[~fixed]
+        colours = None if colours is None else np.asarray(colours)[~fixed]
     streamer = SphereStreamer(server, "/pile", chunk_size, material=material, lod=lod, unit=unit)
     top = float(np.max(centres[:, 2] + radii)) if len(radii) else 0.0
     streamer.set_colouring(
@@ -311,7 +325,7 @@ def build_pile(server, centres, radii, particle, box, *, colour: str = "particle
         streamer.set_colours(colours)
     streamer.flush()
     CellOutline(server, box, max(top, 0.1 * min(box)), unit=unit)
-    return streamer
+    return streamer, ghosts
 
 
 def screenshot(
@@ -342,7 +356,7 @@ def screenshot(
     server = _private_server()
     try:
         configure_for_export(server)
-        streamer = build_pile(server, centres, radii, particle, box, colour=colour, contacts=contacts,
+        streamer, ghosts = build_pile(server, centres, radii, particle, box, colour=colour, contacts=contacts,
                               species=species, material="standard", unit=unit)
         set_camera_range(server.initial_camera, view, extent)
         server.initial_camera.position = view.position
@@ -361,7 +375,7 @@ def screenshot(
         from .colours import legend
 
         radius = float(np.max(radii)) if len(radii) else None
-        image = annotate(image, legend(streamer.colouring, radius), caption)
+        image = annotate(image, legend(streamer.colouring, radius, ghosts.count), caption)
     write_png(out, image)
     return {"scene": t1 - t0, "browser": t2 - t1, "render": t3 - t2, "spheres": len(radii)}
 
@@ -577,6 +591,8 @@ class Exports:
             centres, radii, particle, colours = pile.streamer.arrays()
             if self.replay_state() is not None:  # the pile's own colours, not the replay's dimming
                 colours = pile.streamer.colouring.colours(centres, radii, particle)
+            fixed = pile.fixed.arrays()  # the walls and floor first, as in the engine's files
+            centres, radii, particle, colours = (np.concatenate([f, p]) for f, p in zip(fixed, (centres, radii, particle, colours)))
             page = pile_html(centres, radii, particle, pile.box, colours=colours, caption=self.caption())
             self._send(client, f"{self.download_stem()}.html", page.encode("utf-8"))
             return page
@@ -597,12 +613,14 @@ class Exports:
                 packing = pile.opened.packing
                 metadata = {**pile.opened.metadata, "source": pile.opened.name, "settled": packing.n_particles}
             else:
-                packing = self.worker.with_deposition(lambda d: d.packing())
+                from sdbd.cli.deposit import fixed_metadata
+
+                packing, fixed = self.worker.with_deposition(lambda d: (d.packing(), fixed_metadata(d)))
                 config = pile.config
                 metadata = {"shape": config.shape.name, "spheres_per_particle": len(config.shape.radii),
                             "count": config.count, "dphi": config.dphi, "seed": config.seed,
                             "settled": packing.n_particles,
-                            "settings": settings_metadata(pile.settings, self.names)}
+                            "settings": settings_metadata(pile.settings, self.names), **fixed}
             with tempfile.TemporaryDirectory(prefix="sdbd-") as folder:
                 path = Path(folder) / "pile.npz"
                 save_pile(path, packing, metadata)

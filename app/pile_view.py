@@ -74,7 +74,11 @@ class PileView:
     Parameters
     ----------
     streamer : sdbd.app.scene.SphereStreamer
-        The pile's spheres in the scene.
+        The pile's spheres in the scene (its particles).
+    fixed : sdbd.app.scene.SphereStreamer
+        Its fixed spheres (particle index -1: a container's walls, a rough floor, boundary
+        spheres), ghosted (`sdbd.app.scene.fixed_streamer`); they are left out of the figures
+        and of the pile's top (the walls reach far above the pile).
     outline : callable
         ``(box, height) -> CellOutline``: draws the cell of a new pile.
     show_legend : callable
@@ -82,9 +86,10 @@ class PileView:
     settings, config : the first deposition's settings and their `Config`.
     """
 
-    def __init__(self, streamer, outline: Callable, show_legend: Callable[[str], None], *,
+    def __init__(self, streamer, fixed, outline: Callable, show_legend: Callable[[str], None], *,
                  settings: RunSettings, config: Config) -> None:
         self.streamer = streamer
+        self.fixed = fixed
         self._outline_factory = outline
         self._show_legend = show_legend
         self.settings = settings
@@ -116,6 +121,7 @@ class PileView:
         """An empty pile in a cell of periods ``box``."""
         self.scene_id += 1
         self.streamer.clear()
+        self.fixed.clear()
         self.records.clear()
         self.figures = Figures()
         self.particles_shown = 0
@@ -130,8 +136,15 @@ class PileView:
         self.show_legend()
 
     def add_spheres(self, centres: np.ndarray, radii: np.ndarray, particle: np.ndarray) -> None:
-        """Append spheres to the scene; raise the outline, the height colour scale and (through
-        `on_growth`) the cameras with the pile."""
+        """Append spheres to the scene (fixed ones, particle index -1, to the ghosted streamer,
+        sent at once); raise the outline, the height colour scale and (through `on_growth`) the
+        cameras with the pile."""
+        fixed = particle < 0
+        if fixed.any():
+            self.fixed.append(centres[fixed], radii[fixed], particle[fixed])
+            self.fixed.flush()
+            centres, radii, particle = centres[~fixed], radii[~fixed], particle[~fixed]
+            self.show_legend()
         self.streamer.append(centres, radii, particle)
         if not len(radii):
             return
@@ -161,7 +174,7 @@ class PileView:
         self.show_legend()
 
     def legend(self):
-        return legend(self.streamer.colouring, self.sphere_radius)
+        return legend(self.streamer.colouring, self.sphere_radius, self.fixed.count)
 
     def show_legend(self) -> None:
         self._show_legend(legend_html(self.legend()))

@@ -24,7 +24,7 @@ from .figures import RunLine, status_markdown
 from .pile_view import OpenedPile
 from .settings import RunSettings, describe_config, mesh_options
 from .upload_files import convert_mesh, is_mesh, packing_from_upload, upload_metadata, upload_name
-from .worker import DONE, ERROR, IDLE, PAUSED, PAUSING, RUNNING, STARTING, STOPPED
+from .worker import DONE, ERROR, IDLE, PAUSED, PAUSING, RUNNING, STARTING, STOPPED, FixedSpheres
 
 log = logging.getLogger("sdbd.app")
 
@@ -298,6 +298,9 @@ class RunControl:
             run_id, items = self.worker.drain()
             if run_id != self.run_id:
                 items = []
+            for fixed in [item for item in items if isinstance(item, FixedSpheres)]:
+                pile.add_spheres(fixed.centres, fixed.radii, np.full(len(fixed.radii), -1, dtype=np.int64))
+            items = [item for item in items if not isinstance(item, FixedSpheres)]
             if items:
                 for settled in items:
                     pile.records.add(settled)

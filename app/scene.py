@@ -3,7 +3,8 @@ particle's preview.
 
 Knows arrays, not the engine. A pile is drawn as batched instances of one unit icosphere
 (``add_batched_meshes_simple``), per-instance position, radius (``batched_scales``) and colour.
-Spheres go into chunks of ``chunk_size`` (separate scene nodes ``/pile/chunk_0000``, ...): a new
+The fixed spheres (walls, a rough floor, boundary spheres) have a streamer of their own,
+ghosted (`fixed_streamer`). Spheres go into chunks of ``chunk_size`` (separate scene nodes ``/pile/chunk_0000``, ...): a new
 sphere only changes the chunk that is filling, so an update resends that chunk and nothing else;
 all per-instance arrays of one chunk change inside one ``server.atomic()`` block. The colours
 come from `sdbd.app.colours`, the camera framing from `sdbd.app.framing`.
@@ -19,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .colours import PALETTE, Colouring, dimmed
+from .colours import FIXED_OPACITY, PALETTE, Colouring, dimmed
 from .framing import UNIT
 
 DEFAULT_CHUNK = 4096
@@ -550,6 +551,17 @@ class SphereStreamer:
             self._chunks = []
             self._reset_arrays()
             self._limit = None
+
+
+def fixed_streamer(server, name: str = "/fixed", chunk_size: int = DEFAULT_CHUNK, **kwargs) -> SphereStreamer:
+    """The streamer of a pile's fixed spheres (a container's walls, a rough floor, boundary
+    spheres): every sphere in their own colour (`sdbd.app.colours.FIXED`) and ghosted (drawn
+    with `FIXED_OPACITY`, as meshes only: sphere points have no opacity), so that the pile stays
+    visible through the walls."""
+    streamer = SphereStreamer(server, name, chunk_size, sphere_budget=None, **kwargs)
+    streamer.set_colouring(mode="fixed")
+    streamer.set_opacity(FIXED_OPACITY)
+    return streamer
 
 
 class CellOutline:

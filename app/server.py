@@ -34,7 +34,7 @@ from .gui import Actions, Gui
 from .pile_view import OpenedPile, PileView
 from .replay_control import ReplayControl
 from .run import RunControl
-from .scene import DEFAULT_CHUNK, CellOutline, ParticlePreview, SphereStreamer
+from .scene import DEFAULT_CHUNK, CellOutline, ParticlePreview, SphereStreamer, fixed_streamer
 from .selection import Selection
 from .settings import RunSettings
 from .upload_files import UploadFolder
@@ -100,7 +100,7 @@ class App:
         self.gui = gui = Gui(server, settings, self.uploads.name_of)
         self.streamer = SphereStreamer(server, "/pile", chunk_size)
         self.pile = pile_view = PileView(
-            self.streamer, lambda box, height: CellOutline(server, box, height), gui.show_legend,
+            self.streamer, fixed_streamer(server, chunk_size=chunk_size), lambda box, height: CellOutline(server, box, height), gui.show_legend,
             settings=settings, config=config)
         self.preview = ParticlePreview(server)  # an uploaded particle, until a pile starts
         kwargs = {} if deposition_factory is None else {"deposition_factory": deposition_factory}

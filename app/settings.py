@@ -4,7 +4,8 @@
 A `RunSettings` holds every option of a deposition as ``sdbd deposit`` spells it on its command
 line (texts, as typed): ``DPHI SEED N PARTICLE COUNT REDROP`` and the options ``--custom``,
 ``--mesh`` with its conversion options, ``--size-distribution``, ``--species``, ``--boundary``,
-``--rng``, and the square cell's side. `RunSettings.config` turns it into the engine's `Config`
+``--container``, ``--floor``, ``--source`` (``name:key=value`` texts), ``--rng``, and the square
+cell's side. `RunSettings.config` turns it into the engine's `Config`
 through the engine's own parser of ``sdbd deposit`` and its `configuration`
 (``sdbd.cli.deposit``): a pile started in the page, by ``sdbd serve --species ...`` or by
 ``sdbd deposit`` with the same options is the same pile, byte for byte, and a bad value gets
@@ -64,10 +65,9 @@ OPTIONS: tuple[Option, ...] = (
     Option("species", "--species", "--species"),
     Option("boundary", "--boundary", "--boundary"),
     Option("rng", "--rng", "--rng", widget="choice", label="Random stream", choices=("reference", "numpy")),
-    # The container, floor and drop-source options of sdbd deposit (issue 21) join here: one
-    # Option each (a generic ``widget``, or a line in sdbd.app.settings_form.OPTION_FIELDS and
-    # its own fields) and one RunSettings field; serve, screenshot and the equivalent command
-    # follow from this list.
+    Option("container", "--container", "--container"),
+    Option("floor", "--floor", "--floor"),
+    Option("source", "--source", "--source"),
 )
 #: Options of ``sdbd deposit`` that are about its output files, not the pile: the app has none.
 DEPOSIT_ONLY = ("--pile", "--checkpoint", "--every", "--resume", "--quiet")
@@ -103,6 +103,9 @@ class RunSettings:
     size_distribution: str | None = None
     species: tuple[tuple[str, str], ...] = ()
     boundary: str | None = None
+    container: str | None = None
+    floor: str | None = None
+    source: str | None = None
     rng: str = "reference"
     cell: str | None = None
 

@@ -6,8 +6,10 @@ with their ranges; only the chosen shape's fields are shown, ``n`` only for spik
 uploaded cluster file, an uploaded mesh (with its conversion options), or a mixture of species
 (rows added and removed, each a shape spec, a number fraction and an optional size
 distribution). Sizes (uniform, normal, lognormal, or an uploaded table), boundary spheres (an
-uploaded file), the random stream, Δφ, seed, count, cell side and redrop complete it. The form
-shows the equivalent ``sdbd deposit`` command line.
+uploaded file), a container (cylinder or box with walls of fixed spheres), the floor (flat or
+rough) and the drop source (`Surrounding`: a kind and its numbers, only the chosen kind's shown,
+written as the engine's ``name:key=value`` text), the random stream, Δφ, seed, count, cell side
+and redrop complete it. The form shows the equivalent ``sdbd deposit`` command line.
 
 Callbacks run on viser's thread pool; values the app sets here never call it back (``quiet``).
 """
@@ -36,7 +38,8 @@ OPTION_FIELDS = {
     "size": "gui_mesh_size", "scale": "gui_mesh_scale", "spheres": "gui_mesh_spheres",
     "precision": "gui_mesh_precision", "resolution": "gui_mesh_resolution",
     "no_volume_match": "gui_mesh_match", "size_distribution": "gui_size_kind", "species": "rows",
-    "boundary": "gui_boundary",
+    "boundary": "gui_boundary", "container": "surroundings", "floor": "surroundings",
+    "source": "surroundings",
 }
 PARTICLES = (*LIBRARY, CLUSTER, MESH, MIXTURE)
 """The particle dropdown: the library's shapes, then the particles made from files or species."""
@@ -64,6 +67,89 @@ def _number(value_text: str | None, default: float) -> float:
     except (TypeError, ValueError):
         return default
     return value if math.isfinite(value) else default
+
+
+@dataclass(frozen=True)
+class Surrounding:
+    """One of ``--container``, ``--floor``, ``--source`` as fields: a dropdown of ``kinds`` (the
+    engine's, `sdbd.container.KINDS` and so on: each kind's keys) and a number per key.
+
+    ``none`` is the dropdown's entry for "not given" (no container), or None when the first kind
+    is the engine's default (a flat floor, the uniform source), which the command line leaves
+    out. ``optional`` keys mean "the engine's default" at 0 (left out of the text); the others
+    are always written, so the engine checks every value it is given. ``defaults`` and
+    ``hints`` are by key."""
+
+    option: str
+    label: str
+    kinds: dict[str, tuple[str, ...]]
+    none: str | None
+    optional: tuple[str, ...]
+    defaults: dict[str, float]
+    hints: dict[str, str]
+
+    @property
+    def choices(self) -> tuple[str, ...]:
+        return ((self.none,) if self.none else ()) + tuple(self.kinds)
+
+    @property
+    def keys(self) -> tuple[str, ...]:
+        """Every key of every kind, once, in the kinds' order."""
+        return tuple(dict.fromkeys(key for keys in self.kinds.values() for key in keys))
+
+    def spec(self, kind: str, values: dict[str, float]) -> str | None:
+        """The option's text for ``kind`` and the numbers of its fields (None: not given)."""
+        if kind == self.none or (self.none is None and kind == next(iter(self.kinds))):
+            return None
+        given = [f"{key}={text(values[key])}" for key in self.kinds[kind]
+                 if key not in self.optional or values[key] != 0]
+        return f"{kind}:{','.join(given)}" if given else kind
+
+    def parse(self, spec: str | None) -> tuple[str, dict[str, float]] | None:
+        """``(kind, numbers)`` of an option's text (None: not given, or a text the engine refuses:
+        the fields then keep their values and `RunSettings.config` says what is wrong)."""
+        from sdbd.options_text import parse_options
+
+        if spec is None:
+            return (self.none or next(iter(self.kinds))), {}
+        try:
+            return parse_options(spec, self.option, self.kinds)
+        except ConfigError:
+            return None
+
+
+def surroundings() -> tuple[Surrounding, ...]:
+    """The container, floor and source fields, from the engine's kinds (default numbers for the
+    library's 3000 x 3000 cell and spheres of radius 30)."""
+    from sdbd import container, drop_region, floor
+
+    return (
+        Surrounding("container", "Container", container.KINDS, "none", ("wall_radius", "height"),
+                    {"diameter": 1200.0, "lx": 1200.0, "ly": 1200.0, "wall_radius": 0.0, "height": 0.0},
+                    {"diameter": "inner diameter of the cylinder", "lx": "inner side along x",
+                     "ly": "inner side along y",
+                     "wall_radius": "radius of the wall's fixed spheres (0: the particles' sphere radius)",
+                     "height": "height of the walls (0: computed from the particles' count)"}),
+        Surrounding("floor", "Floor", floor.KINDS, None, ("radius", "spacing"),
+                    {"radius": 0.0, "spacing": 0.0},
+                    {"radius": "radius of the floor's fixed spheres (0: the particles' sphere radius)",
+                     "spacing": "least distance of two floor spheres' centres (0: a diameter, touching)"}),
+        Surrounding("source", "Source", drop_region.KINDS, None, (),
+                    {"x": 1500.0, "y": 1500.0, "radius": 300.0, "x0": 1200.0, "y0": 1200.0, "x1": 1800.0,
+                     "y1": 1800.0},
+                    {"x": "x of the drop point or the disc's centre (the cell is [0, Lx] x [0, Ly])",
+                     "y": "y of the drop point or the disc's centre", "radius": "radius of the disc",
+                     "x0": "x of the first corner or end", "y0": "y of the first corner or end",
+                     "x1": "x of the opposite corner or the other end", "y1": "y of the opposite corner or the other end"}),
+    )
+
+
+SURROUNDING_HINTS = {
+    "container": "walls of fixed spheres round the pile, centred in the cell (drawn see-through)",
+    "floor": "flat: the original's sticky ground; rough: a random close layer of fixed spheres, on which particles roll",
+    "source": "where the centres of mass are dropped: uniform over the cell (or the container's opening), "
+              "a point, a disc, a rectangle or a line",
+}
 
 
 @dataclass
@@ -162,6 +248,17 @@ class SettingsForm:
         self.gui_cell = gui.add_number("Cell side", 3000.0, step=60.0,
                                        hint="side of the square periodic cell (the library's sphere radius is 30)")
         self.gui_redrop = gui.add_checkbox("Redrop collapsed", True)
+        self.surroundings = surroundings()
+        #: per option: its kind dropdown and a number field per key
+        self.gui_surroundings: dict[str, tuple[object, dict[str, object]]] = {}
+        with gui.add_folder("Container, floor and source", expand_by_default=False) as self.gui_surroundings_folder:
+            for part in self.surroundings:
+                kind = gui.add_dropdown(part.label, part.choices, initial_value=part.choices[0],
+                                        hint=SURROUNDING_HINTS[part.option])
+                numbers = {key: gui.add_number(key.replace("_", " "), part.defaults[key], min=0.0 if part.option != "source" else None,
+                                               step=1.0, hint=part.hints[key], visible=False)
+                           for key in part.keys}
+                self.gui_surroundings[part.option] = (kind, numbers)
         with gui.add_folder("More options", expand_by_default=False) as self.gui_more:
             self.gui_boundary = gui.add_upload_button(
                 "Upload boundary spheres", icon=None,
@@ -194,6 +291,8 @@ class SettingsForm:
 
         on(self.gui_particle, lambda e: self._show_fields())
         on(self.gui_size_kind, lambda e: self._show_fields())
+        for kind, _ in self.gui_surroundings.values():
+            on(kind, lambda e: self._show_fields())
         on(self.gui_upload, lambda e: on_upload_particle(self.gui_upload.value.name, self.gui_upload.value.content), "on_upload")
         on(self.gui_boundary, lambda e: on_upload_boundary(self.gui_boundary.value.name, self.gui_boundary.value.content), "on_upload")
         on(self.gui_size_table, lambda e: on_upload_sizes(self.gui_size_table.value.name, self.gui_size_table.value.content), "on_upload")
@@ -225,6 +324,8 @@ class SettingsForm:
                    self.gui_redrop, *self.gui_generic.values(), self.gui_mesh_size, self.gui_mesh_scale,
                    self.gui_mesh_spheres,
                    self.gui_mesh_precision, self.gui_mesh_resolution, self.gui_mesh_match]
+        for _, numbers in self.gui_surroundings.values():
+            handles += list(numbers.values())
         for row in self.rows:
             handles += [row.shape, row.parameters, row.fraction, row.size]
         return handles
@@ -246,6 +347,11 @@ class SettingsForm:
         self.gui_size_kind.visible = not mixture  # a mixture's sizes are per species
         self.gui_size_mean.visible = self.gui_size_spread.visible = not mixture and kind in ("uniform", "normal", "lognormal")
         self.gui_size_table_folder.visible = not mixture and kind == "table"
+        for part in self.surroundings:
+            chosen, numbers = self.gui_surroundings[part.option]
+            keys = part.kinds.get(chosen.value, ())
+            for key, handle in numbers.items():
+                handle.visible = key in keys
         self.show_command()
 
     def _file_words(self, particle: str) -> str:
@@ -331,6 +437,9 @@ class SettingsForm:
                 values["custom"] = str(kept.path)
         if particle != MIXTURE:
             values["size_distribution"] = self._size_spec()
+        for part in self.surroundings:
+            kind, numbers = self.gui_surroundings[part.option]
+            values[part.option] = part.spec(kind.value, {key: float(h.value or 0) for key, h in numbers.items()})
         return RunSettings(**values)
 
     def _library_spec(self, name: str) -> tuple[str, str]:
@@ -397,6 +506,8 @@ class SettingsForm:
             else:
                 self._show_library(settings.particle, settings.n)
             self._show_size(settings.size_distribution, names)
+            for part in self.surroundings:
+                self._show_surrounding(part, getattr(settings, part.option))
         self.set_boundary(Kept(Path(settings.boundary), names(settings.boundary) or settings.boundary)
                           if settings.boundary else None)
         self._show_fields()
@@ -433,6 +544,16 @@ class SettingsForm:
         row.parameters.value = ",".join(items)
         row.size.value = size
         row.fraction.value = _number(fraction, 0.5)
+
+    def _show_surrounding(self, part: Surrounding, spec: str | None) -> None:
+        parsed = part.parse(spec)
+        if parsed is None:
+            return
+        kind, values = parsed
+        chosen, numbers = self.gui_surroundings[part.option]
+        chosen.value = kind
+        for key in part.kinds.get(kind, ()):
+            numbers[key].value = values.get(key, part.defaults[key] if key not in part.optional else 0.0)
 
     def _show_size(self, distribution: str | None, names) -> None:
         if not distribution:

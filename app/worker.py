@@ -20,6 +20,8 @@ import traceback
 from collections.abc import Callable
 from dataclasses import dataclass
 
+import numpy as np
+
 from sdbd.config import Config
 from sdbd.deposition import Deposition
 
@@ -62,6 +64,15 @@ class WorkerStatus:
     total_events: int
     error: str | None
     first_step_seconds: float | None  # time to the first particle (compilation included)
+
+
+@dataclass(frozen=True)
+class FixedSpheres:
+    """A run's fixed spheres (walls, a rough floor, boundary spheres), queued before its first
+    particle: they are in the pile from the start."""
+
+    centres: np.ndarray
+    radii: np.ndarray
 
 
 class _Run:
@@ -176,7 +187,8 @@ class Worker:
         return None if run is None else run.config
 
     def drain(self, limit: int | None = None) -> tuple[int, list]:
-        """Settled particles queued since the last call: ``(run_id, [Settled, ...])``."""
+        """Settled particles queued since the last call: ``(run_id, [Settled, ...])``; a run's
+        `FixedSpheres` come first."""
         with self._lock:
             run_id = self.run_id
             items = []
@@ -224,6 +236,12 @@ class Worker:
             deposition = self._factory(run.config)
             with run.lock:
                 run.deposition = deposition
+            if deposition.fixed_counts:
+                packing = deposition.packing()
+                fixed = packing.particle < 0
+                with self._lock:
+                    if not run.stop.is_set():
+                        self._queue.append((run.run_id, FixedSpheres(packing.centres[fixed], packing.radii[fixed])))
             last = None
             while not run.stop.is_set() and not deposition.done:
                 with self._lock:  # pause() clears ``go`` under the same lock

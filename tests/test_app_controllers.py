@@ -15,7 +15,7 @@ from sdbd.app.export import Exports
 from sdbd.app.pile_view import PileView
 from sdbd.app.replay_control import ReplayControl
 from sdbd.app.run import RunControl
-from sdbd.app.scene import CellOutline, ParticlePreview, SphereStreamer
+from sdbd.app.scene import CellOutline, ParticlePreview, SphereStreamer, fixed_streamer
 from sdbd.app.selection import SELECTED_DIM, Selection
 from sdbd.app.settings import RunSettings
 from sdbd.app.upload_files import UploadFolder
@@ -27,7 +27,7 @@ from .waiting import wait_for
 
 def pile_view(server, settings: RunSettings) -> PileView:
     streamer = SphereStreamer(server, "/pile", 64)
-    return PileView(streamer, lambda box, height: CellOutline(server, box, height), lambda html: None,
+    return PileView(streamer, fixed_streamer(server, chunk_size=64), lambda box, height: CellOutline(server, box, height), lambda html: None,
                     settings=settings, config=settings.config())
 
 

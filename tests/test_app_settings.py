@@ -88,6 +88,11 @@ def test_the_equivalent_command_line():
 
     args = build_parser().parse_args(shlex.split(settings.deposit_command())[1:])
     assert (args.size_distribution, args.particle, args.count) == ("uniform(1,0.1)", "trimer:angle=90", "200")
+    walled = RunSettings(count="20", container="cylinder:diameter=1200", floor="rough", source="disc:x=1500,y=1500,radius=100")
+    assert walled.deposit_command() == ("sdbd deposit 0.01 1 3 spiky 20 1 page --container cylinder:diameter=1200 "
+                                        "--floor rough --source disc:x=1500,y=1500,radius=100")
+    args = build_parser().parse_args(shlex.split(walled.deposit_command())[1:])
+    assert (args.container, args.floor, args.source) == ("cylinder:diameter=1200", "rough", "disc:x=1500,y=1500,radius=100")
 
 
 # ---- the page against sdbd deposit ------------------------------------------------------------
@@ -98,7 +103,8 @@ def _click(button) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("case", ["library shape with parameters", "mixture", "size distribution"])
+@pytest.mark.parametrize("case", ["library shape with parameters", "mixture", "size distribution",
+                                  "cylinder on a rough floor", "disc source"])
 def test_a_pile_started_in_the_page_is_the_deposit_pile_byte_for_byte(case, tmp_path, monkeypatch, tools, warm_numba):
     """The page's fields set by hand, *Start new pile* clicked; the pile downloaded from the page
     written as a positions file equals, byte for byte, the positions file of the deposit command
@@ -111,6 +117,9 @@ def test_a_pile_started_in_the_page_is_the_deposit_pile_byte_for_byte(case, tmp_
         "mixture": ["0.01", "3", "3", "1", "40", "1", "t", "--species", "spiky:n=2", "0.6",
                     "--species", "cube:n=2,size=normal(1,0.05)", "0.4"],
         "size distribution": ["0.01", "8", "3", "0", "60", "0", "t", "--size-distribution", "lognormal(1,0.2)"],
+        "cylinder on a rough floor": ["0.01", "4", "2", "1", "30", "1", "t", "--container", "cylinder:diameter=900",
+                                      "--floor", "rough:radius=20"],
+        "disc source": ["0.01", "6", "2", "1", "40", "1", "t", "--source", "disc:x=1500,y=1400,radius=200"],
     }[case]
     app = App(RunSettings(count="5"), port=0, quiet=True, tick=0.05, analysis_interval=60.0, start=False)
     try:
@@ -127,6 +136,21 @@ def test_a_pile_started_in_the_page_is_the_deposit_pile_byte_for_byte(case, tmp_
             second.shape.value, second.parameters.value, second.fraction.value = "cube", "n=2", 0.4
             second.size.value = "normal(1,0.05)"
             form.gui_seed.value, form.gui_count.value = 3, 40
+        elif case == "cylinder on a rough floor":
+            container, container_numbers = form.gui_surroundings["container"]
+            floor, floor_numbers = form.gui_surroundings["floor"]
+            container.value = "cylinder"
+            container_numbers["diameter"].value = 900.0
+            floor.value = "rough"
+            floor_numbers["radius"].value = 20.0
+            form.gui_parameters[("spiky", "n")].value = 2
+            form.gui_seed.value, form.gui_count.value = 4, 30
+        elif case == "disc source":
+            source, numbers = form.gui_surroundings["source"]
+            source.value = "disc"
+            numbers["x"].value, numbers["y"].value, numbers["radius"].value = 1500.0, 1400.0, 200.0
+            form.gui_parameters[("spiky", "n")].value = 2
+            form.gui_seed.value, form.gui_count.value = 6, 40
         else:
             form.gui_particle.value = "sphere"
             form.gui_size_kind.value = "lognormal"
@@ -151,6 +175,40 @@ def test_a_pile_started_in_the_page_is_the_deposit_pile_byte_for_byte(case, tmp_
     assert command.count("sdbd deposit") == 1
     if case == "library shape with parameters":
         assert "sdbd deposit 0.02 5 3 rod:aspect=4,spheres=5 40 1 page" in command
+    if case == "cylinder on a rough floor":
+        assert "sdbd deposit 0.01 4 2 spiky 30 1 page --container cylinder:diameter=900 --floor rough:radius=20" in command
+        assert load_pile(pile_file)[1]["fixed"] == packing.n_spheres - 30 * 7  # the walls and the floor
+    if case == "disc source":
+        assert "--source disc:x=1500,y=1400,radius=200" in command
+
+
+@pytest.mark.slow
+def test_a_bad_container_floor_or_source_in_the_page_gets_the_deposit_error(tmp_path, monkeypatch, tools, warm_numba):
+    """A container wider than the cell, a floor spacing below a diameter, a disc outside the cell:
+    the page does not start and says what ``sdbd deposit`` with the same option says."""
+    from sdbd.app.server import App
+
+    monkeypatch.chdir(tmp_path)
+    app = App(RunSettings(count="5"), port=0, quiet=True, tick=0.05, analysis_interval=60.0, start=False)
+    cases = [("container", "cylinder", {"diameter": 4000.0}, ["--container", "cylinder:diameter=4000"]),
+             ("floor", "rough", {"spacing": 30.0}, ["--floor", "rough:spacing=30"]),
+             ("source", "disc", {"x": 3500.0, "y": 1500.0, "radius": 100.0}, ["--source", "disc:x=3500,y=1500,radius=100"])]
+    try:
+        form = app.gui.form
+        for option, kind, numbers, flags in cases:
+            chosen, fields = form.gui_surroundings[option]
+            chosen.value = kind
+            for key, value in numbers.items():
+                fields[key].value = value
+            _click(app.gui.gui_start)
+            said = app.gui.gui_message.content
+            result = tools.run(["deposit", "0.01", "1", "3", "1", "5", "1", "t", *flags, "--quiet"], tmp_path)
+            assert result.returncode == 2
+            (line,) = result.stderr.strip().splitlines()
+            assert said.endswith("Not started: " + line.removeprefix("sdbd deposit: error: ")), (said, line)
+            chosen.value = chosen.options[0]  # back to none, flat, uniform
+    finally:
+        app.close()
 
 
 def test_the_help_and_every_help_text_list_the_registry_shapes():
@@ -187,6 +245,9 @@ def test_the_page_shows_the_settings_it_was_started_with(tmp_path, warm_numba):
         RunSettings(particle="sphere", count="7", size_distribution=f"table({table})", redrop="0", rng="numpy"),
         RunSettings(species=(("spiky:n=2", "0.5"), ("cube:n=2,size=normal(1,0.05)", "0.5")), count="6"),
         RunSettings(particle="spiky", n="4", count="3", size_distribution="normal(1,0.1)"),
+        RunSettings(count="5", container="box:lx=1200,ly=900,wall_radius=35", floor="rough:spacing=70",
+                    source="line:x0=1300,y0=1500,x1=1700,y1=1500"),
+        RunSettings(count="5", container="cylinder:diameter=1000,height=2000", source="point:x=1500,y=1500"),
     ]
     app = App(cases[0], port=0, quiet=True, start=False, tick=0.05, analysis_interval=60.0)
     try:
