@@ -179,7 +179,7 @@ def legend(colouring: Colouring, radius: float | None = None, fixed: int = 0) ->
     item = _mode_legend(colouring, radius)
     if fixed:
         item = replace(item, fixed=f"fixed spheres ({fixed:,}: walls, rough floor, boundary), "
-                                  "drawn see-through, not in the figures")
+                                  "drawn see-through")
     return item
 
 
