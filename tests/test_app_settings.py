@@ -255,5 +255,14 @@ def test_the_page_shows_the_settings_it_was_started_with(tmp_path, warm_numba):
         for settings in cases:
             app.gui.show_settings(settings)
             assert app.gui.read_settings() == settings.with_changes(cell="3000"), settings
+        # only the chosen kinds' numbers are shown (the last case: a cylinder, a flat floor, a point)
+        shown = {option: {key for key, handle in numbers.items() if handle.visible}
+                 for option, (_, numbers) in app.gui.form.gui_surroundings.items()}
+        assert shown == {"container": {"diameter", "wall_radius", "height"}, "floor": set(), "source": {"x", "y"}}
+        app.gui.show_settings(cases[-2])
+        shown = {option: {key for key, handle in numbers.items() if handle.visible}
+                 for option, (_, numbers) in app.gui.form.gui_surroundings.items()}
+        assert shown == {"container": {"lx", "ly", "wall_radius", "height"}, "floor": {"radius", "spacing"},
+                         "source": {"x0", "y0", "x1", "y1"}}
     finally:
         app.close()
