@@ -4,7 +4,8 @@
 A `RunSettings` holds every option of a deposition as ``sdbd deposit`` spells it on its command
 line (texts, as typed): ``DPHI SEED N PARTICLE COUNT REDROP`` and the options ``--custom``,
 ``--mesh`` with its conversion options, ``--size-distribution``, ``--species``, ``--boundary``,
-``--rng``, and the square cell's side. `RunSettings.config` turns it into the engine's `Config`
+``--container``, ``--floor``, ``--source`` (``name:key=value`` texts), ``--rng``, and the square
+cell's side. `RunSettings.config` turns it into the engine's `Config`
 through the engine's own parser of ``sdbd deposit`` and its `configuration`
 (``sdbd.cli.deposit``): a pile started in the page, by ``sdbd serve --species ...`` or by
 ``sdbd deposit`` with the same options is the same pile, byte for byte, and a bad value gets
@@ -63,10 +64,10 @@ OPTIONS: tuple[Option, ...] = (
     Option("size_distribution", "--size-distribution", "--size-distribution"),
     Option("species", "--species", "--species"),
     Option("boundary", "--boundary", "--boundary"),
-    Option("container", "--container", "--container", widget="text", label="Container"),
-    Option("floor", "--floor", "--floor", widget="text", label="Floor"),
-    Option("source", "--source", "--source", widget="text", label="Drop source"),
     Option("rng", "--rng", "--rng", widget="choice", label="Random stream", choices=("reference", "numpy")),
+    Option("container", "--container", "--container"),
+    Option("floor", "--floor", "--floor"),
+    Option("source", "--source", "--source"),
 )
 #: Options of ``sdbd deposit`` that are about its output files, not the pile: the app has none.
 DEPOSIT_ONLY = ("--pile", "--checkpoint", "--every", "--resume", "--quiet")
