@@ -161,7 +161,7 @@ class Deposition:
                     np.empty((size, 3)), np.empty((size, 3, 3)),
                 )
             out_events, out_status, out_contacts, out_centre, out_rotation = self._batch_out
-            first = self.settled
+            first, base = self.settled, self.pile.count
             arguments = (
                 Particles(block.offsets, block.radii, block.sphere_starts, block.rotations, block.centres,
                           self._species_single[block.species], block.start),
