@@ -305,8 +305,10 @@ class Config:
         The draw order of species and sizes is in `sdbd.mixture`.
     threads : int, optional
         Threads that settle the pile together (`sdbd.descent.speculative`), 1 to `MAX_THREADS`;
-        1 is the serial kernel, None (the default) the cores this process may use. The pile and
-        every output are the same whatever the number.
+        1 (the default) is the serial kernel, None the cores this process may use. The pile and
+        every output are the same whatever the number. Serial by default because 2 threads on
+        2 cores have not yet been measured faster (2·10⁵ spheres: 12.3 s of wall time either way,
+        1.5× the CPU).
     container : Container or str, optional
         Walls of fixed spheres round a cylinder or a box centred in the cell
         (`sdbd.container`; ``"cylinder:diameter=1200"``).
@@ -330,7 +332,7 @@ class Config:
     tolerances: Tolerances = TOLERANCES
     size: SizeDistribution | None = None
     species: tuple[Species, ...] = ()
-    threads: int | None = None
+    threads: int | None = 1
     container: Container | None = None
     floor: Floor | None = None
     source: Source | None = None

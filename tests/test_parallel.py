@@ -11,6 +11,8 @@ the stream, collapses redropped or frozen; the test asserts that those branches 
 from __future__ import annotations
 
 import numpy as np
+import os
+
 import pytest
 
 import sdbd.deposition
@@ -145,17 +147,18 @@ def test_threads_is_checked():
         with pytest.raises(ConfigError, match="threads"):
             Config(shape=sphere(), threads=bad)
     assert Config(shape=sphere(), threads=3).thread_count == 3
-    assert Config(shape=sphere()).thread_count >= 1
+    assert Config(shape=sphere()).thread_count == 1  # serial unless asked
+    assert Config(shape=sphere(), threads=None).thread_count == max(1, len(os.sched_getaffinity(0)))
 
 
 def test_the_cli_takes_threads(tmp_path, monkeypatch, capsys):
     """``sdbd deposit --threads K`` writes the files of ``--threads 1``; a bad K is one line, exit 2."""
     monkeypatch.chdir(tmp_path)
     outputs = {}
-    for threads in ("1", "2"):
+    for threads in ("1", "2", "auto"):
         assert main(["deposit", "0.01", "7", "3", "0", "150", "1", f"t{threads}", "--threads", threads, "--quiet"]) == 0
         outputs[threads] = (tmp_path / "positions" / f"positionst{threads}").read_bytes()
-    assert outputs["1"] == outputs["2"] and len(outputs["1"]) > 1000
+    assert outputs["1"] == outputs["2"] == outputs["auto"] and len(outputs["1"]) > 1000
     assert main(["deposit", "0.01", "7", "3", "0", "15", "1", "bad", "--threads", "0", "--quiet"]) == 2
     message = capsys.readouterr().err.strip().splitlines()
     assert len(message) == 1 and message[0].startswith("sdbd deposit") and "threads" in message[0], message

@@ -78,7 +78,7 @@ def add_parser(subparsers) -> None:
     )
     parser.add_argument(
         "--threads", metavar="K",
-        help="threads that settle the pile together (default: the cores this process may use; 1: the serial kernel); the outputs are the same for every K",
+        help="threads that settle the pile together (default 1: the serial kernel; 'auto': the cores this process may use); the outputs are the same for every K",
     )
     parser.add_argument(
         "--container", metavar="SPEC",
@@ -281,7 +281,7 @@ def configuration(args: argparse.Namespace, cell: Cell | None = None) -> tuple[C
     redrop = parse_number("redrop", args.redrop, int)
     if redrop not in (0, 1):
         raise ConfigError("redrop", args.redrop, "0 (freeze) or 1 (redrop) is allowed")
-    threads = None if args.threads is None else parse_number("threads", args.threads, int)
+    threads = 1 if args.threads is None else None if args.threads == "auto" else parse_number("threads", args.threads, int)
     inputs = default_input(".")
     if cell is not None:
         inputs = replace(inputs, cell=cell)
