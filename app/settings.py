@@ -4,7 +4,7 @@
 A `RunSettings` holds every option of a deposition as ``sdbd deposit`` spells it on its command
 line (texts, as typed): ``DPHI SEED N PARTICLE COUNT REDROP`` and the options ``--custom``,
 ``--mesh`` with its conversion options, ``--size-distribution``, ``--species``, ``--boundary``,
-``--container``, ``--floor``, ``--source`` (``name:key=value`` texts), ``--rng``, and the square
+``--container``, ``--floor``, ``--source`` (``name:key=value`` texts), ``--rng``, ``--threads``, and the square
 cell's side. `RunSettings.config` turns it into the engine's `Config`
 through the engine's own parser of ``sdbd deposit`` and its `configuration`
 (``sdbd.cli.deposit``): a pile started in the page, by ``sdbd serve --species ...`` or by
@@ -68,9 +68,10 @@ OPTIONS: tuple[Option, ...] = (
     Option("container", "--container", "--container"),
     Option("floor", "--floor", "--floor"),
     Option("source", "--source", "--source"),
+    Option("threads", "--threads", "--threads", widget="text", label="Threads"),
 )
 #: Options of ``sdbd deposit`` that are about its output files, not the pile: the app has none.
-DEPOSIT_ONLY = ("--pile", "--checkpoint", "--every", "--resume", "--quiet")
+DEPOSIT_ONLY = ("--pile", "--no-positions", "--checkpoint", "--every", "--resume", "--quiet")
 #: Mesh conversion options (`sdbd.mesh.convert`), with the mesh only.
 MESH_OPTIONS = ("size", "scale", "spheres", "precision", "resolution", "no_volume_match")
 #: The tag the equivalent ``sdbd deposit`` command writes its files under.
@@ -107,6 +108,7 @@ class RunSettings:
     floor: str | None = None
     source: str | None = None
     rng: str = "reference"
+    threads: str = "1"
     cell: str | None = None
 
     # ---- the engine's view -----------------------------------------------------------------
