@@ -182,7 +182,7 @@ def make_speculation(threads: int, window: int, spheres: int, columns: int, room
 
 
 @intrinsic
-def _take(typingctx, counter):
+def _atomic_take(typingctx, counter):
     """``counter[0] += 1`` in one atomic step, returning the value before (threads taking work)."""
 
     def codegen(context, builder, signature, arguments):
@@ -190,6 +190,17 @@ def _take(typingctx, counter):
         return builder.atomic_rmw("add", data, context.get_constant(types.int64, 1), "seq_cst")
 
     return types.int64(counter), codegen
+
+
+def _python_take(counter):
+    """`_atomic_take` as Python, for the kernels run with the JIT disabled (``prange`` is then
+    ``range``: one thread, nothing to make atomic)."""
+    value = counter[0]
+    counter[0] += 1
+    return value
+
+
+_take = _python_take if numba.config.DISABLE_JIT else _atomic_take
 
 
 @helper
