@@ -53,6 +53,7 @@ class CameraControl:
         self._following: dict[int, bool] = {}
         self._preset: dict[int, str] = {}
         self._saved: dict[int, tuple[np.ndarray, np.ndarray, bool]] = {}  # poses before a replay
+        self._window: dict[int, tuple[float, float | None]] = {}  # the window each was framed for
         self._framed_top = 0.0
 
     # ---- what to look at ----------------------------------------------------------------------
@@ -97,15 +98,21 @@ class CameraControl:
 
     def disconnected(self, client) -> None:
         with self._lock:
-            for table in (self._set, self._synced, self._following, self._preset, self._saved):
+            for table in (self._set, self._synced, self._following, self._preset, self._saved, self._window):
                 table.pop(client.client_id, None)
 
     def _camera_moved(self, camera) -> None:
-        cid = camera.client.client_id
+        client = camera.client
+        cid = client.client_id
         with self._lock:
             expected = self._set.get(cid)
             if expected is None:
                 return
+            window = self.window(client)
+            # a following browser framed for another window shape (the 16:10 one assumed before
+            # it reported its size, or a resized window): frame it again for its own
+            reframe = (self._following.get(cid, True) and window[1] is not None
+                       and self._window.get(cid, (16 / 10, None)) != window and not self.replay_shown())
             position, look_at = expected
             moved = (np.linalg.norm(np.asarray(camera.position) - position) > SAME_POSE * max(1.0, np.linalg.norm(position))
                      or np.linalg.norm(np.asarray(camera.look_at) - look_at) > SAME_POSE * max(1.0, np.linalg.norm(look_at)))
@@ -115,6 +122,9 @@ class CameraControl:
                 # a pose other than ours, after the client had taken ours: the user moved it
                 # (the reports before that are the client's start-up pose and transitions)
                 self._following[cid] = False
+                reframe = False
+        if reframe:
+            self.frame(client, self._framed_top or None)
 
     def following(self, client) -> bool:
         with self._lock:
@@ -142,9 +152,11 @@ class CameraControl:
         the top again."""
         if client is None:
             return
-        view = self.view(name, self.window(client))
+        window = self.window(client)
+        view = self.view(name, window)
         with self._lock:
             self._preset[client.client_id] = name
+            self._window[client.client_id] = window
         self.move(client, view.position, view.look_at)
         with self._lock:
             self._following[client.client_id] = name == "follow"
@@ -156,7 +168,10 @@ class CameraControl:
             return
         with self._lock:
             name = self._preset.get(client.client_id, "follow")
-        view = self.view(name, self.window(client), top)
+        window = self.window(client)
+        view = self.view(name, window, top)
+        with self._lock:
+            self._window[client.client_id] = window
         self.move(client, view.position, view.look_at)
         with self._lock:
             self._following[client.client_id] = True
@@ -208,7 +223,10 @@ class CameraControl:
             if self.following(client):
                 with self._lock:
                     name = self._preset.get(client.client_id, "follow")
-                view = self.view(name if name != "top" else "follow", self.window(client), height)
+                window = self.window(client)
+                view = self.view(name if name != "top" else "follow", window, height)
+                with self._lock:
+                    self._window[client.client_id] = window
                 self.move(client, view.position, view.look_at)
 
     # ---- around a replay ----------------------------------------------------------------------

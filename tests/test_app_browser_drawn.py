@@ -127,9 +127,9 @@ def finished(warm_numba):
     app.close()
 
 
-def open_page(browser, app, accept_downloads: bool = False):
+def open_page(browser, app, accept_downloads: bool = False, viewport=VIEWPORT):
     """A page on the app and the viser client it became."""
-    page = browser.new_page(viewport=VIEWPORT, accept_downloads=accept_downloads)
+    page = browser.new_page(viewport=viewport, accept_downloads=accept_downloads)
     before = set(app.server.get_clients())
     page.goto(app.url)
     (client_id,) = wait_for(lambda: tuple(set(app.server.get_clients()) - before)[:1])
@@ -225,6 +225,45 @@ def yellow_mask(image: np.ndarray) -> np.ndarray:
 def yellow(image: np.ndarray) -> int:
     """Pixels of the selection's yellow."""
     return int(yellow_mask(image).sum())
+
+
+def projected(client, points: np.ndarray) -> np.ndarray:
+    """Pixel coordinates (x right, y down) of ``points`` (engine units) in ``client``'s canvas,
+    from the camera the browser reports (OpenCV convention; ``fov`` is the vertical one)."""
+    camera = client.camera
+    w, x, y, z = camera.wxyz
+    rotation = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                         [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                         [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+    local = (points * UNIT - np.asarray(camera.position)) @ rotation  # columns: right, down, forward
+    focal = 0.5 * camera.image_height / np.tan(0.5 * camera.fov)
+    return np.stack([0.5 * camera.image_width + focal * local[:, 0] / local[:, 2],
+                     0.5 * camera.image_height + focal * local[:, 1] / local[:, 2]], axis=1)
+
+
+def test_a_tall_window_frames_the_whole_pile(browser, finished):
+    """In a portrait window the pile's bounding box projects inside the canvas in every preset
+    (the view was framed for the 16:10 window assumed before the browser reports its size, and
+    cut the pile's sides off)."""
+    app = finished
+    page, client = open_page(browser, app, viewport={"width": 600, "height": 1000})
+    try:
+        lx, ly = app.pile.box
+        corners = np.array([[x, y, z] for x in (0.0, lx) for y in (0.0, ly) for z in (0.0, app.pile.top)])
+        wait_for(lambda: client.camera.image_height > client.camera.image_width, timeout=30)
+
+        def inside() -> bool:
+            pixels = projected(client, corners)
+            return bool(np.all(pixels >= 0) and np.all(pixels <= [client.camera.image_width, client.camera.image_height]))
+
+        wait_for(inside, timeout=30)  # as the page opens (following the pile)
+        for preset in ("isometric", "side", "top"):
+            app.camera.preset(client, preset)
+            wait_for(lambda: np.allclose(client.camera.position, app.camera.view(preset, app.camera.window(client)).position,
+                                         atol=1e-3), timeout=60)
+            assert inside(), (preset, projected(client, corners), client.camera.image_width, client.camera.image_height)
+    finally:
+        page.close()
 
 
 def test_a_selected_particle_is_unmistakable(browser, finished, tmp_path):
