@@ -194,10 +194,13 @@ class SettingsForm:
                     parameter.name, parameter.default, min=_bound(parameter.low), max=_bound(parameter.high),
                     step=1 if parameter.integer else _step(parameter.default),
                     hint=f"{name}: {parameter.meaning}, {parameter.allowed.removesuffix(' is allowed')}", visible=False)
-        self.gui_upload = gui.add_upload_button(
-            "Upload cluster or mesh", icon=None,
-            hint="a text file, one sphere per line: x y z R ('#' comments), or a mesh (STL, OBJ, PLY; needs sdbd[mesh])")
-        self.gui_file = gui.add_markdown("", visible=False)
+        # viser's upload buttons ignore `visible` (its client draws them whatever the flag): a
+        # folder shows and hides each upload that applies to some choices only
+        with gui.add_folder("Particle file", visible=False) as self.gui_file_folder:
+            self.gui_upload = gui.add_upload_button(
+                "Upload cluster or mesh", icon=None,
+                hint="a text file, one sphere per line: x y z R ('#' comments), or a mesh (STL, OBJ, PLY; needs sdbd[mesh])")
+            self.gui_file = gui.add_markdown("")
         with gui.add_folder("Mesh conversion", visible=False) as self.gui_mesh_folder:
             self.gui_mesh_size = gui.add_number(
                 "Size (diameter)", 0.0, min=0.0, step=10.0,
@@ -237,7 +240,6 @@ class SettingsForm:
         self.gui_size_mean = gui.add_number("Mean size", 1.0, min=0.0, step=0.05, visible=False)
         self.gui_size_spread = gui.add_number("Spread", 0.1, min=0.0, step=0.01, visible=False,
                                               hint="standard deviation of the size factor")
-        # (viser's upload buttons ignore `visible`: a folder shows and hides this one)
         with gui.add_folder("Size table", visible=False) as self.gui_size_table_folder:
             self.gui_size_table = gui.add_upload_button(
                 "Upload size table", icon=None, hint="lines 'size fraction' (fractions sum to 1)")
@@ -336,7 +338,7 @@ class SettingsForm:
         particle = self.gui_particle.value
         for (name, _), handle in self.gui_parameters.items():
             handle.visible = name == particle
-        self.gui_file.visible = particle in (CLUSTER, MESH)
+        self.gui_file_folder.visible = particle in (CLUSTER, MESH)
         self.gui_file.content = self._file_words(particle)
         self.gui_mesh_folder.visible = particle == MESH
         self.gui_mixture.visible = particle == MIXTURE

@@ -266,6 +266,34 @@ def test_a_tall_window_frames_the_whole_pile(browser, finished):
         page.close()
 
 
+def test_an_upload_button_is_shown_only_where_it_applies(browser, finished):
+    """*Upload cluster or mesh* shows for a cluster or mesh file only, *Upload size table* for
+    a size table only: viser's upload buttons ignore ``visible`` (both showed for every shape)."""
+    app = finished
+    page, client = open_page(browser, app)
+    form = app.gui.form
+    particle = page.get_by_role("button", name="Upload cluster or mesh")
+    table = page.get_by_role("button", name="Upload size table")
+    try:
+        page.get_by_label("Particle").first.wait_for(timeout=60_000)
+        assert not particle.is_visible() and not table.is_visible()  # spiky, one size
+        for choice, shown in (("cluster file", True), ("mesh file", True), ("rod", False)):
+            page.get_by_label("Particle").first.click(timeout=CLICK)
+            page.get_by_role("option", name=choice, exact=True).click(timeout=CLICK)
+            wait_for(lambda: form.gui_particle.value == choice, timeout=30)
+            particle.wait_for(state="visible" if shown else "hidden", timeout=30_000)
+        page.get_by_label("Sizes").first.click(timeout=CLICK)
+        page.get_by_role("option", name="table", exact=True).click(timeout=CLICK)
+        table.wait_for(state="visible", timeout=30_000)
+        page.get_by_label("Sizes").first.click(timeout=CLICK)
+        page.get_by_role("option", name="normal", exact=True).click(timeout=CLICK)
+        table.wait_for(state="hidden", timeout=30_000)
+        assert not particle.is_visible()
+    finally:
+        form.gui_particle.value, form.gui_size_kind.value = "spiky", "one size"
+        page.close()
+
+
 def test_a_selected_particle_is_unmistakable(browser, finished, tmp_path):
     """All spheres of the selected particle turn yellow and nothing else in the view looks like
     them (the pile is dimmed: the palette's own yellow fades); *alone* hides the pile, *ghosted*
