@@ -5,7 +5,8 @@ camera, exports, the selected particle, the descent replay, help.
 methods below (``read_settings``, ``show_status``, ``show_replay_position``, ...) and never touch
 a handle. The deposition's fields are a `sdbd.app.settings_form.SettingsForm`. Each callback
 delegates to one of the controllers it is given (``Actions``). Callbacks run on viser's thread
-pool; a value the app sets here never calls the app back (`_quietly`).
+pool; a value the app sets here never calls the app back (the form's `quietly`, one flag for
+every panel).
 """
 
 from __future__ import annotations
@@ -13,7 +14,6 @@ from __future__ import annotations
 import contextlib
 import json
 import logging
-import threading
 from dataclasses import dataclass
 from typing import Any
 
@@ -62,7 +62,6 @@ class Gui:
     def __init__(self, server, settings: RunSettings, names=lambda path: path) -> None:
         self.server = server
         self.actions: Actions | None = None
-        self._quiet = threading.local()  # set while the app changes a value (no callback then)
         self._toasts: dict[int, object] = {}  # one notification per client, replaced
         self._configure_theme()
 
@@ -213,7 +212,7 @@ class Gui:
             """Call ``action(event)`` when the user acts on ``handle`` (not when the app sets
             it); an exception is shown in the GUI, not raised into viser."""
             def callback(event) -> None:
-                if not getattr(self._quiet, "on", False):
+                if not self.form.is_quiet():
                     actions.guard(handle.label or "action", action, event)
 
             getattr(handle, kind)(callback)
@@ -245,17 +244,6 @@ class Gui:
         on(self.gui_follow, lambda e: replays.refresh())
         on(self.gui_replay_html, lambda e: exports.replay_html(e.client), "on_click")
         on(self.gui_close_replay, lambda e: replays.close(), "on_click")
-
-    @contextlib.contextmanager
-    def _quietly(self):
-        """Change handles without calling the app back (viser runs callbacks of server-side
-        assignments too)."""
-        previous = getattr(self._quiet, "on", False)
-        self._quiet.on = True
-        try:
-            yield
-        finally:
-            self._quiet.on = previous
 
     # ---- reading --------------------------------------------------------------------------------
 
@@ -338,11 +326,11 @@ class Gui:
         self.gui_legend.content = html
 
     def set_colour_mode(self, mode: str) -> None:
-        with self._quietly():
+        with self.form.quietly():
             self.gui_colour.value = COLOUR_LABELS[mode]
 
     def set_sphere_budget(self, value: int) -> None:
-        with self._quietly():
+        with self.form.quietly():
             self.gui_budget.value = int(value)
 
     def set_particle_file(self, kept, mesh: bool) -> None:
@@ -373,7 +361,7 @@ class Gui:
         self.form.show(settings, (lambda p: p) if uploads is None else uploads.name_of)
 
     def show_selection_display(self, mode: str, enabled: bool) -> None:
-        with self._quietly():
+        with self.form.quietly():
             self.gui_selection_display.value = SELECTION_DISPLAY[mode]
             self.gui_selection_display.disabled = not enabled
 
@@ -386,7 +374,7 @@ class Gui:
 
     def show_replay_started(self, n_events: int, heights: np.ndarray) -> None:
         """Enable the replay controls for ``n_events`` events; plot the cm heights."""
-        with self._quietly():
+        with self.form.quietly():
             for handle in (self.gui_event, self.gui_previous, self.gui_next, self.gui_playing,
                            self.gui_replay_html, self.gui_close_replay):
                 handle.disabled = False
@@ -403,16 +391,16 @@ class Gui:
             run_javascript_in(client, f"window.__sdbdReveal && window.__sdbdReveal({json.dumps(REPLAY_FOLDER)});")
 
     def show_replay_position(self, after_events: int) -> None:
-        with self._quietly():
+        with self.form.quietly():
             self.gui_event.value = int(after_events)
 
     def show_replay_stopped(self) -> None:
         """Playback reached its end or was stopped."""
-        with self._quietly():
+        with self.form.quietly():
             self.gui_playing.value = False
 
     def show_replay_closed(self, text: str) -> None:
-        with self._quietly():
+        with self.form.quietly():
             for handle in (self.gui_event, self.gui_previous, self.gui_next, self.gui_playing,
                            self.gui_replay_html, self.gui_close_replay):
                 handle.disabled = True
@@ -422,7 +410,7 @@ class Gui:
 
     def set_particle_to_trace(self, particle: int) -> None:
         """Put ``particle`` into the *Particle #* field (a click in the view chose it)."""
-        with self._quietly():
+        with self.form.quietly():
             self.gui_trace_index.value = int(particle)
 
 

@@ -286,7 +286,7 @@ class SettingsForm:
 
         def on(handle, action, kind: str = "on_update") -> None:
             def callback(event) -> None:
-                if not getattr(self._quiet, "on", False):
+                if not self.is_quiet():
                     self._guard(handle.label or "action", action, event)
 
             getattr(handle, kind)(callback)
@@ -312,13 +312,17 @@ class SettingsForm:
     @contextlib.contextmanager
     def quietly(self):
         """Change fields without calling the app back (viser runs the callbacks of server-side
-        assignments too)."""
+        assignments too); the page's other panels (`sdbd.app.gui.Gui`) share this one flag."""
         previous = getattr(self._quiet, "on", False)
         self._quiet.on = True
         try:
             yield
         finally:
             self._quiet.on = previous
+
+    def is_quiet(self) -> bool:
+        """Whether this thread is inside `quietly` (a callback then does nothing)."""
+        return getattr(self._quiet, "on", False)
 
     def _all_value_fields(self) -> list:
         handles = [self.gui_particle, *self.gui_parameters.values(), self.gui_size_kind, self.gui_size_mean,
