@@ -122,3 +122,17 @@ def tools() -> types.SimpleNamespace:
         filling_height=filling_height,
         assert_clean_error=assert_clean_error,
     )
+
+
+@pytest.fixture(scope="module")
+def browser():
+    """One headless Chromium (Debian's, software WebGL) for a module of browser tests."""
+    from sdbd.app.export import CHROMIUM
+
+    from .browsers import FLAGS
+
+    playwright_api = pytest.importorskip("playwright.sync_api")
+    with playwright_api.sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
+        yield browser
+        browser.close()

@@ -25,13 +25,9 @@ from sdbd.app.server import App
 from sdbd.app.settings import RunSettings
 from sdbd.app.worker import PAUSED, RUNNING
 
+from .browsers import CLICK, FLAGS
 from .waiting import wait_for
 
-#: Software WebGL draws slowly and playwright waits for steady frames before it clicks.
-CLICK = 90_000
-FLAGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-         "--disable-background-networking", "--disable-component-update", "--disable-sync",
-         "--use-angle=swiftshader", "--enable-unsafe-swiftshader"]
 
 
 @pytest.fixture(scope="module")

@@ -24,7 +24,7 @@ from sdbd.app.export import CHROMIUM
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 if not os.path.exists(CHROMIUM):
     pytest.skip(f"needs Debian's chromium at {CHROMIUM} (apt-get install chromium)", allow_module_level=True)
-playwright_api = pytest.importorskip("playwright.sync_api")
+pytest.importorskip("playwright.sync_api")
 
 from sdbd.app import assets
 from sdbd.app.export import BACKGROUND, configure_for_export, free_port, render, wait_until_drawn
@@ -34,16 +34,9 @@ from sdbd.app.scene import SphereStreamer
 from sdbd.app.server import App
 from sdbd.app.settings import RunSettings
 
-from .test_app_browser import CLICK, FLAGS
+from .browsers import CLICK, VIEWPORT, open_page
 from .waiting import wait_for
 
-
-@pytest.fixture(scope="module")
-def browser():
-    with playwright_api.sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
-        yield browser
-        browser.close()
 
 
 @contextlib.contextmanager
@@ -105,7 +98,6 @@ def test_spheres_beyond_the_budget_look_like_the_meshes(browser, tmp_path):
 
 # ---- the app ---------------------------------------------------------------------------------
 
-VIEWPORT = {"width": 900, "height": 600}
 CHART = """() => Object.values(window.__viserTestpoints.uplots || {}).map(e => {
   const c = e.chart, x = c.data[0], y = c.data[1];
   return {n: x.length, x: [x[0], x[x.length - 1]], ymax: Math.max(...y), sx: [c.scales.x.min, c.scales.x.max],
@@ -125,19 +117,6 @@ def finished(warm_numba):
     wait_for(lambda: app.run.publish() == 0 and app.pile.particles_shown == 60)
     yield app
     app.close()
-
-
-def open_page(browser, app, accept_downloads: bool = False, viewport=VIEWPORT):
-    """A page on the app and the viser client it became."""
-    page = browser.new_page(viewport=viewport, accept_downloads=accept_downloads)
-    before = set(app.server.get_clients())
-    page.goto(app.url)
-    (client_id,) = wait_for(lambda: tuple(set(app.server.get_clients()) - before)[:1])
-    page.get_by_role("button", name="Start new pile").wait_for(timeout=60_000)
-    client = app.server.get_clients()[client_id]
-    wait_for(lambda: client.camera.image_width > 0, timeout=30)
-    wait_for(lambda: page.evaluate("window.__sdbdView && window.__sdbdView.installed"), timeout=60)
-    return page, client
 
 
 def client_view(client) -> CameraView:
@@ -276,18 +255,14 @@ def test_an_upload_button_is_shown_only_where_it_applies(browser, finished):
     table = page.get_by_role("button", name="Upload size table")
     try:
         page.get_by_label("Particle").first.wait_for(timeout=60_000)
-        assert not particle.is_visible() and not table.is_visible()  # spiky, one size
-        for choice, shown in (("cluster file", True), ("mesh file", True), ("rod", False)):
-            page.get_by_label("Particle").first.click(timeout=CLICK)
+        steps = (("Particle", "spiky", particle, False), ("Particle", "cluster file", particle, True),
+                 ("Particle", "mesh file", particle, True), ("Particle", "rod", particle, False),
+                 ("Sizes", "one size", table, False), ("Sizes", "table", table, True), ("Sizes", "normal", table, False))
+        for field, choice, button, shown in steps:  # (an earlier test may have left a file chosen)
+            page.get_by_label(field).first.click(timeout=CLICK)
             page.get_by_role("option", name=choice, exact=True).click(timeout=CLICK)
-            wait_for(lambda: form.gui_particle.value == choice, timeout=30)
-            particle.wait_for(state="visible" if shown else "hidden", timeout=30_000)
-        page.get_by_label("Sizes").first.click(timeout=CLICK)
-        page.get_by_role("option", name="table", exact=True).click(timeout=CLICK)
-        table.wait_for(state="visible", timeout=30_000)
-        page.get_by_label("Sizes").first.click(timeout=CLICK)
-        page.get_by_role("option", name="normal", exact=True).click(timeout=CLICK)
-        table.wait_for(state="hidden", timeout=30_000)
+            button.wait_for(state="visible" if shown else "hidden", timeout=30_000)
+            assert button.is_visible() == shown, (field, choice)
         assert not particle.is_visible()
     finally:
         form.gui_particle.value, form.gui_size_kind.value = "spiky", "one size"

@@ -19,24 +19,16 @@ from sdbd.app.export import BACKGROUND, CHROMIUM, render, wait_until_drawn
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 if not os.path.exists(CHROMIUM):
     pytest.skip(f"needs Debian's chromium at {CHROMIUM} (apt-get install chromium)", allow_module_level=True)
-playwright_api = pytest.importorskip("playwright.sync_api")
+pytest.importorskip("playwright.sync_api")
 
 from sdbd.app.colours import FIXED, PALETTE, legend_html
 from sdbd.app.framing import UNIT, CameraView, look_at_wxyz
 from sdbd.app.server import App
 from sdbd.app.settings import RunSettings
 
-from .test_app_browser import FLAGS
-from .test_app_browser_drawn import open_page
+from .browsers import open_page
 from .waiting import wait_for
 
-
-@pytest.fixture(scope="module")
-def browser():
-    with playwright_api.sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
-        yield browser
-        browser.close()
 
 
 def coloured(image: np.ndarray) -> np.ndarray:

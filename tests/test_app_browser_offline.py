@@ -21,7 +21,7 @@ from sdbd.app.export import CHROMIUM
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 if not os.path.exists(CHROMIUM):
     pytest.skip(f"needs Debian's chromium at {CHROMIUM} (apt-get install chromium)", allow_module_level=True)
-playwright_api = pytest.importorskip("playwright.sync_api")
+pytest.importorskip("playwright.sync_api")
 
 from sdbd.app.export import replay_html
 from sdbd.app.replay import Replay
@@ -29,18 +29,10 @@ from sdbd.config import Config
 from sdbd.deposition import Deposition
 from sdbd.shape_library import spiky
 
-from .test_app_browser import FLAGS
 
 LINGER = 0.6  # s of recording per event (`replay_html`'s first frame of each event)
 PLAY = "button:has(svg.tabler-icon-player-play-filled), button:has(svg.tabler-icon-player-pause-filled)"
 
-
-@pytest.fixture(scope="module")
-def browser():
-    with playwright_api.sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
-        yield browser
-        browser.close()
 
 
 @pytest.fixture(scope="module")

@@ -7,7 +7,6 @@ Scenes are small (a few hundred spheres): software WebGL draws slowly.
 
 from __future__ import annotations
 
-import io
 import os
 import re
 import time
@@ -20,7 +19,7 @@ from sdbd.app.export import BACKGROUND, CHROMIUM, composite, wait_until_drawn
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 if not os.path.exists(CHROMIUM):
     pytest.skip(f"needs Debian's chromium at {CHROMIUM} (apt-get install chromium)", allow_module_level=True)
-playwright_api = pytest.importorskip("playwright.sync_api")
+pytest.importorskip("playwright.sync_api")
 
 from PIL import Image
 
@@ -30,23 +29,15 @@ from sdbd.app.server import App
 from sdbd.app.settings import RunSettings
 from sdbd.packing_files import load_pile
 
-from .test_app_browser import CLICK, FLAGS
+from .browsers import CLICK, open_page
 from .waiting import wait_for
 
-VIEWPORT = {"width": 900, "height": 600}
 
 
 def small(count: int, **changes) -> RunSettings:
     """Spiky n = 2 particles (7 spheres) in a narrow cell: a dense pile of few spheres."""
     return RunSettings(n="2", count=str(count), seed="2", cell="600", **changes)
 
-
-@pytest.fixture(scope="module")
-def browser():
-    with playwright_api.sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
-        yield browser
-        browser.close()
 
 
 @pytest.fixture(scope="module")
@@ -58,18 +49,6 @@ def app(warm_numba):
     wait_for(lambda: app.run.publish() == 0 and app.pile.particles_shown == 100)
     yield app
     app.close()
-
-
-def open_page(browser, app):
-    """A page on the app and the viser client it became."""
-    page = browser.new_page(viewport=VIEWPORT, accept_downloads=True)
-    before = set(app.server.get_clients())
-    page.goto(app.url)
-    (client_id,) = wait_for(lambda: tuple(set(app.server.get_clients()) - before)[:1])
-    page.get_by_role("button", name="Start new pile").wait_for(timeout=60_000)
-    client = app.server.get_clients()[client_id]
-    wait_for(lambda: client.camera.image_width > 0, timeout=30)
-    return page, client
 
 
 def particle_pixels(image: np.ndarray) -> int:
@@ -148,7 +127,7 @@ def test_replayed_particle_is_visible_at_every_event(browser, app, tmp_path):
 
 
 def test_one_click_downloads_and_a_centred_png(browser, app, tmp_path):
-    page, client = open_page(browser, app)
+    page, client = open_page(browser, app, accept_downloads=True)
     with page.expect_download(timeout=60_000) as download:
         page.get_by_role("button", name="Download pile (.npz)").click(timeout=CLICK)
     path = download.value.path()
