@@ -4,7 +4,9 @@ Play does (`test_app_browser_drawn`), and the view shows the particle where it s
 
 The page is viser's recording player: a play/pause button and a time field (typing a time
 seeks there and pauses). `sdbd.app.export.replay_html` records one frame per event here, each
-0.6 s after the one before, then 3 s on the settled particle.
+0.6 s after the one before, then 3 s on the settled particle. viser's player loops a timed
+recording, which is what restarts it; the test fails for a static page (the recording's sleeps
+removed: no player; checked once by hand).
 """
 
 from __future__ import annotations
@@ -32,7 +34,6 @@ from sdbd.shape_library import spiky
 
 LINGER = 0.6  # s of recording per event (`replay_html`'s first frame of each event)
 PLAY = "button:has(svg.tabler-icon-player-play-filled), button:has(svg.tabler-icon-player-pause-filled)"
-
 
 
 @pytest.fixture(scope="module")
