@@ -158,6 +158,7 @@ def test_read_packing_default_cell_is_the_input_file_here(tmp_path, monkeypatch)
     assert read_packing(path).box == (1200.0, 2400.0)
 
 
+@pytest.mark.slow  # 15-27 s (whole processes); the quick lane keeps under 3 min
 def test_a_positions_file_read_without_per_particle_takes_the_count_of_its_state_file(tmp_path, tools, warm_numba):
     """``sdbd analyze positions/positionsTAG`` groups the spheres as ``details/stateTAG`` beside
     it says (the last run's line), and says so; without a state file it says what it assumed."""

@@ -631,6 +631,7 @@ def _same_with_stderr_closed_or_full(tools, tmp_path, args, inputs: dict | None 
     return results["pipe"]
 
 
+@pytest.mark.slow  # 15-27 s (whole processes); the quick lane keeps under 3 min
 def test_deposit_with_stderr_closed_or_full(tmp_path, warm_numba, tools):
     """``2>&-`` made deposit exit 1 and write nothing (sys.stderr.isatty() on None, even with
     --quiet); ``2>/dev/full`` exited 1 after writing every output (the summary line failed)."""
@@ -641,6 +642,7 @@ def test_deposit_with_stderr_closed_or_full(tmp_path, warm_numba, tools):
                                          ignore=("p.npz",))
 
 
+@pytest.mark.slow  # 15-27 s (whole processes); the quick lane keeps under 3 min
 def test_analyze_with_stderr_closed_or_full(tmp_path, warm_numba, tools):
     pile = {"p.txt": b"100 100 30 30\n400 400 30 30\n"}
     _same_with_stderr_closed_or_full(tools, tmp_path / "json", ["analyze", "p.txt", "--json"], pile)
