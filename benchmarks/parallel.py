@@ -1,7 +1,7 @@
 """One pile on several threads (`sdbd.descent.speculative`): wall time with 1 and 2 threads, the
 fraction of descents done again, and the speed-up the measured counts predict on more cores.
 
-    python benchmarks/parallel.py [--quick] [--repeats 3] [--windows 4] [--cores 8 16 64]
+    python benchmarks/parallel.py [--quick] [--repeats 3] [--windows 4] [--cores 8 16 64] [--scale 1]
 
 Cases (issue 19): spheres 10⁶ and spiky n = 3 10⁵ in the original's 3000 x 3000 cell, and spheres
 in cells of side 1500 and 6000 with the pile as high (the count scaled by the area). Each run is a
@@ -21,7 +21,9 @@ rounds x round cost). It stops paying where the rounds are short (few particles 
 small cells, tall particles, a rising top) and where conflicts redo work.
 
 ``--windows`` (particles a thread in a round, `sdbd.deposition.WINDOW_PER_THREAD`) lists the
-windows to compare; the default is the deposition's own. Do not take figures on a busy machine:
+windows to compare; the default is the deposition's own. ``--scale`` multiplies every pile's
+particle count (``--scale 0.2``: the 10⁶-sphere case at 2·10⁵); ``--cores`` with no value skips
+the predictions (their runs put P threads on this machine's cores, which is slow for large P). Do not take figures on a busy machine:
 ``--quick`` (piles 1000x smaller) only checks that the script runs.
 """
 
@@ -100,6 +102,7 @@ def main() -> None:
                         help="particles a thread in a round to compare")
     parser.add_argument("--cores", type=int, nargs="*", default=[8, 16, 64], help="core counts to predict")
     parser.add_argument("--cases", nargs="*", default=list(CASES), help="cases by name (default all)")
+    parser.add_argument("--scale", type=float, default=1.0, help="factor on every pile's particle count")
     args = parser.parse_args()
     cores = os.cpu_count() or 1
     print(f"load average before: {' '.join(f'{x:.2f}' for x in os.getloadavg())} ({cores} cores)")
@@ -109,7 +112,7 @@ def main() -> None:
     print("|" + " --- |" * (7 + len(args.cores)))
     for name in args.cases:
         case = CASES[name]
-        count = case[4] if args.quick else case[3]
+        count = case[4] if args.quick else max(int(case[3] * args.scale), 1)
         for window in args.windows:
             one = [measure(case, count, 1, window, max(cores, 2)) for _ in range(args.repeats)]
             two = [measure(case, count, 2, window, max(cores, 2)) for _ in range(args.repeats)]

@@ -14,10 +14,10 @@ to the pile by the serial kernel's own code):
   higher), its start height is not the serial one: every result of the window is dropped and the
   round ends (the next round descends them again from the new top);
 * if a sphere committed since its descent lies in a cell it walked, or a column top it read has
-  risen, its result is dropped and the round ends (it descends again in the next round, on the
-  pile as it then is) -- unless it is the round's first, which descends again at once, serially;
-* if it drew from the stream (degeneracy nudges draw from the one stream, in order) or its read
-  log overflowed, it descends again at once, serially, on the pile as it now is;
+  risen (a conflict), or it drew from the stream (degeneracy nudges draw from the one stream, in
+  order), or its read log overflowed, it descends again at once, serially, on the pile as it now
+  is, and the commits go on with the next (ending the round there instead would cost a round, a
+  fork and join of the threads, per conflict: with windows of 16 a thread, 13 times as many);
 * otherwise its result is committed as it is (a collapse or stall to be redropped, and a
   requested stop, return to the caller exactly as the serial kernel does).
 
@@ -115,8 +115,8 @@ class Tally(NamedTuple):
     depends on the timing): ``rounds``; descents in the parallel phases (``speculated``), their
     events (``speculated_events``) and the phases' length in events on T threads taking the
     descents in order, each to the first free thread (``critical_events``); results ``committed``;
-    read ``conflicts`` (dropped, descended again in a later round) and ``serial`` descents (a
-    conflict at a round's start, a stream draw, an overflowed read log) with their events
+    read ``conflicts`` and ``serial`` descents (a conflict, a stream draw, an overflowed read
+    log: each descended again at once in the commit loop) with their events
     (``serial_events``); rounds ended by a new pile top (``top_changes``) and the results they
     dropped (``discarded``)."""
 
@@ -370,11 +370,9 @@ def settle_speculatively(particles, first, last, dropping, pile, rules, rng, sto
                 place(particles, j, body, pile, positions[: len(body.radii)])
                 record(out, j, slots.events[s], slots.status[s], slots.contacts[s], slots.centre[s], slots.rotation[s])
                 tally.committed[0] += 1
-            elif j > i and slots.draws[s] == 0 and slots.read_count[s] <= room:
-                tally.conflicts[0] += 1  # descends again next round, on the pile as it then is
-                slots.particle[s] = -1
-                break
             else:  # descend again now, with every predecessor committed: the serial descent
+                if slots.draws[s] == 0 and slots.read_count[s] <= room:
+                    tally.conflicts[0] += 1  # what it read has changed
                 tally.serial[0] += 1
                 after, reason = settle_many(particles, j, j + 1, dropping, pile, rules, rng, stop_flag, out)
                 if reason == DONE or reason == DREW:
