@@ -1,7 +1,7 @@
 """Whole `sdbd deposit` processes against the original program, side by side, and sdbd's time per
 particle as the pile grows.
 
-    python benchmarks/versus_original.py [--repeats 3] [--million] [--quick] [--no-flatness]
+    python benchmarks/versus_original.py [--repeats 3] [--million] [--quick] [--no-flatness] [--threads 1 2]
 
 Both programs get the same arguments (``DPHI SEED N PARTICLE COUNT REDROP TAG``), each in a
 folder of its own holding the `input` file and empty positions/, details/, cms/ folders. Every
@@ -38,32 +38,43 @@ FLAT_SIZES = [10_000, 100_000, 1_000_000]
 QUICK_FLAT_SIZES = [10_000, 30_000, 100_000]
 
 
-def side_by_side(cases, repeats: int) -> None:
-    folders = {"sdbd": work_folder(), "original": work_folder()}
-    commands = {"sdbd": sdbd_command, "original": original_command}
-    usage = {(case[0], program): [] for case in cases for program in commands}
+def side_by_side(cases, repeats: int, threads: list[int]) -> None:
+    """Each case with the original and with sdbd on each of ``threads`` (``--threads K``),
+    interleaved; CPU and wall ratios (with more than one thread the wall time is the one that
+    drops, the CPU adds the threads' waits)."""
+    programs = {"original": original_command, **{f"sdbd {k}": _sdbd_on(k) for k in threads}}
+    folders = {program: work_folder() for program in programs}
+    usage = {(case[0], program): [] for case in cases for program in programs}
     for repeat in range(repeats):
-        order = ["sdbd", "original"] if repeat % 2 == 0 else ["original", "sdbd"]
+        order = list(programs) if repeat % 2 == 0 else list(reversed(programs))
         for label, shape, n, count in cases:
             for program in order:
                 arguments = deposit_arguments(shape, n, count, tag=f"r{repeat}")
-                usage[label, program].append(measure(commands[program](arguments), folders[program]))
-            s, o = usage[label, "sdbd"][-1], usage[label, "original"][-1]
-            print(f"  repeat {repeat + 1}: {label}: sdbd {s.cpu:.2f} s, original {o.cpu:.2f} s", flush=True)
+                usage[label, program].append(measure(programs[program](arguments), folders[program]))
+            print(f"  repeat {repeat + 1}: {label}: " + ", ".join(
+                f"{program} {usage[label, program][-1].cpu:.2f} s CPU, {usage[label, program][-1].wall:.2f} s wall"
+                for program in programs), flush=True)
     print()
-    print(f"CPU seconds (user + system) and peak memory, median (min–max) of {repeats} interleaved runs")
+    print(f"CPU and wall seconds and peak memory, median (min–max) of {repeats} interleaved runs; "
+          "faster by: the original's median over sdbd's (CPU; wall)")
     print()
-    print("| case | sdbd CPU s | original CPU s | sdbd faster by | sdbd peak MB | original peak MB |")
-    print("| --- | --- | --- | --- | --- | --- |")
+    print("| case | program | CPU s | wall s | peak MB | sdbd faster by, CPU | sdbd faster by, wall |")
+    print("| --- | --- | --- | --- | --- | --- | --- |")
     for label, *_ in cases:
-        s, o = usage[label, "sdbd"], usage[label, "original"]
-        ratio = statistics.median(u.cpu for u in o) / statistics.median(u.cpu for u in s)
-        ratios = [b.cpu / a.cpu for a, b in zip(s, o)]
-        print(
-            f"| {label} | {median_range([u.cpu for u in s])} | {median_range([u.cpu for u in o])} | "
-            f"{ratio:.2f}× ({min(ratios):.2f}–{max(ratios):.2f}) | "
-            f"{median_range([u.peak_mb for u in s], '.0f')} | {median_range([u.peak_mb for u in o], '.0f')} |"
-        )
+        o = usage[label, "original"]
+        for program in programs:
+            u = usage[label, program]
+            cpu_ratio = wall_ratio = ""
+            if program != "original":
+                cpu_ratio = f"{statistics.median(x.cpu for x in o) / statistics.median(x.cpu for x in u):.2f}×"
+                wall_ratio = f"{statistics.median(x.wall for x in o) / statistics.median(x.wall for x in u):.2f}×"
+            print(f"| {label} | {program} | {median_range([x.cpu for x in u])} | {median_range([x.wall for x in u])} | "
+                  f"{median_range([x.peak_mb for x in u], '.0f')} | {cpu_ratio} | {wall_ratio} |")
+
+
+def _sdbd_on(threads: int):
+    """The sdbd command with ``--threads threads``."""
+    return lambda arguments: sdbd_command([*arguments, "--threads", str(threads)])
 
 
 def flatness(sizes, repeats: int) -> None:
@@ -98,13 +109,14 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="cases 10x smaller, flatness up to N = 10^5")
     parser.add_argument("--no-flatness", action="store_true", help="skip the time-per-particle runs")
     parser.add_argument("--no-side-by-side", action="store_true", help="only the time-per-particle runs")
+    parser.add_argument("--threads", type=int, nargs="+", default=[1], help="sdbd's --threads, one column each (default 1)")
     args = parser.parse_args()
     warm = work_folder()
     measure(sdbd_command(deposit_arguments("spiky", 3, 20, tag="warm")), warm)  # numba cache filled
     print(f"load average before: {' '.join(f'{x:.2f}' for x in os.getloadavg())} ({os.cpu_count()} cores)")
     if not args.no_side_by_side:
         cases = list(QUICK_CASES if args.quick else CASES) + ([MILLION] if args.million else [])
-        side_by_side(cases, args.repeats)
+        side_by_side(cases, args.repeats, args.threads)
     if not args.no_flatness:
         print()
         flatness(QUICK_FLAT_SIZES if args.quick else FLAT_SIZES, args.repeats)
