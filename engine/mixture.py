@@ -108,6 +108,12 @@ class SizeDistribution:
             return self.mean + math.sqrt(3.0) * self.spread
         return self.mean + TAILS * self.spread
 
+    @property
+    def is_point(self) -> bool:
+        """Whether the window of factors drawn is too narrow for a try to fall in
+        (`DEGENERATE_WINDOW`): a try outside it is then clamped into it, not tried again."""
+        return self.upper - self.lower <= DEGENERATE_WINDOW * math.ulp(self.mean)
+
     def draw(self, stream) -> float:
         """The next factor from ``stream`` (a `RandomStream`), in the documented order."""
         if self.kind == "uniform":
@@ -123,7 +129,7 @@ class SizeDistribution:
             factor = self.mean + self.spread * z if self.kind == "normal" else math.exp(mu + math.sqrt(sigma2) * z)
             if self.lower <= factor <= self.upper:
                 return factor
-            if self.upper - self.lower <= DEGENERATE_WINDOW * math.ulp(self.mean):
+            if self.is_point:
                 return min(max(factor, self.lower), self.upper)  # a try cannot fall in: the mean, rounded
 
     def describe(self) -> str:
@@ -202,7 +208,8 @@ class SpeciesTable(NamedTuple):
     number fractions (``cumulative``), the size law (``size_kind``: `NO_SIZE`, `UNIFORM`, ...) and
     its numbers, each computed here as `SizeDistribution.draw` computes it: ``mean``, ``spread``,
     ``uniform_width`` (sqrt(3) spread), ``lower``, ``upper``, the lognormal's ``mu`` and
-    ``sigma``; a table's sizes and cumulative fractions are rows ``table_starts[s] ..
+    ``sigma``, whether its window is a point (``point``: a try outside is clamped into it, as
+    `SizeDistribution.is_point` says); a table's sizes and cumulative fractions are rows ``table_starts[s] ..
     table_starts[s + 1] - 1`` of ``table_sizes`` and ``table_cumulative``."""
 
     cumulative: np.ndarray
@@ -214,6 +221,7 @@ class SpeciesTable(NamedTuple):
     upper: np.ndarray
     mu: np.ndarray
     sigma: np.ndarray
+    point: np.ndarray
     table_starts: np.ndarray
     table_sizes: np.ndarray
     table_cumulative: np.ndarray
@@ -224,6 +232,7 @@ def species_table(species: tuple[Species, ...]) -> SpeciesTable:
     count = len(species)
     kind = np.full(count, NO_SIZE, dtype=np.int64)
     numbers = {name: np.zeros(count) for name in ("mean", "spread", "uniform_width", "lower", "upper", "mu", "sigma")}
+    point = np.zeros(count, dtype=np.bool_)
     sizes, cumulative, starts = [], [], [0]
     for s, one in enumerate(species):
         size = one.size
@@ -232,6 +241,7 @@ def species_table(species: tuple[Species, ...]) -> SpeciesTable:
             numbers["mean"][s], numbers["spread"][s] = size.mean, size.spread
             numbers["lower"][s], numbers["upper"][s] = size.lower, size.upper
             numbers["uniform_width"][s] = math.sqrt(3.0) * size.spread
+            point[s] = size.is_point
             if size.kind == "lognormal":
                 sigma2 = math.log1p((size.spread / size.mean) ** 2)
                 numbers["mu"][s] = math.log(size.mean) - 0.5 * sigma2
@@ -241,7 +251,7 @@ def species_table(species: tuple[Species, ...]) -> SpeciesTable:
                 cumulative.extend(np.cumsum(size.fractions).tolist())
         starts.append(len(sizes))
     return SpeciesTable(
-        np.cumsum([one.fraction for one in species]), kind, **numbers,
+        np.cumsum([one.fraction for one in species]), kind, **numbers, point=point,
         table_starts=np.array(starts, dtype=np.int64), table_sizes=np.array(sizes, dtype=np.float64),
         table_cumulative=np.array(cumulative, dtype=np.float64),
     )
@@ -281,6 +291,8 @@ def draw_species(table, state):
             factor = math.exp(table.mu[species] + table.sigma[species] * z)
         if table.lower[species] <= factor <= table.upper[species]:
             return species, factor
+        if table.point[species]:  # a try cannot fall in: the mean, rounded (SizeDistribution.draw)
+            return species, min(max(factor, table.lower[species]), table.upper[species])
 
 
 # ---------------------------------------------------------------------------------- parsing

@@ -94,7 +94,10 @@ def _compiled_draws(table, state, species, factors):
 @pytest.mark.parametrize("size", [
     SizeDistribution("uniform", 1.3, 0.2), SizeDistribution("normal", 1.0, 0.3), SizeDistribution("lognormal", 1.0, 0.2),
     SizeDistribution("lognormal", 3.7, 2.5), SizeDistribution("table", sizes=(0.8, 1.0, 1.3), fractions=(0.25, 0.5, 0.25)),
+    # a point window: exp(log(mean)) misses it, the try is clamped (the kernel tried for ever)
+    SizeDistribution("lognormal", 0.1, 0.0), SizeDistribution("lognormal", 0.029, 1e-300),
 ])
+@pytest.mark.timeout(120)
 def test_compiled_species_draws_are_the_python_draws_bit_for_bit(size):
     """`draw_species` (blocks of particles) makes the draws and the arithmetic of `SpeciesDraw`:
     the same species, the same factors to the last bit, the stream at the same place (normal and
