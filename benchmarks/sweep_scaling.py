@@ -1,6 +1,6 @@
 """Scaling of `sdbd sweep`: a 16-case sweep on 1 and 2 local workers, and the per-case overheads.
 
-    python benchmarks/sweep_scaling.py [--repeats 3] [--count 800]
+    python benchmarks/sweep_scaling.py [--repeats 3] [--count 800] [--expansion-only]
 
 Each repeat runs the same 16 cases (spiky n = 3, COUNT particles, seeds 1-16, 1200 x 1200 cell)
 into a fresh folder with 1 and then 2 workers (interleaved, so the load of a shared machine hits
@@ -19,7 +19,11 @@ both alike) and reports, as median (min, max):
   the CPU two busy-loop processes get together against one, measured beside each pair of sweeps
   (on an idle 2-core machine 2; on a machine whose cores other jobs take, the speed-up's ceiling);
 - the per-case overhead of a sweep: 16 one-particle cases on 1 worker, wall per case, and that
-  minus the time spent inside the cases (scheduling, transfer, writing the folder), per case.
+  minus the time spent inside the cases (scheduling, transfer, writing the folder), per case;
+- the expansion of a spec of 100 and of 10 000 cases (seeds of one sphere case): the time and
+  the Python memory peak until its first case is made, which is what the sweep does before its
+  first submission (the same for both: the cases are made as they are submitted), and until all
+  are made (``--expansion-only``: this alone, without a cluster).
 """
 
 from __future__ import annotations
@@ -38,6 +42,7 @@ from pathlib import Path
 from distributed import Client
 
 from sdbd.sweep.runner import _warm_seconds, local_cluster, run_sweep
+from sdbd.sweep.spec import expand
 
 
 _RAN = re.compile(r"ran \d+ cases? in ([0-9.]+) s")  # the sweep's own timing of its cases
@@ -104,11 +109,40 @@ def deposit_process() -> float:
         return time.perf_counter() - began
 
 
+def expansion(cases: int) -> tuple[float, float, float]:
+    """Seconds and Python memory peak (MiB) until the first case of a ``cases``-case spec is
+    made (what precedes the first submission), and seconds until all are made."""
+    import tracemalloc
+
+    spec = {"grid": {"shape": "sphere", "count": 2, "seed": {"first": 1, "last": cases}}}
+    tracemalloc.start()
+    began = time.perf_counter()
+    stream = iter(expand(spec))
+    next(stream)
+    first = time.perf_counter() - began
+    peak = tracemalloc.get_traced_memory()[1] / 2**20
+    tracemalloc.stop()
+    for _ in stream:
+        pass
+    return first, peak, time.perf_counter() - began
+
+
+def print_expansion() -> None:
+    for cases in (100, 10_000):
+        first, peak, every = expansion(cases)
+        print(f"expansion of {cases} cases: first case made in {first:.3f} s (peak {peak:.1f} MiB), "
+              f"all {cases} in {every:.2f} s")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--count", type=int, default=800, help="particles per case (default 800)")
+    parser.add_argument("--expansion-only", action="store_true", help="only the expansion of 100 and 10 000 cases")
     args = parser.parse_args()
+    print_expansion()
+    if args.expansion_only:
+        return
     spec = {"grid": {"shape": "spiky", "n": 3, "count": args.count, "cell": 1200, "seed": {"first": 1, "last": 16}}}
     tiny = {"grid": {"shape": "sphere", "count": 1, "seed": {"first": 1, "last": 16}}}
     runs: dict[int, list[dict]] = {1: [], 2: []}

@@ -67,7 +67,7 @@ def case_mtimes(out: Path) -> dict[str, int]:
 
 
 def test_grid_expands_to_the_product_with_seeds_adjacent(tmp_path):
-    cases = load_spec(write_spec(tmp_path))
+    cases = list(load_spec(write_spec(tmp_path)))
     assert len(cases) == 12
     assert [c.parameters["seed"] for c in cases[:3]] == [1, 2, 3]
     assert {c.parameters["shape"] for c in cases} == {"sphere", "spiky"}
@@ -75,7 +75,9 @@ def test_grid_expands_to_the_product_with_seeds_adjacent(tmp_path):
 
 
 def test_particle_numbers_ranges_and_the_n_that_spheres_ignore():
-    cases = expand({"grid": {"shape": [0, 1, "2"], "n": [2, 3], "seed": {"first": 1, "last": 5, "step": 2}, "count": 5}})
+    sweep = expand({"grid": {"shape": [0, 1, "2"], "n": [2, 3], "seed": {"first": 1, "last": 5, "step": 2}, "count": 5}})
+    assert len(sweep) == 3 * 2 * 3  # the combinations, counted before any case is made
+    cases = list(sweep)
     # sphere ignores n: its two n give one case per seed; spiky and cube 2 each
     assert len(cases) == (1 + 2 + 2) * 3
     assert {c.parameters["shape"] for c in cases} == {"sphere", "spiky", "cube"}
@@ -89,21 +91,21 @@ def test_particle_numbers_ranges_and_the_n_that_spheres_ignore():
 
 def test_cases_blocks_defaults_and_a_custom_cluster(tmp_path):
     (tmp_path / "dimer.txt").write_text("0 0 0 30\n60 0 0 30\n")
-    cases = expand(
+    cases = list(expand(
         {
             "defaults": {"count": 7, "seed": [1, 2]},
             "grid": {"shape": "spiky", "n": [2, 3]},
             "cases": [{"custom": "dimer.txt", "dphi": 0.02}],
         },
         tmp_path,
-    )
+    ))
     assert len(cases) == 2 * 2 + 2
     custom = [c for c in cases if c.parameters["custom"]]
     assert {c.parameters["shape"] for c in custom} == {"dimer"} and all(c.config.count == 7 for c in cases)
     assert custom[0].config.shape.radii.tolist() == [30.0, 30.0]
     # the identity holds the file's content, not its name: an edited file is another case
     (tmp_path / "dimer.txt").write_text("0 0 0 30\n61 0 0 30\n")
-    again = expand({"cases": [{"custom": "dimer.txt", "dphi": 0.02, "count": 7}]}, tmp_path)
+    again = list(expand({"cases": [{"custom": "dimer.txt", "dphi": 0.02, "count": 7}]}, tmp_path))
     assert again[0].folder != custom[0].folder
 
 
@@ -121,7 +123,7 @@ def test_a_block_s_custom_file_replaces_the_default_shape_and_its_keys_are_check
         ({"shape": "blob"}, ["grid.shape", "blob"]),
         ({"shape": 7}, ["grid.shape", "7"]),
         ({"shape": "spiky", "n": 0}, ["grid.n", "0"]),
-        ({"shape": "spiky", "dphi": [0.01, 2.0]}, ["grid.dphi", "2.0", "pi/2"]),
+        ({"shape": "spiky", "dphi": [2.0, 0.01]}, ["grid.dphi", "2.0", "pi/2"]),
         ({"shape": "sphere", "count": 0}, ["grid.count", "0"]),
         ({"shape": "sphere", "redrop": 2}, ["grid.redrop", "2"]),
         ({"shape": "spiky", "cell": 500}, ["grid.cell", "500", "wider"]),
@@ -143,12 +145,70 @@ def test_bad_spec_on_the_command_line_is_one_line_and_exit_2(tmp_path, capsys, t
         assert main(["sweep", str(spec), "--out", str(tmp_path / "out")]) == 2
         return capsys.readouterr().err
 
-    spec = write_spec(tmp_path, SPEC.replace("dphi = [0.01, 0.03]", 'dphi = [0.01, "fast"]'))
+    spec = write_spec(tmp_path, SPEC.replace("dphi = [0.01, 0.03]", 'dphi = ["fast", 0.03]'))
     tools.assert_clean_error(sweep(spec), "grid.dphi", "fast")
     assert not (tmp_path / "out").exists()  # nothing started, nothing written
     (tmp_path / "broken.toml").write_text("[grid\n")
     tools.assert_clean_error(sweep(tmp_path / "broken.toml"), "broken.toml", "TOML")
     tools.assert_clean_error(sweep(tmp_path / "missing.toml"), "missing.toml")
+
+
+def counting_case_of(monkeypatch) -> list:
+    """Count the cases made (`case_of` calls) from here on."""
+    from sdbd.sweep import spec as sweep_spec
+
+    made: list = []
+    real = sweep_spec.case_of
+    monkeypatch.setattr(sweep_spec, "case_of", lambda *args: made.append(1) or real(*args))
+    return made
+
+
+def test_the_cases_are_made_as_they_are_iterated(monkeypatch):
+    """A 10 000-case spec makes its first case only (to validate it) until it is iterated, then
+    one case per step; before, expanding it made all 10 000 (7 s and 120 MB on a busy machine)."""
+    made = counting_case_of(monkeypatch)
+    sweep = expand({"grid": {"shape": "sphere", "count": 2, "seed": {"first": 0, "last": 9999}}})
+    assert len(sweep) == 10_000 and len(made) == 1
+    stream = iter(sweep)
+    assert [next(stream).parameters["seed"] for _ in range(3)] == [0, 1, 2]
+    assert len(made) == 3  # the first case is the one made to validate the spec
+
+
+def test_a_bad_later_value_is_a_case_with_its_error_not_a_refusal():
+    """Only each block's first case is validated before anything runs; a later combination that
+    is not a valid case comes as an invalid case (no `Config`) whose error names the block, the
+    key, the value and what is allowed, which the runner records as failed."""
+    cases = list(expand({"grid": {"shape": "spiky", "dphi": [0.01, 2.0, "fast"], "count": 5}}))
+    assert [case.config is None for case in cases] == [False, True, True]
+    for case, value in zip(cases[1:], ["2.0", "fast"]):
+        assert "grid.dphi" in case.error and value in case.error and case.parameters == {}
+        assert case.folder.startswith("invalid_grid_")
+    assert len({case.folder for case in cases}) == 3
+
+
+@pytest.mark.slow
+def test_no_more_than_a_batch_of_cases_is_made_before_the_first_submission(tmp_path, monkeypatch, warm_numba):
+    """With `SUBMITTED_AHEAD` = 4, the first case is submitted after at most 4 cases of 61 are
+    made (an eager list makes all 61 first); a bad later value is recorded as a failed case."""
+    from distributed import Client, LocalCluster
+
+    from sdbd.sweep import runner
+
+    monkeypatch.setattr(runner, "SUBMITTED_AHEAD", 4)
+    made = counting_case_of(monkeypatch)
+    spec = {"grid": {"shape": "sphere", "count": 1, "cell": 900, "seed": {"first": 1, "last": 59}},
+            "cases": [{"shape": "sphere", "count": 1, "cell": 900, "seed": 60, "dphi": [0.01, 9.0]}]}
+    made_at_first_submission = []
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+        with Client(cluster) as client:
+            submit = client.submit
+            monkeypatch.setattr(client, "submit", lambda *a, **k: made_at_first_submission.append(len(made))
+                                or submit(*a, **k))
+            table = runner.run_sweep(spec, tmp_path / "out", client=client, progress=False, echo=lambda t: None)
+    assert made_at_first_submission[0] <= 4, made_at_first_submission[:3]
+    assert len(made) == 61 and len(made_at_first_submission) == 60
+    assert list(table["status"]) == ["done"] * 60 + ["failed"]
+    assert "cases[0].dphi" in table["error"].iloc[-1] and "9.0" in table["error"].iloc[-1]
 
 
 # ---- a sweep on the local cluster ----------------------------------------------------------------
@@ -326,7 +386,6 @@ def test_sigkill_mid_sweep_then_resume_recomputes_only_what_is_missing(tmp_path,
     result = tools.run(["sweep", spec, "--out", out, "--workers", "2"], tmp_path)
     assert result.returncode == 0, result.stderr
     rerun = len(survivors) - 1
-    assert f"{rerun} of 16 cases already complete" in result.stderr
     assert f"16 cases: {16 - rerun} run, {rerun} already complete, 0 failed" in result.stderr
     table = pd.read_csv(out / "results.csv")
     assert len(table) == 16 and (table["status"] == "done").all()
@@ -368,7 +427,7 @@ def test_ctrl_c_stops_the_sweep_cleanly_and_writes_the_table_of_what_finished(tm
 @pytest.mark.slow  # a sweep command
 def test_a_folder_of_other_parameters_under_a_case_name_is_an_error(tmp_path, tools):
     spec = write_spec(tmp_path, '[grid]\nshape = "sphere"\ncount = 3\n')
-    case = load_spec(spec)[0]
+    case = next(iter(load_spec(spec)))
     folder = tmp_path / "out" / "cases" / case.folder
     folder.mkdir(parents=True)
     (folder / "case.json").write_text(json.dumps({"status": "done", "identity": {"count": 4}}))
@@ -415,7 +474,7 @@ def test_a_failing_case_is_recorded_with_its_error_and_the_others_are_done(tmp_p
         with Client(cluster) as client:
             table = run_sweep(spec, tmp_path / "out", client=client, progress=False, echo=messages.append)
     assert table["status"].tolist() == ["done", "done", "done"]
-    assert "2 of 3 cases already complete" in "\n".join(messages)
+    assert "3 cases: 1 run, 2 already complete, 0 failed" in messages[-1]
 
 
 class DieOnSeed2(WorkerPlugin):
@@ -520,7 +579,7 @@ def sweep_in_process(spec: dict, base: Path, out: Path) -> pd.DataFrame:
 
 def test_library_shapes_mixtures_and_sizes_expand_with_their_own_columns(tmp_path):
     (tmp_path / "sizes.txt").write_text("0.9 0.5\n1.1 0.5\n")
-    cases = expand(
+    cases = list(expand(
         {
             "defaults": {"count": 5},
             "grid": {"shape": ["rod:aspect=4", "rod"], "n": [2, 3]},  # rods ignore n: one case each
@@ -533,7 +592,7 @@ def test_library_shapes_mixtures_and_sizes_expand_with_their_own_columns(tmp_pat
             ],
         },
         tmp_path,
-    )
+    ))
     assert [c.parameters["shape"] for c in cases] == ["rod:aspect=4", "rod", "mixture", "mixture", "sphere", "sphere"]
     assert cases[0].config.shape.name == "rod" and cases[0].parameters["n"] is None
     assert len(cases[0].config.shape.radii) != len(cases[1].config.shape.radii)  # aspect 4 is longer
@@ -548,9 +607,9 @@ def test_library_shapes_mixtures_and_sizes_expand_with_their_own_columns(tmp_pat
     assert all(len(c.folder) <= 200 and "/" not in c.folder and " " not in c.folder for c in cases)
     # a size table's content is the identity, not its name
     (tmp_path / "sizes.txt").write_text("0.8 0.5\n1.2 0.5\n")
-    again = expand({"cases": [{"shape": "sphere", "size": "table(sizes.txt)", "count": 5}]}, tmp_path)
+    again = list(expand({"cases": [{"shape": "sphere", "size": "table(sizes.txt)", "count": 5}]}, tmp_path))
     assert again[0].folder != cases[5].folder
-    table = build_table(cases, {})
+    table = build_table([(case.parameters, case.folder) for case in cases], {})
     assert table["species"].tolist()[2] == "spiky:n=3 0.5; cube:n=3 0.5"
     assert table["size"].tolist()[4] == "lognormal(1,0.2)" and pd.isna(table["mesh"]).all()
 
@@ -604,19 +663,19 @@ def test_a_mesh_case_equals_sdbd_deposit_mesh_and_its_identity_is_the_file_and_o
     options = ["--mesh", str(tmp_path / "capsule.stl"), "--resolution", "30", "--spheres", "4"]
     expected = deposit_with(tmp_path / "deposit", "1", options, monkeypatch, capsys)
     assert (tmp_path / "out" / row["folder"] / "positions").read_bytes() == expected
-    case = expand(spec, tmp_path)[0]
+    case = next(iter(expand(spec, tmp_path)))
     assert row["folder"] == f"cases/{case.folder}" and len(case.config.shape.radii) == 4
-    other_options = expand({"cases": [{"mesh": {**mesh, "spheres": 3}, "count": 30, "cell": 900}]}, tmp_path)[0]
+    other_options = next(iter(expand({"cases": [{"mesh": {**mesh, "spheres": 3}, "count": 30, "cell": 900}]}, tmp_path)))
     assert other_options.folder != case.folder
     trimesh.creation.capsule(height=90, radius=30).export(tmp_path / "capsule.stl")  # same name, other content
-    assert expand(spec, tmp_path)[0].folder != case.folder
+    assert next(iter(expand(spec, tmp_path))).folder != case.folder
 
 
 @pytest.mark.parametrize(
     "line, named",
     [
         ('shape = "rod:aspect=0.5"', ["grid.shape", "rod:aspect=0.5", "aspect"]),
-        ('shape = "sphere"\nsize = ["lognormal(1,0.2)", "gauss(1,0.1)"]', ["grid.size", "gauss(1,0.1)", "lognormal(MEAN,SPREAD)"]),
+        ('shape = "sphere"\nsize = ["gauss(1,0.1)", "lognormal(1,0.2)"]', ["grid.size", "gauss(1,0.1)", "lognormal(MEAN,SPREAD)"]),
         ('shape = "sphere"\nsize = "normal(-1,0.1)"', ["grid.size", "normal(-1,0.1)", "> 0"]),
         ('species = [["spiky", 0.5], ["cube", 0.4]]', ["grid.species", "sum 0.9", "summing to 1"]),
         ('species = [["spikey", 0.5], ["cube", 0.5]]', ["grid.species", "spikey", "one of sphere"]),

@@ -15,6 +15,7 @@ import numpy as np
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..config import Config
+    from ..errors import ConfigError
     from ..mixture import SizeDistribution
     from ..shapes import Shape
 
@@ -31,8 +32,10 @@ class Case:
 
     parameters: dict
     identity: dict
-    config: Config
+    config: Config | None
     folder: str
+    error: str | None = None
+    """Why the values are not a valid case (then no `Config`): see `invalid_case`."""
 
     @property
     def key(self) -> str:
@@ -88,6 +91,16 @@ def folder_name(parameters: dict, identity: dict) -> str:
         parts.append("boundary-" + _safe(Path(parameters["boundary"]).stem))
     parts.append(f"seed{parameters['seed']}")
     return "_".join(parts)[: FOLDER_CHARACTERS - len(digest) - 1] + "_" + digest
+
+
+def invalid_case(where: str, values: dict, error: ConfigError) -> Case:
+    """A combination of values that is not a valid case: no `Config`, no parameters (the values
+    may not fit the table's columns), ``error`` its `ConfigError`, and a folder named after the
+    block and a hash of the values, where the runner records it as failed."""
+    given = json.dumps(values, sort_keys=True, default=str)
+    digest = hashlib.sha256(f"{where} {given}".encode()).hexdigest()[:10]
+    identity = {"block": where, "values": given}
+    return Case({}, identity, None, f"invalid_{_safe(where)}_{digest}", error=f"{type(error).__name__}: {error}")
 
 
 FOLDER_CHARACTERS = 200

@@ -30,6 +30,12 @@ class Reporter:
             self._task = self._bar.add_task("cases", total=self.total, failed=0)
         return self
 
+    def expect(self, total: int) -> None:
+        """The exact total, once known (it starts as an upper bound: the cases are made as they run)."""
+        self.total = total
+        if self._bar is not None:
+            self._bar.update(self._task, total=total)
+
     def __call__(self, name: str, status: str, error: str | None = None) -> None:
         self.done += 1
         self.failed += status != "done"

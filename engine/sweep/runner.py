@@ -17,7 +17,7 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 
 import dask
@@ -117,7 +117,7 @@ def check_dashboard(address: str | None) -> None:
 
 
 def run_sweep(
-    spec: str | os.PathLike | dict | list[Case],
+    spec: str | os.PathLike | dict | Iterable[Case],
     out: str | os.PathLike,
     *,
     workers: int | None = None,
@@ -131,12 +131,14 @@ def run_sweep(
 
     Cases already complete in ``out`` are skipped; the others run as Dask tasks on a local cluster
     of ``workers`` single-threaded processes (default: one per core), on the cluster at
-    ``scheduler``, or through ``client``. Failed cases are recorded with their error. Writes
-    ``out/results.csv``, ``out/results.parquet`` and ``out/plots/*.png``.
+    ``scheduler``, or through ``client``. The cases are made as they are submitted (`Sweep`), at
+    most `SUBMITTED_AHEAD` ahead, so the first runs at once whatever the sweep's size. Failed
+    cases (and combinations of values that are not a valid case) are recorded with their error.
+    Writes ``out/results.csv``, ``out/results.parquet`` and ``out/plots/*.png``.
     """
     echo = echo or (lambda text: print(text, file=sys.stderr))
     check_dashboard(dashboard)
-    cases = spec if isinstance(spec, list) else expand(spec) if isinstance(spec, dict) else load_spec(spec)
+    cases = expand(spec) if isinstance(spec, dict) else load_spec(spec) if isinstance(spec, (str, os.PathLike)) else spec
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise ConfigError("workers", workers, "a whole number >= 1")
     if workers is not None and (scheduler or client):
@@ -144,30 +146,41 @@ def run_sweep(
     out = Path(out)
     with locked(out):
         remove_leftovers(out)
+        rows: list[tuple[dict, str]] = []  # each case's parameters and folder, in spec order: the table
         records: dict[str, dict] = {}
-        todo: list[Case] = []
-        for case in cases:
-            record = read_record(out, case)
-            if is_complete(out, case, record):
-                records[case.folder] = record
-            else:
-                todo.append(case)
-        skipped = len(cases) - len(todo)
+        pending: dict[str, Case] = {}  # handed to the fan-out, not yet written
+        skipped = 0
+
+        def to_run() -> Iterator[Case]:
+            """The cases to run, made one at a time; the complete ones are recorded on the way."""
+            nonlocal skipped
+            for case in cases:
+                rows.append((case.parameters, case.folder))
+                record = read_record(out, case)
+                if is_complete(out, case, record):
+                    records[case.folder] = record
+                    skipped += 1
+                else:
+                    pending[case.folder] = case
+                    yield case
+
+        waiting = to_run()
+        first = next(waiting, None)
         interrupted = False
-        if not todo:
-            echo(f"nothing to run: all {len(cases)} cases are complete in {out}")
+        if first is None:
+            echo(f"nothing to run: all {len(rows)} cases are complete in {out}")
         else:
-            if skipped:
-                echo(f"{skipped} of {len(cases)} cases already complete in {out}; running {len(todo)}")
             try:
-                _fan_out(todo, out, records, workers, scheduler, client, dashboard, progress, echo)
+                _fan_out(itertools.chain([first], waiting), len(cases) - skipped, out, records, pending,
+                         workers, scheduler, client, dashboard, progress, echo)
             except KeyboardInterrupt:
                 interrupted = True
-            for case in todo:  # a case written just as Ctrl-C came is on disk, not yet in records
+            for case in pending.values():  # a case written just as Ctrl-C came is on disk, not yet in records
                 record = None if case.folder in records else read_record(out, case)
                 if record and (record["status"] == "failed" or is_complete(out, case, record)):
                     records[case.folder] = record
-        table = build_table(cases, records)
+            pending.clear()
+        table = build_table(rows, records)
         try:
             if write_table(table, out) or not (out / "plots").is_dir():
                 plot_sweep(table, out / "plots")
@@ -175,9 +188,9 @@ def run_sweep(
             raise ConfigError("out", str(out), f"a folder the sweep can write ({error})") from None
     ran = len(table) - skipped - int((table["status"] == "missing").sum())
     failed = int((table["status"] == "failed").sum())
-    if todo:
+    if first is not None:
         echo(
-            f"{len(cases)} cases: {ran} run, {skipped} already complete, {failed} failed; "
+            f"{len(table)} cases: {ran} run, {skipped} already complete, {failed} failed; "
             f"table {out / 'results.csv'}, plots in {out / 'plots'}"
         )
     if interrupted:
@@ -185,8 +198,9 @@ def run_sweep(
     return table
 
 
-def _fan_out(todo, out, records, workers, scheduler, client, dashboard, progress, echo) -> None:
-    """Run ``todo`` on the cluster; write each case's folder as soon as it is back."""
+def _fan_out(todo, most, out, records, pending, workers, scheduler, client, dashboard, progress, echo) -> None:
+    """Run the cases ``todo`` (at most ``most`` of them) on the cluster; write each case's folder
+    as soon as it is back (and drop it from ``pending``)."""
     seconds = warm_up()
     echo(f"engine ready in this process in {seconds:.1f} s (numba kernels compiled or loaded from the cache)")
     cluster = None
@@ -206,7 +220,7 @@ def _fan_out(todo, out, records, workers, scheduler, client, dashboard, progress
         else:
             own_client = False
         try:
-            _run_on(client, todo, out, records, progress, echo)
+            _run_on(client, todo, most, out, records, pending, progress, echo)
         finally:
             if own_client:
                 client.close()
@@ -215,7 +229,7 @@ def _fan_out(todo, out, records, workers, scheduler, client, dashboard, progress
             cluster.close()
 
 
-def _run_on(client: Client, todo, out, records, progress, echo) -> None:
+def _run_on(client: Client, todo, most, out, records, pending, progress, echo) -> None:
     client.register_plugin(WarmNumba())
     warm = [s for s in client.run(_warm_seconds).values() if s is not None]
     if warm:
@@ -225,18 +239,36 @@ def _run_on(client: Client, todo, out, records, progress, echo) -> None:
         started = "none yet: cases wait for workers to join"
     echo(f"{_count(len(warm), 'worker')} ready ({started}); Dask dashboard: {client.dashboard_link}")
     began = time.perf_counter()
-    waiting = iter(todo)
     futures: dict = {}
     running = as_completed()
 
     def submit(cases: int) -> None:
-        for case in itertools.islice(waiting, cases):
+        """Make and submit the next ``cases`` valid cases (the waiting ones are not made yet); a
+        combination of values that is not a valid case is recorded as failed, not run."""
+        while cases:
+            case = next(todo, None)
+            if case is None:  # all made: the bar's total is now exact
+                report.expect(report.done + len(futures))
+                return
+            if case.config is None:
+                record(case, Outcome("failed", error=case.error))
+                continue
             future = client.submit(run_case, case.config, key=(TASK_PREFIX, case.key), pure=False)
             futures[future] = case
             running.add(future)
+            cases -= 1
 
-    submit(SUBMITTED_AHEAD)
-    with _interrupt_flag() as interrupted, Reporter(len(todo), enabled=progress, echo=echo) as report:
+    def record(case: Case, outcome: Outcome) -> None:
+        try:
+            records[case.folder] = write_case(out, case, outcome)
+        except OSError as error:
+            raise ConfigError("out", str(out), f"a folder the sweep can write ({error})") from None
+        del pending[case.folder]
+        report(case.folder, outcome.status, outcome.error)
+
+    done = 0
+    with _interrupt_flag() as interrupted, Reporter(most, enabled=progress, echo=echo) as report:
+        submit(SUBMITTED_AHEAD)
         for future in running:
             submit(1)  # one more for each one back: at most SUBMITTED_AHEAD on the cluster
             case = futures.pop(future)
@@ -246,14 +278,11 @@ def _run_on(client: Client, todo, out, records, progress, echo) -> None:
             else:
                 outcome = future.result()
             future.release()
-            try:
-                records[case.folder] = write_case(out, case, outcome)
-            except OSError as error:
-                raise ConfigError("out", str(out), f"a folder the sweep can write ({error})") from None
-            report(case.folder, outcome.status, outcome.error)
+            record(case, outcome)
+            done += 1
             if interrupted.is_set():  # a Ctrl-C that Python swallowed (it came in a gc callback)
                 raise KeyboardInterrupt
-    echo(f"ran {_count(len(todo), 'case')} in {time.perf_counter() - began:.2f} s on {_count(len(warm), 'worker')}")
+    echo(f"ran {_count(done, 'case')} in {time.perf_counter() - began:.2f} s on {_count(len(warm), 'worker')}")
 
 
 @contextlib.contextmanager

@@ -1,4 +1,5 @@
-"""The sweep specification: a TOML file (or a dict) that expands into a list of `Case`.
+"""The sweep specification: a TOML file (or a dict) that expands into its `Case` objects, made
+one at a time as the runner asks for them (`Sweep`).
 
 A spec has up to three tables::
 
@@ -21,9 +22,10 @@ name, PARTICLE number or library spec such as ``"rod:aspect=4"``), ``custom`` (a
 deposit --mesh``) or ``species`` (a mixture: ``[[SHAPE, FRACTION], ...]`` or tables ``{shape,
 fraction, size}``, as ``--species`` takes; a list of mixtures is swept); ``size`` is a size
 distribution as ``--size-distribution`` takes. They are parsed by the engine's own parsers
-(`sdbd.mixture`, `sdbd.mesh`, the deposit command's mesh options). Every case is validated
-before anything runs, by building its engine `Config`; an error names the block, the key, the
-value and what is allowed (`ConfigError`). The number of cases is counted from the lengths of
+(`sdbd.mixture`, `sdbd.mesh`, the deposit command's mesh options). A case is validated
+by building its engine `Config`: the first case of every block before anything runs, the others
+as they are made (`Sweep` says why); an error names the block, the key, the value and what is
+allowed (`ConfigError`, or a failed case with that error). The number of cases is counted from the lengths of
 the lists and ranges before any case is made, and held to `MAX_SWEEP_CASES`.
 
 This module reads the tables and expands each block into its combinations of values;
@@ -38,6 +40,7 @@ import math
 import numbers
 import os
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 if sys.version_info >= (3, 11):
@@ -48,7 +51,7 @@ else:  # pragma: no cover - Python 3.10
 from ..config import MAX_SWEEP_CASES, SPEC_FILE_BYTES
 from ..errors import ConfigError
 from ..reading import read_text
-from .identity import Case
+from .identity import Case, invalid_case
 from .values import DEFAULTS, KEYS, PARTICLE_KEYS, SpecFiles, case_of
 
 _PARTICLE_ALLOWED = (
@@ -63,7 +66,7 @@ _RANGE_KEYS = {"n", "dphi", "count", "cell", "seed"}
 _TABLES = ("defaults", "grid", "cases")
 
 
-def load_spec(path: str | os.PathLike) -> list[Case]:
+def load_spec(path: str | os.PathLike) -> Sweep:
     """The cases of the TOML spec at ``path`` (file paths in it are relative to its folder)."""
     path = Path(path)
     text = read_text(path, "spec", SPEC_FILE_BYTES, errors="strict")
@@ -79,15 +82,15 @@ def load_spec(path: str | os.PathLike) -> list[Case]:
 NESTING_ALLOWED = "values nested a few levels deep (a list of mixtures is the deepest a spec needs: 4)"
 
 
-def expand(data: dict, base: str | os.PathLike = ".") -> list[Case]:
-    """The cases of a spec given as a dict (the parsed TOML); duplicates are dropped."""
+def expand(data: dict, base: str | os.PathLike = ".") -> Sweep:
+    """The cases of a spec given as a dict (the parsed TOML), made as they are iterated (`Sweep`)."""
     try:
         return _expand(data, base)
     except RecursionError:  # a value nested thousands deep, given as a dict
         raise ConfigError("spec", "values nested too deep", NESTING_ALLOWED) from None
 
 
-def _expand(data: dict, base: str | os.PathLike) -> list[Case]:
+def _expand(data: dict, base: str | os.PathLike) -> Sweep:
     if not isinstance(data, dict):
         raise ConfigError("spec", type(data).__name__, "a table of [defaults], [grid], [[cases]]")
     for name in data:
@@ -109,19 +112,57 @@ def _expand(data: dict, base: str | os.PathLike) -> list[Case]:
         own = any(key in block for key in PARTICLE_KEYS)
         inherited = {k: v for k, v in defaults.items() if not (own and k in PARTICLE_KEYS)}
         swept.append((where, _block_values(where, {**inherited, **block})))
-    _check_case_count(swept)
-    files = SpecFiles(Path(base))
-    cases: dict[str, Case] = {}
-    for where, (keys, lists) in swept:
-        for combination in itertools.product(*lists):
-            case = case_of(where, dict(zip(keys, combination)), files)
-            cases.setdefault(case.folder, case)
-    return list(cases.values())
+    return Sweep(swept, SpecFiles(Path(base)))
 
 
-def _check_case_count(swept: list[tuple[str, tuple[list, list]]]) -> None:
-    """Refuse a spec of more than `MAX_SWEEP_CASES` cases (the product of each block's list
-    lengths, summed over the blocks) before any case is made, naming the largest lists."""
+class Sweep:
+    """The cases of a spec, made one at a time as they are iterated (in spec order, duplicates
+    dropped by their folder), so a sweep of 10 000 cases starts running its first ones at once
+    and never holds all its `Config` objects.
+
+    ``len()`` is the number of combinations, counted from the lengths of the lists and ranges and
+    held to `MAX_SWEEP_CASES` before any case is made; a spec that gives one case twice (e.g. two
+    values of ``n`` for spheres, which ignore it) iterates fewer.
+
+    Validation: the first case of every block is made (validated) here, before anything runs, so
+    a value every case shares (a shape, a file, a cell, a key's type) and the first value of every
+    list are refused with a `ConfigError` up front. The other combinations are validated as they
+    are made: a bad one is yielded as an `invalid_case` (no `Config`, its error), which the runner
+    records as a failed case with that error, naming the block, the key and the value. Validating
+    every combination up front would mean building every `Config` (about 0.7 ms each: the shape,
+    its extent, the hashes of the folder name; 7 s for 10 000 cases, which is what this avoids) or
+    repeating `Config`'s own checks here, where they would drift apart.
+    """
+
+    def __init__(self, blocks: list[tuple[str, tuple[list, list]]], files: SpecFiles) -> None:
+        self._count = _check_case_count(blocks)
+        self._blocks, self._files = blocks, files
+        self._first = [case_of(where, dict(zip(keys, (values[0] for values in lists))), files)
+                       for where, (keys, lists) in blocks]
+
+    def __len__(self) -> int:
+        return self._count
+
+    def __iter__(self) -> Iterator[Case]:
+        folders: set[str] = set()
+        for (where, (keys, lists)), first in zip(self._blocks, self._first):
+            combinations = itertools.product(*lists)
+            next(combinations)
+            for case in itertools.chain([first], (self._case(where, dict(zip(keys, c))) for c in combinations)):
+                if case.folder not in folders:
+                    folders.add(case.folder)
+                    yield case
+
+    def _case(self, where: str, values: dict) -> Case:
+        try:
+            return case_of(where, values, self._files)
+        except ConfigError as error:
+            return invalid_case(where, values, error)
+
+
+def _check_case_count(swept: list[tuple[str, tuple[list, list]]]) -> int:
+    """The number of cases (the product of each block's list lengths, summed over the blocks);
+    more than `MAX_SWEEP_CASES` is refused before any case is made, naming the largest lists."""
     total = 0
     for where, (keys, lists) in swept:
         block = math.prod(len(values) for values in lists)
@@ -130,6 +171,7 @@ def _check_case_count(swept: list[tuple[str, tuple[list, list]]]) -> None:
             sizes = ", ".join(f"{key}: {len(values)}" for key, values in zip(keys, lists) if len(values) > 1)
             raise ConfigError(where, f"{block} cases ({sizes})" if where == swept[0][0] else f"{total} cases in all",
                               f"at most {MAX_SWEEP_CASES} cases per sweep (split it into several sweeps)")
+    return total
 
 
 def _table(data: dict, name: str) -> dict:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from pathlib import Path
 
 import pandas as pd
@@ -10,7 +11,6 @@ from ..atomic import atomic_write
 from ..config import positions_text_limit
 from ..errors import ConfigError
 from ..reading import read_text
-from .identity import Case
 
 PARAMETER_COLUMNS = (
     "shape", "n", "dphi", "seed", "count", "redrop", "lx", "ly", "rng", "custom", "boundary",
@@ -29,12 +29,13 @@ _TEXT_COLUMNS = (
 )
 
 
-def build_table(cases: list[Case], records: dict[str, dict]) -> pd.DataFrame:
-    """The table of ``cases`` in spec order; a case without a record has status ``missing``."""
+def build_table(cases: Iterable[tuple[dict, str]], records: dict[str, dict]) -> pd.DataFrame:
+    """The table of ``cases`` (each its parameters and folder name, in spec order); a case
+    without a record has status ``missing``."""
     rows = []
-    for case in cases:
-        record = records.get(case.folder)
-        row = dict(case.parameters)
+    for parameters, folder in cases:
+        record = records.get(folder)
+        row = dict(parameters)
         if record is None:
             row.update(status="missing", folder=None)
         else:
