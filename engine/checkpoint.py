@@ -55,8 +55,9 @@ def _size_identity(size: SizeDistribution | None) -> dict | None:
 def run_identity(config: Config, inputs: dict | None = None) -> dict:
     """What a run's pile depends on, as JSON values that compare exactly: Δφ, seed, count, redrop,
     stream, the whole cell, the tolerances, the shape (or every species: shape, fraction, size
-    distribution), the boundary spheres, the drop position's function by name, and ``inputs``
-    (what the caller adds: the SHA-256 of the files it read, options)."""
+    distribution), the boundary spheres, the container, floor and source, the drop position's
+    function by name, and ``inputs`` (what the caller adds: the SHA-256 of the files it read,
+    options)."""
     if config.species:
         particle = {"species": [
             {"label": s.label, "shape": _shape_identity(s.shape), "fraction": float(s.fraction),
@@ -75,6 +76,9 @@ def run_identity(config: Config, inputs: dict | None = None) -> dict:
         **particle, "boundary": boundary,
         "drop_position": None if drop is None else f"{getattr(drop, '__module__', '')}.{getattr(drop, '__qualname__', repr(drop))}",
         "inputs": inputs or {},
+        # the container, floor and source by their canonical texts, where given
+        **{name: getattr(config, name).text() for name in ("container", "floor", "source")
+           if getattr(config, name) is not None},
     }
     return json.loads(json.dumps(identity))  # as the checkpoint holds it: lists, not tuples
 

@@ -28,20 +28,37 @@ import numpy as np
 from .config import Config
 from .descent.batch import GROW, REDROP, STOP, Dropping, Outcomes, Particles, settle_many
 from .descent.settle import settle, start_height, wrapped_positions
+from .descent.speculative import Speculation, make_speculation, numba_threads, settle_speculatively, usable_threads
 from .descent.state import COLLAPSED, STALLED, STATE, STOPPED, TRACE_EVENT, Body, make_rules
 from .errors import ConfigError
 from .packing import Packing
 from .pile import Pile
 from .random_stream import RandomStream
 from .results import ParticleOutcomes, RunStopped, Settled, SettledParticles
+from .shapes import Shape
 from .source import DrawnParticles, Particle, ParticleSource
 from .trace import Trace
+from . import surroundings
 
 #: Height above the pile's top at which the lowest sphere of a new particle starts falling.
 DROP_CLEARANCE = 10.0
+#: Particles per thread in a round of the speculative kernel (`sdbd.descent.speculative`).
+WINDOW_PER_THREAD = 4
+
+
+class ContainerOverflow(RuntimeError):
+    """The pile came so near the top of its container's walls that a particle could leave it:
+    the run stops with the particles settled so far (give the container a larger ``height``)."""
+
+
 #: Redrops of one particle after which it is left where its last descent stopped (a particle that
 #: collapses or stalls wherever it lands must not loop forever).
 REDROP_LIMIT = 1000
+
+
+def _is_single_sphere(shape: Shape) -> bool:
+    """Whether particles of ``shape`` are single spheres (no collapse detection, spec §6.1)."""
+    return len(shape.radii) == 1 and shape.name == "sphere"
 
 
 class Deposition:
@@ -56,9 +73,18 @@ class Deposition:
         self.rules = make_rules(config.tolerances, config.dphi)
         self.stop_flag = np.zeros(1, np.int64)  # non-zero: the kernels return within ~1000 events
         self.pile = Pile(config.cell.box, config.rmax)
-        if config.boundary is not None and len(config.boundary[1]):
+        self.fixed_counts: dict[str, int] = {}  # spheres of the walls, the floor, the boundary file
+        if config.surroundings is not None:
+            centres, radii, self.fixed_counts = surroundings.build(config.surroundings, config.cell.box, config.seed, config.boundary)
+            self.pile.add(centres, radii, particle=-1)
+        elif config.boundary is not None and len(config.boundary[1]):
             self.pile.add(config.boundary[0], config.boundary[1], particle=-1)
+            self.fixed_counts = {"boundary": self.pile.count}
         self._first_sphere = self.pile.count
+        # a container's walls must stay above every particle: the highest particle sphere top
+        walls = None if config.surroundings is None else config.surroundings.walls
+        self._wall_top = None if walls is None else walls.top
+        self._particle_top = 0.0
         self.stream = RandomStream(config.seed, config.rng)
         self.source = self._source(self.stream)
         self.particles = DrawnParticles(self.source, config.count)
@@ -73,12 +99,13 @@ class Deposition:
         # the whole pile at once (Config checked it fits): pages are taken only as spheres are added
         self.pile.reserve(self._first_sphere + int(self.particles.sphere_counts.sum(dtype=np.int64)))
         shapes = [config.shape] if config.mixture is None else [s.shape for s in config.mixture]
-        self._single = all(len(s.radii) == 1 and s.name == "sphere" for s in shapes)
+        self._species_single = np.array([_is_single_sphere(s) for s in shapes], dtype=np.bool_)
         self._events = np.full(config.count, -1, dtype=np.int64)
         self._status = np.full(config.count, -1, dtype=np.int8)
         self._contacts = np.full(config.count, -1, dtype=np.int8)
         self._redrops = np.full(config.count, -1, dtype=np.int32)
         self._batch_out = None  # the batch kernel's outputs for one block, made on first use
+        self.speculation = None  # the speculative kernel's scratch and counts, made on first use
         # stream state before particle i = that of the last mark at or before i (it changes only
         # when a descent draws: degenerate nudges, redrops)
         self._stream_marks: list[tuple[int, np.ndarray]] = [(0, self.stream.get_state())]
@@ -123,14 +150,9 @@ class Deposition:
         start = self.settled
         centres_of_mass = np.empty((stop - start, 3))
         rotations = np.empty((stop - start, 3, 3))
-        if not self.particles.uniform:  # the batch kernel takes blocks of one shape
-            while self.settled < stop and not self.stop_requested:
-                if not self._step_kept(start, centres_of_mass, rotations):
-                    break
-            done = self.settled - start
-            return SettledParticles(self, start, centres_of_mass[:done], rotations[:done])
         while self.settled < stop and not self.stop_requested:
             self._mark_stream()
+            call_stop = min(stop, self.settled + self._safe_particles())
             block = self.particles.block_of(self.settled)
             if self._batch_out is None:
                 size = min(self.particles.block_size, self.config.count)
@@ -139,14 +161,20 @@ class Deposition:
                     np.empty((size, 3)), np.empty((size, 3, 3)),
                 )
             out_events, out_status, out_contacts, out_centre, out_rotation = self._batch_out
-            first = self.settled
-            local, reason = settle_many(
-                Particles(block.offsets, block.radii, block.rotations, block.centres, block.start),
-                first - block.start, min(stop, block.stop) - block.start,
-                Dropping(bool(self._single), bool(self.config.redrop), float(self.config.extent),
-                         float(DROP_CLEARANCE)),
+            first, base = self.settled, self.pile.count
+            arguments = (
+                Particles(block.offsets, block.radii, block.sphere_starts, block.rotations, block.centres,
+                          self._species_single[block.species], block.start),
+                first - block.start, min(call_stop, block.stop) - block.start,
+                Dropping(bool(self.config.redrop), float(self.config.extent), float(DROP_CLEARANCE)),
                 self.pile.kernel_arrays(), self.rules, self.stream.state, self.stop_flag, Outcomes(*self._batch_out),
             )
+            threads = usable_threads(self.config.thread_count)
+            if threads == 1:
+                local, reason = settle_many(*arguments)
+            else:
+                with numba_threads(threads):
+                    local, reason = settle_speculatively(*arguments, self._speculation(threads))
             upto = block.start + local
             mine = slice(first - block.start, local)
             self._events[first:upto] = out_events[mine]
@@ -157,6 +185,7 @@ class Deposition:
             rotations[first - start : upto - start] = out_rotation[mine]
             self.total_events += int(out_events[mine].sum())
             self.settled = upto
+            self._note_top(base)
             if reason == GROW:
                 self.pile.reserve_height(self.pile.top + DROP_CLEARANCE + 3 * (self.config.extent + self.config.rmax))
             elif reason == REDROP:
@@ -166,6 +195,21 @@ class Deposition:
                 break
         done = self.settled - start
         return SettledParticles(self, start, centres_of_mass[:done], rotations[:done])
+
+    def _speculation(self, threads: int) -> Speculation:
+        """The speculative kernel's scratch for ``threads`` threads, made once: a window of
+        `WINDOW_PER_THREAD` particles a thread, room in the read logs for the columns a descent
+        may touch (its particle's footprint and a few more rolling)."""
+        if self.speculation is None or len(self.speculation.workers.states) != threads:
+            grid = self.pile.grid
+            span = 2.0 * (self.config.extent + self.config.rmax)
+            footprint = (span / grid.cell_x + 3.0) * (span / grid.cell_y + 3.0)
+            columns = grid.cells_x * grid.cells_y
+            self.speculation = make_speculation(
+                threads, WINDOW_PER_THREAD * threads, int(self.particles.sphere_counts.max()), columns,
+                int(min(columns, 4.0 * footprint + 64)),
+            )
+        return self.speculation
 
     def _step_kept(self, start: int, centres_of_mass: np.ndarray, rotations: np.ndarray) -> bool:
         """`step`, with the particle's final pose kept in the arrays of the `run` call that began
@@ -177,6 +221,28 @@ class Deposition:
         centres_of_mass[settled.index - start] = settled.centre_of_mass
         rotations[settled.index - start] = settled.rotation
         return True
+
+    def _safe_particles(self) -> int:
+        """How many particles may settle before the walls' top is looked at again: each raises
+        the top of the pile by at most twice the extent, and a particle starts falling at most
+        `DROP_CLEARANCE` plus three extents above it. `ContainerOverflow` when none may."""
+        if self._wall_top is None:
+            return self.config.count
+        extent = self.config.extent
+        room = self._wall_top - (self._particle_top + DROP_CLEARANCE + 3 * extent)
+        if room <= 0:
+            raise ContainerOverflow(
+                f"container: after {self.settled} particles the pile reaches z = {self._particle_top:.6g}, too near "
+                f"the top of its walls ({self._wall_top:.6g}) for the next particle to stay inside; give the "
+                f"container a larger height (height=...)"
+            )
+        return max(1, int(room // (2 * extent)))
+
+    def _note_top(self, first: int) -> None:
+        """Take the particle spheres from ``first`` on into the pile's particle top."""
+        if self._wall_top is not None and self.pile.count > first:
+            tops = self.pile.centres[first:, 2] + self.pile.radii[first:]
+            self._particle_top = max(self._particle_top, float(tops.max()))
 
     def _mark_stream(self) -> None:
         if not np.array_equal(self._stream_marks[-1][1], self.stream.state):
@@ -191,7 +257,9 @@ class Deposition:
         return slice(int(self._sphere_starts[index]), int(self._sphere_starts[index + 1]))
 
     def step(self) -> Settled:
-        """Settle the next particle and add it to the pile (`RunStopped` after `request_stop`)."""
+        """Settle the next particle and add it to the pile (`RunStopped` after `request_stop`;
+        `ContainerOverflow` when the pile is too near the top of its container's walls)."""
+        self._safe_particles()
         self._mark_stream()
         settled = self.simulate_next()
         self.place_next(settled.centres)
@@ -227,8 +295,10 @@ class Deposition:
             raise ConfigError(
                 "spheres", f"{len(centres)} centres, {len(radii)} radii", f"{len(own)} of each (the particle's)"
             )
+        first = self.pile.count
         self.pile.add(centres, radii, particle=self.settled)
         self.settled += 1
+        self._note_top(first)
 
     def restore(self, packing: Packing, stream_state: np.ndarray, events: int, redrops: int) -> None:
         """Continue a run from its saved pile and stream (a checkpoint): the particles of
@@ -244,6 +314,7 @@ class Deposition:
             raise ConfigError("checkpoint", "its particles", "the particles of this configuration")
         # all at once (views, no copies): the same arrays and grid as placing them one by one
         self.pile.add(packing.centres[deposited], packing.radii[deposited], packing.particle[deposited])
+        self._note_top(first)
         self.settled = packing.n_particles
         self.stream.set_state(stream_state)
         if not np.array_equal(self._stream_marks[-1][1], self.stream.state):
@@ -283,15 +354,9 @@ class Deposition:
         return self.pile.packing()
 
     # -- internals --
-    def _single_sphere(self, index: int) -> bool:
-        """Whether particle ``index`` is a single sphere (no collapse detection, spec §6.1)."""
-        mixture = self.config.mixture
-        shape = self.config.shape if mixture is None else mixture[self.species[index]].shape
-        return len(shape.radii) == 1 and shape.name == "sphere"
-
     def _source(self, stream: RandomStream) -> ParticleSource:
         config = self.config
-        return ParticleSource(config.shape, config.cell.box, stream, config.drop_position, config.mixture)
+        return ParticleSource(config.shape, config.cell.box, stream, config.drop_position, config.mixture, config.drop_region)
 
     def _settle(self, particle: Particle, index: int, trace_rows: int, stop_flag: np.ndarray):
         """Settle ``particle`` (redropped as needed) without adding it: ``(Settled, Trace or
@@ -306,8 +371,9 @@ class Deposition:
             centre[2] = start_height(body, self.pile.top, DROP_CLEARANCE)
             start_rotation, start_centre = rotation.copy(), centre.copy()
             trace_events = np.zeros(trace_rows, dtype=TRACE_EVENT)
+            single = bool(self._species_single[self.species[index]])
             count = settle(
-                body, self.pile.kernel_arrays(), self.rules, self.stream.state, self._single_sphere(index), states,
+                body, self.pile.kernel_arrays(), self.rules, self.stream.state, single, states,
                 trace_events, stop_flag,
             )
             events += count

@@ -28,8 +28,11 @@ from ..config import (
     CLUSTER_FILE_BYTES, INPUT_FILE_BYTES, MESH_FILE_BYTES, SIZE_TABLE_BYTES, Cell, Config, default_input, parse_number,
     positions_text_limit,
 )
-from ..deposition import Deposition
+from ..container import Container
+from ..deposition import ContainerOverflow, Deposition
+from ..drop_region import Source
 from ..errors import ConfigError
+from ..floor import Floor
 from ..mesh import MeshOptions, convert
 from ..mixture import parse_size, parse_species
 from ..packing_files import read_positions, save_pile, write_positions
@@ -73,8 +76,28 @@ def add_parser(subparsers) -> None:
         "--boundary", metavar="FILE",
         help="fixed spheres placed before deposition ('x y z R' lines: a rough floor, walls); written first in the positions file",
     )
+    parser.add_argument(
+        "--threads", metavar="K",
+        help="threads that settle the pile together (default: the cores this process may use; 1: the serial kernel); the outputs are the same for every K",
+    )
+    parser.add_argument(
+        "--container", metavar="SPEC",
+        help="walls of fixed spheres round the pile, centred in the cell: 'cylinder:diameter=D' or 'box:lx=A,ly=B', optionally ',wall_radius=r,height=H' (default: the particles' sphere radius, a height computed from COUNT); written first in the positions file",
+    )
+    parser.add_argument(
+        "--floor", metavar="SPEC",
+        help="'flat' (the original's sticky ground, default) or 'rough[:radius=r,spacing=s]': a random close layer of fixed spheres from SEED, on which particles roll",
+    )
+    parser.add_argument(
+        "--source", metavar="SPEC",
+        help="where the centres of mass are dropped: 'uniform' (default: the cell, or the container's opening), 'point:x=X,y=Y', 'disc:x=X,y=Y,radius=R', 'rect:x0=..,y0=..,x1=..,y1=..', 'line:x0=..,y0=..,x1=..,y1=..'",
+    )
     parser.add_argument("--rng", default="reference", help="'reference' (the original's stream, default) or 'numpy'")
     parser.add_argument("--pile", metavar="FILE", help="also write the pile as an sdbd pile file (.npz)")
+    parser.add_argument(
+        "--no-positions", action="store_true",
+        help="do not write the positions text file (with --pile: the pile file alone holds the pile; 10^8 spheres are ~5 GB of text)",
+    )
     parser.add_argument("--checkpoint", metavar="FILE", help="save a checkpoint to FILE every --every particles")
     parser.add_argument("--every", metavar="K", default="100", help="checkpoint interval in particles (default 100)")
     parser.add_argument("--resume", action="store_true", help="continue from --checkpoint FILE")
@@ -258,6 +281,7 @@ def configuration(args: argparse.Namespace, cell: Cell | None = None) -> tuple[C
     redrop = parse_number("redrop", args.redrop, int)
     if redrop not in (0, 1):
         raise ConfigError("redrop", args.redrop, "0 (freeze) or 1 (redrop) is allowed")
+    threads = None if args.threads is None else parse_number("threads", args.threads, int)
     inputs = default_input(".")
     if cell is not None:
         inputs = replace(inputs, cell=cell)
@@ -266,10 +290,11 @@ def configuration(args: argparse.Namespace, cell: Cell | None = None) -> tuple[C
     if args.boundary:
         fixed = read_positions(args.boundary, 1, inputs.cell.box)
         boundary = (fixed.centres, fixed.radii)
+    surroundings = surroundings_configuration(args)
     try:
         config = Config(
             count=count, dphi=dphi, seed=seed, redrop=bool(redrop), cell=inputs.cell,
-            rng=args.rng, boundary=boundary, **keywords,
+            rng=args.rng, boundary=boundary, threads=threads, **keywords, **surroundings,
         )
     except ConfigError as error:
         if error.parameter == "size":
@@ -284,6 +309,22 @@ def configuration(args: argparse.Namespace, cell: Cell | None = None) -> tuple[C
     return config, {"files": input_files(args, config), "mesh options": options.given()}, inputs
 
 
+def surroundings_configuration(args: argparse.Namespace) -> dict:
+    """The container, floor and source keywords of `Config` from ``--container``, ``--floor``,
+    ``--source`` (parsed: a bad one is a `ConfigError` naming it)."""
+    keywords = {}
+    for name, kind in (("container", Container), ("floor", Floor), ("source", Source)):
+        text = getattr(args, name, None)
+        if text is not None:
+            keywords[name] = kind.parse(text)
+    return keywords
+
+
+def surroundings_identity(config: Config) -> dict:
+    """The container, floor and source of ``config`` as their canonical texts, those given only."""
+    return {name: getattr(config, name).text() for name in ("container", "floor", "source") if getattr(config, name) is not None}
+
+
 def species_metadata(run: Deposition) -> dict:
     """The species' names and each settled particle's species, for the pile file (none without
     a mixture)."""
@@ -293,13 +334,25 @@ def species_metadata(run: Deposition) -> dict:
     return {"species": [s.name for s in mixture], "particle_species": run.species[: run.settled].tolist()}
 
 
+def fixed_metadata(run: Deposition) -> dict:
+    """How many fixed spheres lead the pile (walls, floor, boundary file) and the container,
+    floor and source that made them, for the pile file (nothing without fixed spheres)."""
+    if not run.fixed_counts:
+        return {}
+    return {"fixed": sum(run.fixed_counts.values()), "fixed_parts": dict(run.fixed_counts), **surroundings_identity(run.config)}
+
+
+def filling_height(run: Deposition) -> float:
+    """The cms file's height: of every sphere, as the original's (a boundary file's spheres
+    count), but of the particles alone in a container or on a rough floor, whose fixed spheres
+    would make it their own height."""
+    return run.packing().filling_height(fixed=run.config.surroundings is None)
+
+
 def output_names(inputs, tag: str, args: argparse.Namespace) -> dict[str, str]:
     """The files this run writes, by the name the errors use."""
-    names = {
-        "positions file": inputs.positions_prefix + tag,
-        "state file": inputs.details_prefix + tag,
-        "cms file": inputs.cms_prefix + tag,
-    }
+    names = {} if args.no_positions else {"positions file": inputs.positions_prefix + tag}
+    names.update({"state file": inputs.details_prefix + tag, "cms file": inputs.cms_prefix + tag})
     if args.pile:
         names["--pile"] = args.pile
     if args.checkpoint:
@@ -314,12 +367,12 @@ def check_outputs(names: dict[str, str]) -> None:
         outputs.probe(label, name, append=label in ("state file", "cms file"))
 
 
-def write_outputs(run: Deposition, inputs, tag: str, pile_file: str | None, writer: PositionsWriter,
+def write_outputs(run: Deposition, inputs, tag: str, pile_file: str | None, writer: PositionsWriter | None,
                   tally: OverlapTally) -> list[str]:
     """The original's three files (positions renamed into place by ``writer``, which wrote it
-    during the run; state and cms appended) and the pile file; each is written even when another
-    fails (a positions file the writer could not write is written whole once more). Returns the
-    failures (path: reason)."""
+    during the run, unless there is none: ``--no-positions``; state and cms appended) and the pile
+    file; each is written even when another fails (a positions file the writer could not write is
+    written whole once more). Returns the failures (path: reason)."""
     packing = run.packing()  # the pile's own arrays, not a copy
     failures: list[str] = []
 
@@ -330,7 +383,7 @@ def write_outputs(run: Deposition, inputs, tag: str, pile_file: str | None, writ
             failures.append(outputs.failure(name, error))
 
     positions = inputs.positions_prefix + tag
-    if writer.finish(run.pile.count) is not None:
+    if writer is not None and writer.finish(run.pile.count) is not None:
         attempt(positions, lambda: write_positions(positions, packing))
     tally.update()
     state = inputs.details_prefix + tag
@@ -338,10 +391,11 @@ def write_outputs(run: Deposition, inputs, tag: str, pile_file: str | None, writ
         state, f"  Number of complex particles:  {run.settled}  Number of intersections  {tally.pairs}"
     ))
     cms = inputs.cms_prefix + tag
-    attempt(cms, lambda: append_line(cms, format(packing.filling_height(), ".15g")))
+    attempt(cms, lambda: append_line(cms, format(filling_height(run), ".15g")))
     if pile_file:
         metadata = {"tag": tag, "dphi": run.config.dphi, "seed": run.config.seed}
         metadata.update(species_metadata(run))
+        metadata.update(fixed_metadata(run))
         attempt(pile_file, lambda: save_pile(pile_file, packing, metadata))
     return failures
 
@@ -355,25 +409,34 @@ class CheckpointAborted(Exception):
 
 
 def deposit_loop(deposition: Deposition, args, every: int, recorded: dict, advance, failures: list,
-                 writer: PositionsWriter, tally: OverlapTally) -> None:
+                 writer: PositionsWriter | None, tally: OverlapTally, overflow: list | None = None) -> None:
     """Settle particles in adaptive chunks (~0.1-0.5 s per kernel call) until done or stopped,
-    handing each chunk's spheres to ``writer`` and ``tally`` and saving a checkpoint (with
+    handing each chunk's spheres to ``writer`` (if any) and ``tally`` and saving a checkpoint (with
     ``recorded``: the files read, see `configuration`) every ``every`` particles; a checkpoint
-    that cannot be written stops the run (its reason goes to ``failures``); a stop while one is
-    written drops it (the one before stays)."""
+    that cannot be written stops the run (its reason goes to ``failures``), and so does a pile that
+    reaches the top of its container's walls (the message goes to ``overflow``); a stop while one
+    is written drops it (the one before stays)."""
     config = deposition.config
     chunk = 1
     tally.update()  # the boundary's spheres and a resumed run's
-    writer.advance(deposition.pile.count, lambda: deposition.stop_requested)
+    if writer is not None:
+        writer.advance(deposition.pile.count, lambda: deposition.stop_requested)
     while not deposition.done and not deposition.stop_requested:
         if args.checkpoint:
             chunk = min(chunk, every - deposition.settled % every)
         began = time.perf_counter()
-        deposition.run(chunk)
+        try:
+            deposition.run(chunk)
+        except ContainerOverflow as error:
+            if overflow is None:
+                raise
+            overflow.append(str(error))
+            return
         took = time.perf_counter() - began
         chunk = min(MAX_CHUNK, 2 * chunk) if took < 0.1 else max(1, chunk // 2) if took > 0.5 else chunk
         tally.update()
-        writer.advance(deposition.pile.count, lambda: deposition.stop_requested)
+        if writer is not None:
+            writer.advance(deposition.pile.count, lambda: deposition.stop_requested)
         advance(deposition.settled, config.count)
         if args.checkpoint and deposition.settled % every == 0 and not deposition.stop_requested:
             try:
@@ -400,6 +463,8 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError("every", args.every, "a whole number >= 1 is allowed")
     if args.resume and not args.checkpoint:
         raise ConfigError("resume", True, "--resume needs --checkpoint FILE")
+    if args.no_positions and not args.pile:
+        raise ConfigError("no-positions", True, "--no-positions needs --pile FILE (the pile must be written somewhere)")
     names = output_names(inputs, args.tag, args)
     check_outputs(names)
     failures: list[str] = []
@@ -413,15 +478,20 @@ def run(args: argparse.Namespace) -> int:
             return stopper.exit_code
         stopper.attach(deposition)
         start = time.perf_counter()
-        writer = PositionsWriter(names["positions file"], deposition.pile)
+        writer = None if args.no_positions else PositionsWriter(names["positions file"], deposition.pile)
         tally = OverlapTally(deposition.pile, config.tolerances.overlap)
+        overflow: list[str] = []
         try:
             with progress_bar("depositing", enabled=not args.quiet and sys.stderr.isatty()) as advance:
-                run_in_worker(deposit_loop, deposition, args, every, recorded, advance, failures, writer, tally)
+                run_in_worker(deposit_loop, deposition, args, every, recorded, advance, failures, writer, tally, overflow)
                 failures += write_outputs(deposition, inputs, args.tag, args.pile, writer, tally)
         finally:
-            writer.discard()  # after finish: nothing left; after an exception: the temporary file
+            if writer is not None:
+                writer.discard()  # after finish: nothing left; after an exception: the temporary file
     elapsed = time.perf_counter() - start
+    if overflow:
+        print(f"sdbd deposit: error: {overflow[0]} (wrote the {deposition.settled} particles settled)", file=sys.stderr)
+        return 2
     if failures:
         print(
             f"sdbd deposit: error: could not write {'; '.join(failures)} "
@@ -433,8 +503,8 @@ def run(args: argparse.Namespace) -> int:
         print(
             f"{deposition.settled} particles in {elapsed:.1f} s, "
             f"{deposition.total_events / max(deposition.settled, 1):.2f} events per particle, "
-            f"{deposition.redrops} redrops; H = {deposition.packing().filling_height():.6g}; "
-            f"wrote {names['positions file']}",
+            f"{deposition.redrops} redrops; H = {filling_height(deposition):.6g}; "
+            f"wrote {names.get('positions file', args.pile)}",
             file=sys.stderr,
         )
     if stopper.caught:

@@ -21,10 +21,12 @@ name, PARTICLE number or library spec such as ``"rod:aspect=4"``), ``custom`` (a
 ``mesh`` (a mesh file, or ``{path = FILE, size = D, ...}`` with the conversion options of ``sdbd
 deposit --mesh``) or ``species`` (a mixture: ``[[SHAPE, FRACTION], ...]`` or tables ``{shape,
 fraction, size}``, as ``--species`` takes; a list of mixtures is swept); ``size`` is a size
-distribution as ``--size-distribution`` takes. They are parsed by the engine's own parsers
-(`sdbd.mixture`, `sdbd.mesh`, the deposit command's mesh options). A case is validated
-by building its engine `Config`: the first case of every block before anything runs, the others
-as they are made (`Sweep` says why); an error names the block, the key, the value and what is
+distribution as ``--size-distribution`` takes; ``threads`` (one number, 1 by default) is the
+threads each case settles its pile with (``--threads``): the pile does not depend on it, so it is
+neither swept nor part of a case's identity. They are parsed by the engine's own parsers
+(`sdbd.mixture`, `sdbd.mesh`, the deposit command's mesh options). A case is validated by
+building its engine `Config`: the first case of every block before anything runs, the others as
+they are made (`Sweep` says why); an error names the block, the key, the value and what is
 allowed (`ConfigError`, or a failed case with that error). The number of cases is counted from the lengths of
 the lists and ranges before any case is made, and held to `MAX_SWEEP_CASES`.
 
@@ -197,6 +199,8 @@ def _values(where: str, key: str, value) -> list:
         if isinstance(value, list) and value and all(_is_mixture(item) for item in value):
             return value
         raise ConfigError(f"{where}.{key}", value, _SPECIES_ALLOWED)
+    if key == "threads" and isinstance(value, (list, dict)):
+        raise ConfigError(f"{where}.{key}", value, "one whole number (the pile does not depend on it: it is not swept)")
     if isinstance(value, list):
         if not value:
             raise ConfigError(f"{where}.{key}", value, "a non-empty list")
