@@ -123,7 +123,7 @@ def test_a_block_s_custom_file_replaces_the_default_shape_and_its_keys_are_check
         ({"shape": "blob"}, ["grid.shape", "blob"]),
         ({"shape": 7}, ["grid.shape", "7"]),
         ({"shape": "spiky", "n": 0}, ["grid.n", "0"]),
-        ({"shape": "spiky", "dphi": [2.0, 0.01]}, ["grid.dphi", "2.0", "pi/2"]),
+        ({"shape": "spiky", "dphi": [0.01, 2.0]}, ["grid.dphi", "2.0", "pi/2"]),
         ({"shape": "sphere", "count": 0}, ["grid.count", "0"]),
         ({"shape": "sphere", "redrop": 2}, ["grid.redrop", "2"]),
         ({"shape": "spiky", "cell": 500}, ["grid.cell", "500", "wider"]),
@@ -145,7 +145,7 @@ def test_bad_spec_on_the_command_line_is_one_line_and_exit_2(tmp_path, capsys, t
         assert main(["sweep", str(spec), "--out", str(tmp_path / "out")]) == 2
         return capsys.readouterr().err
 
-    spec = write_spec(tmp_path, SPEC.replace("dphi = [0.01, 0.03]", 'dphi = ["fast", 0.03]'))
+    spec = write_spec(tmp_path, SPEC.replace("dphi = [0.01, 0.03]", 'dphi = [0.01, "fast"]'))
     tools.assert_clean_error(sweep(spec), "grid.dphi", "fast")
     assert not (tmp_path / "out").exists()  # nothing started, nothing written
     (tmp_path / "broken.toml").write_text("[grid\n")
@@ -164,51 +164,100 @@ def counting_case_of(monkeypatch) -> list:
 
 
 def test_the_cases_are_made_as_they_are_iterated(monkeypatch):
-    """A 10 000-case spec makes its first case only (to validate it) until it is iterated, then
-    one case per step; before, expanding it made all 10 000 (7 s and 120 MB on a busy machine)."""
+    """A 10 000-case spec makes each seed's case once to validate it and keeps none of them but
+    the first; iterating it then makes one case per step."""
     made = counting_case_of(monkeypatch)
     sweep = expand({"grid": {"shape": "sphere", "count": 2, "seed": {"first": 0, "last": 9999}}})
-    assert len(sweep) == 10_000 and len(made) == 1
+    assert len(sweep) == 10_000 and len(made) == 10_000
     stream = iter(sweep)
     assert [next(stream).parameters["seed"] for _ in range(3)] == [0, 1, 2]
-    assert len(made) == 3  # the first case is the one made to validate the spec
+    assert len(made) == 10_000 + 2  # the first case is kept from the validation
 
 
-def test_a_bad_later_value_is_a_case_with_its_error_not_a_refusal():
-    """Only each block's first case is validated before anything runs; a later combination that
-    is not a valid case comes as an invalid case (no `Config`) whose error names the block, the
-    key, the value and what is allowed, which the runner records as failed."""
-    cases = list(expand({"grid": {"shape": "spiky", "dphi": [0.01, 2.0, "fast"], "count": 5}}))
-    assert [case.config is None for case in cases] == [False, True, True]
-    for case, value in zip(cases[1:], ["2.0", "fast"]):
-        assert "grid.dphi" in case.error and value in case.error and case.parameters == {}
-        assert case.folder.startswith("invalid_grid_")
-    assert len({case.folder for case in cases}) == 3
+def test_validation_makes_the_sum_of_the_list_lengths_not_their_product(monkeypatch):
+    """A 100 x 100 grid is validated by 1 + 99 + 99 cases (each value in the first case), not by
+    its 10 000 combinations."""
+    made = counting_case_of(monkeypatch)
+    sweep = expand({"grid": {"shape": "sphere", "count": {"first": 1, "last": 100}, "seed": {"first": 0, "last": 99}}})
+    assert len(sweep) == 10_000 and len(made) == 199
+
+
+def test_an_expanded_sweep_holds_no_more_than_its_first_cases():
+    """Validating 10 000 cases keeps none of them: the sweep holds a few hundred kB (its values,
+    the first case, the particle), where a list of its cases holds tens of MB."""
+    import gc
+    import tracemalloc
+
+    spec = {"grid": {"shape": "spiky", "count": 2, "seed": {"first": 0, "last": 9999}}}
+    gc.collect()
+    tracemalloc.start()
+    sweep = expand(spec)
+    gc.collect()
+    held, _ = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    assert len(sweep) == 10_000 and held < 2_000_000, held
+
+
+@pytest.mark.parametrize(
+    "spec, named",
+    [
+        ('dphi = [0.01, 2.0, 0.03]\nseed = 1', ["grid.dphi", "2.0", "pi/2"]),  # the middle of a list
+        ('dphi = [0.01, 0.03, "fast"]\nseed = 1', ["grid.dphi", "fast", "pi/2"]),  # its end
+        ('dphi = [0.01, 0.03]\nseed = [1, 2, -1]', ["grid.seed", "-1", "[0, 2**32)"]),  # a grid's second axis
+        ('seed = 1\n[[cases]]\nshape = "sphere"\n[[cases]]\nshape = "sphere"\ncount = [5, 0]',
+         ["cases[1].count", "0", ">= 1"]),  # a later block
+        ('seed = [1, 2]\n[[cases]]\nshape = ["sphere", "blob"]', ["cases[0].shape", "blob", "one of"]),
+    ],
+)
+def test_a_bad_value_anywhere_is_refused_before_any_case_runs(tmp_path, capsys, tools, spec, named):
+    """Every value is validated up front, wherever it stands in its list or in which block: exit 2,
+    one line naming the block, the key, the value and what is allowed, and no folder written."""
+    path = write_spec(tmp_path, f'[grid]\nshape = "sphere"\ncount = 5\ncell = 900\n{spec}\n')
+    assert main(["sweep", str(path), "--out", str(tmp_path / "out")]) == 2
+    tools.assert_clean_error(capsys.readouterr().err, *named)
+    assert not (tmp_path / "out").exists()
+
+
+def test_only_a_combination_of_values_each_valid_alone_is_a_failed_case():
+    """A cell of 500 holds a sphere and a spiky particle fits a cell of 3000, so each value passes
+    the up-front validation; the spiky particle in the cell of 500 is an invalid case (no
+    `Config`) whose error names the block, the key, the value and what is allowed, which the
+    runner records as failed."""
+    cases = list(expand({"grid": {"shape": ["sphere", "spiky"], "cell": [3000, 500], "count": 5}}))
+    assert [case.config is None for case in cases] == [False, False, False, True]
+    bad = cases[-1]
+    assert "grid.cell" in bad.error and "500" in bad.error and "wider" in bad.error and bad.parameters == {}
+    assert bad.folder.startswith("invalid_grid_") and len({case.folder for case in cases}) == 4
 
 
 @pytest.mark.slow
 def test_no_more_than_a_batch_of_cases_is_made_before_the_first_submission(tmp_path, monkeypatch, warm_numba):
-    """With `SUBMITTED_AHEAD` = 4, the first case is submitted after at most 4 cases of 61 are
-    made (an eager list makes all 61 first); a bad later value is recorded as a failed case."""
+    """With `SUBMITTED_AHEAD` = 4, the first case is submitted after at most 4 of the 63 cases
+    are made by the runner (an eager list makes all 63 first); a combination that is not a valid
+    case is recorded as a failed case with its error."""
     from distributed import Client, LocalCluster
 
     from sdbd.sweep import runner
+    from sdbd.sweep.spec import Sweep
 
     monkeypatch.setattr(runner, "SUBMITTED_AHEAD", 4)
-    made = counting_case_of(monkeypatch)
     spec = {"grid": {"shape": "sphere", "count": 1, "cell": 900, "seed": {"first": 1, "last": 59}},
-            "cases": [{"shape": "sphere", "count": 1, "cell": 900, "seed": 60, "dphi": [0.01, 9.0]}]}
+            "cases": [{"shape": ["sphere", "spiky"], "count": 1, "cell": [900, 500], "seed": 60}]}
+    sweep = expand(spec)
+    made: list = []  # the cases made as the sweep is iterated (all but each block's first)
+    real = Sweep._case
+    monkeypatch.setattr(Sweep, "_case", lambda self, *args: made.append(1) or real(self, *args))
     made_at_first_submission = []
     with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
         with Client(cluster) as client:
             submit = client.submit
             monkeypatch.setattr(client, "submit", lambda *a, **k: made_at_first_submission.append(len(made))
                                 or submit(*a, **k))
-            table = runner.run_sweep(spec, tmp_path / "out", client=client, progress=False, echo=lambda t: None)
+            table = runner.run_sweep(sweep, tmp_path / "out", client=client, progress=False, echo=lambda t: None)
     assert made_at_first_submission[0] <= 4, made_at_first_submission[:3]
-    assert len(made) == 61 and len(made_at_first_submission) == 60
-    assert list(table["status"]) == ["done"] * 60 + ["failed"]
-    assert "cases[0].dphi" in table["error"].iloc[-1] and "9.0" in table["error"].iloc[-1]
+    assert len(made) == 63 - 2 and len(made_at_first_submission) == 62
+    assert list(table["status"]) == ["done"] * 62 + ["failed"]
+    assert "cases[0].cell" in table["error"].iloc[-1] and "500" in table["error"].iloc[-1]
 
 
 # ---- a sweep on the local cluster ----------------------------------------------------------------
@@ -675,7 +724,7 @@ def test_a_mesh_case_equals_sdbd_deposit_mesh_and_its_identity_is_the_file_and_o
     "line, named",
     [
         ('shape = "rod:aspect=0.5"', ["grid.shape", "rod:aspect=0.5", "aspect"]),
-        ('shape = "sphere"\nsize = ["gauss(1,0.1)", "lognormal(1,0.2)"]', ["grid.size", "gauss(1,0.1)", "lognormal(MEAN,SPREAD)"]),
+        ('shape = "sphere"\nsize = ["lognormal(1,0.2)", "gauss(1,0.1)"]', ["grid.size", "gauss(1,0.1)", "lognormal(MEAN,SPREAD)"]),
         ('shape = "sphere"\nsize = "normal(-1,0.1)"', ["grid.size", "normal(-1,0.1)", "> 0"]),
         ('species = [["spiky", 0.5], ["cube", 0.4]]', ["grid.species", "sum 0.9", "summing to 1"]),
         ('species = [["spikey", 0.5], ["cube", 0.5]]', ["grid.species", "spikey", "one of sphere"]),

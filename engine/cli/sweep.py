@@ -34,7 +34,7 @@ def add_parser(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     from ..sweep.spec import load_spec
 
-    cases = load_spec(args.spec)  # bad specs fail here (counted, each block's first case made), before any cluster starts
+    cases = load_spec(args.spec)  # bad specs fail here (counted, every value checked in one case), before any cluster starts
     workers = None if args.workers is None else parse_number("workers", args.workers, int)
     try:
         from ..sweep.runner import run_sweep

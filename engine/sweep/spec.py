@@ -24,10 +24,12 @@ fraction, size}``, as ``--species`` takes; a list of mixtures is swept); ``size`
 distribution as ``--size-distribution`` takes; ``threads`` (one number, 1 by default) is the
 threads each case settles its pile with (``--threads``): the pile does not depend on it, so it is
 neither swept nor part of a case's identity. They are parsed by the engine's own parsers
-(`sdbd.mixture`, `sdbd.mesh`, the deposit command's mesh options). A case is validated by
-building its engine `Config`: the first case of every block before anything runs, the others as
-they are made (`Sweep` says why); an error names the block, the key, the value and what is
-allowed (`ConfigError`, or a failed case with that error). The number of cases is counted from the lengths of
+(`sdbd.mixture`, `sdbd.mesh`, the deposit command's mesh options). Every value of every list is
+validated before anything runs, by building the engine `Config` of the case that differs from its
+block's first case in that key only; an error names the block, the key, the value and what is
+allowed (`ConfigError`). A combination of values each valid on its own that is not a valid case
+(a cell too narrow for one of the shapes, say) is a failed case with that error (`Sweep` lists
+them). The number of cases is counted from the lengths of
 the lists and ranges before any case is made, and held to `MAX_SWEEP_CASES`.
 
 This module reads the tables and expands each block into its combinations of values;
@@ -126,21 +128,34 @@ class Sweep:
     held to `MAX_SWEEP_CASES` before any case is made; a spec that gives one case twice (e.g. two
     values of ``n`` for spheres, which ignore it) iterates fewer.
 
-    Validation: the first case of every block is made (validated) here, before anything runs, so
-    a value every case shares (a shape, a file, a cell, a key's type) and the first value of every
-    list are refused with a `ConfigError` up front. The other combinations are validated as they
-    are made: a bad one is yielded as an `invalid_case` (no `Config`, its error), which the runner
-    records as a failed case with that error, naming the block, the key and the value. Validating
-    every combination up front would mean building every `Config` (about 0.7 ms each: the shape,
-    its extent, the hashes of the folder name; 7 s for 10 000 cases, which is what this avoids) or
-    repeating `Config`'s own checks here, where they would drift apart.
+    Validation, before anything runs: every value of every list of every block is validated on its
+    own, by making the case that differs from the block's first case in that one key only (the
+    sum of the list lengths, not their product: a 100 x 100 grid makes 1 + 99 + 99 cases here,
+    not 10 000; they are not kept). A bad value (a shape, a file, a dphi out of range, a key's type)
+    is refused with the `ConfigError` naming the block, the key, the value and what is allowed,
+    wherever it stands in its list, as when every case was made up front.
+
+    What only a combination of values each valid on its own can break (the checks of `case_of`
+    and `Config` that read two keys) is found as the case is made: it is yielded as an
+    `invalid_case` (no `Config`, its error), which the runner records as a failed case with that
+    error. These are: a cell too narrow for the particle, or whose search grid does not fit in
+    memory (``cell`` with ``shape``, ``n``, ``size``, ``species``, ``custom`` or ``mesh``: a cell
+    of 500 holds a sphere, not a spiky particle of n = 3); the run's memory (``count`` with the
+    particle's spheres and the cell); size factors that scale the particle's radii out of range
+    (``size`` with the particle); a boundary file's spheres outside the cell (``boundary`` with
+    ``cell``); a container that does not fit in the cell, is no wider than the particle or whose
+    walls do not fit in memory (``container`` with ``cell``, the particle and ``count``); a rough
+    floor too dense to lay on the cell (``floor`` with ``cell``); a source outside the cell or
+    the container (``source`` with ``cell``, ``container`` and the particle). A value that fails
+    with the first values of the other keys is refused up front, as every bad combination was
+    when all cases were made first. Checking every combination up front would mean making every
+    case, or repeating those checks of `Config` here, where they would drift apart.
     """
 
     def __init__(self, blocks: list[tuple[str, tuple[list, list]]], files: SpecFiles) -> None:
         self._count = _check_case_count(blocks)
         self._blocks, self._files = blocks, files
-        self._first = [case_of(where, dict(zip(keys, (values[0] for values in lists))), files)
-                       for where, (keys, lists) in blocks]
+        self._first = [_validated_block(where, keys, lists, files) for where, (keys, lists) in blocks]
 
     def __len__(self) -> int:
         return self._count
@@ -160,6 +175,17 @@ class Sweep:
             return case_of(where, values, self._files)
         except ConfigError as error:
             return invalid_case(where, values, error)
+
+
+def _validated_block(where: str, keys: list, lists: list, files: SpecFiles) -> Case:
+    """A block's first case, after every other value of each list has been validated in the case
+    that differs from the first in that key only (a `ConfigError` for the first bad one)."""
+    first = [values[0] for values in lists]
+    case = case_of(where, dict(zip(keys, first)), files)
+    for index, values in enumerate(lists):
+        for value in values[1:]:
+            case_of(where, dict(zip(keys, first[:index] + [value] + first[index + 1:])), files)
+    return case
 
 
 def _check_case_count(swept: list[tuple[str, tuple[list, list]]]) -> int:

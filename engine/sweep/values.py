@@ -49,7 +49,7 @@ def case_of(where: str, values: dict, files: SpecFiles) -> Case:
         allowed = allowed or (error.allowed if error else "")
         return ConfigError(f"{where}.{key}", values.get(key), allowed)
 
-    particle = _particle(where, values, files)
+    particle = files.particle(where, values)
     size, size_identity = None, None
     if "size" in values:
         size, size_identity = files.size(where, values["size"])
@@ -231,7 +231,8 @@ def _cell(where: str, value) -> Cell:
 
 class SpecFiles:
     """Custom cluster, mesh, size table and boundary files, read (and meshes converted) once each,
-    relative to the spec's folder."""
+    relative to the spec's folder; and each particle built once (the cases of one particle, e.g.
+    its seeds, share it)."""
 
     def __init__(self, base: Path) -> None:
         self.base = base
@@ -240,6 +241,14 @@ class SpecFiles:
         self.meshes: dict[tuple, tuple] = {}
         self.sizes: dict[str, tuple] = {}
         self.mixtures: dict[str, tuple] = {}
+        self.particles: dict[str, _Particle] = {}
+
+    def particle(self, where: str, values: dict) -> _Particle:
+        """The particle of a combination of values (`_particle`), made once per particle and n."""
+        key = json.dumps([values.get(name) for name in (*PARTICLE_KEYS, "n")], sort_keys=True, default=repr)
+        if key not in self.particles:
+            self.particles[key] = _particle(where, values, self)
+        return self.particles[key]
 
     def _path(self, where: str, key: str, value) -> Path:
         if not isinstance(value, str) or not value:
