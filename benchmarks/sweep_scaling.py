@@ -1,6 +1,6 @@
 """Scaling of `sdbd sweep`: a 16-case sweep on 1 and 2 local workers, and the per-case overheads.
 
-    python benchmarks/sweep_scaling.py [--repeats 3] [--count 800] [--expansion-only]
+    python benchmarks/sweep_scaling.py [--repeats 3] [--count 800] [--expansion-only | --first-submission CASES]
 
 Each repeat runs the same 16 cases (spiky n = 3, COUNT particles, seeds 1-16, 1200 x 1200 cell)
 into a fresh folder with 1 and then 2 workers (interleaved, so the load of a shared machine hits
@@ -23,7 +23,12 @@ both alike) and reports, as median (min, max):
 - the expansion of a spec of 100 and of 10 000 cases (seeds of one sphere case): the time and
   the Python memory peak until its first case is made, which is what the sweep does before its
   first submission (the same for both: the cases are made as they are submitted), and until all
-  are made (``--expansion-only``: this alone, without a cluster).
+  are made (``--expansion-only``: this alone, without a cluster);
+- ``--first-submission CASES`` alone: `run_sweep` of a CASES-seed spec of a one-sphere case, the
+  spec read from its file, up to its first submission (a stand-in client, no cluster: the
+  cluster's start does not depend on the number of cases); run it under ``/usr/bin/time -v``
+  for the elapsed time and maximum RSS to the first case submitted, e.g.
+  ``/usr/bin/time -v python benchmarks/sweep_scaling.py --first-submission 10000``.
 """
 
 from __future__ import annotations
@@ -134,12 +139,54 @@ def print_expansion() -> None:
               f"all {cases} in {every:.2f} s")
 
 
+class _StopAtFirstSubmission:
+    """A stand-in for the Dask client: no workers; the first submission prints the seconds since
+    `run_sweep` was called and the process's peak RSS, then exits."""
+
+    dashboard_link = "none"
+
+    def __init__(self) -> None:
+        self.called = time.perf_counter()
+
+    def register_plugin(self, plugin) -> None:
+        pass
+
+    def run(self, function) -> dict:
+        return {}
+
+    def submit(self, *args, **kwargs):
+        import resource
+
+        now = time.perf_counter()
+        rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+        print(f"first case submitted {now - self.called:.2f} s after run_sweep was called; peak RSS {rss:.0f} MiB",
+              flush=True)
+        os._exit(0)
+
+
+def first_submission(cases: int) -> None:
+    """Run ``sdbd sweep``'s `run_sweep` on a spec of ``cases`` seeds of a one-sphere case up to
+    its first submission (`_StopAtFirstSubmission`); under ``/usr/bin/time -v`` the elapsed time
+    and maximum resident set size are those to the first case submitted."""
+    from sdbd.sweep import runner
+
+    runner.as_completed = list  # no cluster: nothing ever completes (the first submission exits)
+    with tempfile.TemporaryDirectory() as folder:
+        spec = Path(folder) / "seeds.toml"
+        spec.write_text(f'[grid]\nshape = "sphere"\ncount = 1\nseed = {{first = 0, last = {cases - 1}}}\n')
+        run_sweep(spec, Path(folder) / "out", client=_StopAtFirstSubmission(), progress=False, echo=lambda t: None)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--count", type=int, default=800, help="particles per case (default 800)")
     parser.add_argument("--expansion-only", action="store_true", help="only the expansion of 100 and 10 000 cases")
+    parser.add_argument("--first-submission", type=int, metavar="CASES",
+                        help="only the time and peak memory to the first submission of a CASES-seed sweep")
     args = parser.parse_args()
+    if args.first_submission:
+        return first_submission(args.first_submission)
     print_expansion()
     if args.expansion_only:
         return
