@@ -729,14 +729,17 @@ def resume_case(rng: random.Random, folder: Path, index: int) -> str:
 
 STOP_BACKLOG = 200
 STOP_CHUNK = 8
-STOP_SHAPES = {"sphere": ("0", 1, (1200, 2400)), "spiky": ("1", 13, (100, 300)), "cube": ("2", 8, (150, 400)),
+STOP_SHAPES = {"sphere": ("0", 1, (1200, 2400)), "spiky": ("1", 13, (100, 300)), "cube": ("2", 26, (150, 400)),
                "rod": ("rod:aspect=3", 5, (400, 800))}
 
 
 def stop_case(rng: random.Random, folder: Path, index: int) -> str:
-    """Stop (SIGTERM) after a random number of chunks: the spheres formatted and the spheres whose
-    overlaps are counted after the stop must stay within the writer's backlog and the last chunks,
-    and the outputs must hold whole particles; before, the whole pile was formatted and counted."""
+    """Stop (SIGTERM) once the pile holds a random 30-70 % of its spheres: the spheres formatted
+    and the spheres whose overlaps are counted after the stop must stay within the writer's
+    backlog and the last chunks, and the outputs must hold whole particles; before, the whole pile
+    was formatted and counted. The stop follows the pile, not the number of kernel calls: before
+    issue 18 the chunks doubled up to 4096 particles, so a count of calls was never reached and
+    every case ended before its stop."""
     import sdbd.deposition
     import sdbd.packing_files
     import sdbd.pile
@@ -744,16 +747,14 @@ def stop_case(rng: random.Random, folder: Path, index: int) -> str:
     shape = rng.choice(sorted(STOP_SHAPES))
     particle, spheres, counts = STOP_SHAPES[shape]
     count = rng.randint(*counts)
-    after_chunks = rng.randint(40, 120)
+    stop_at = int(rng.uniform(0.3, 0.7) * count * spheres)  # the pile's spheres that trigger the stop
     stopped: list[int] = []  # the pile's spheres when the stop was sent
     work = {"formatted": 0, "counted": 0}
     real_run = sdbd.deposition.Deposition.run
-    calls = [0]
 
     def run(self, *args, **kwargs):
         result = real_run(self, *args, **kwargs)
-        calls[0] += 1
-        if calls[0] == after_chunks:
+        if not stopped and self.pile.count >= stop_at:
             stopped.append(self.pile.count)
             os.kill(os.getpid(), signal.SIGTERM)  # handled in the main thread: the command's stop
         return result
