@@ -67,7 +67,7 @@ def case_mtimes(out: Path) -> dict[str, int]:
 
 
 def test_grid_expands_to_the_product_with_seeds_adjacent(tmp_path):
-    cases = load_spec(write_spec(tmp_path))
+    cases = list(load_spec(write_spec(tmp_path)))
     assert len(cases) == 12
     assert [c.parameters["seed"] for c in cases[:3]] == [1, 2, 3]
     assert {c.parameters["shape"] for c in cases} == {"sphere", "spiky"}
@@ -75,7 +75,9 @@ def test_grid_expands_to_the_product_with_seeds_adjacent(tmp_path):
 
 
 def test_particle_numbers_ranges_and_the_n_that_spheres_ignore():
-    cases = expand({"grid": {"shape": [0, 1, "2"], "n": [2, 3], "seed": {"first": 1, "last": 5, "step": 2}, "count": 5}})
+    sweep = expand({"grid": {"shape": [0, 1, "2"], "n": [2, 3], "seed": {"first": 1, "last": 5, "step": 2}, "count": 5}})
+    assert len(sweep) == 3 * 2 * 3  # the combinations, counted before any case is made
+    cases = list(sweep)
     # sphere ignores n: its two n give one case per seed; spiky and cube 2 each
     assert len(cases) == (1 + 2 + 2) * 3
     assert {c.parameters["shape"] for c in cases} == {"sphere", "spiky", "cube"}
@@ -89,21 +91,21 @@ def test_particle_numbers_ranges_and_the_n_that_spheres_ignore():
 
 def test_cases_blocks_defaults_and_a_custom_cluster(tmp_path):
     (tmp_path / "dimer.txt").write_text("0 0 0 30\n60 0 0 30\n")
-    cases = expand(
+    cases = list(expand(
         {
             "defaults": {"count": 7, "seed": [1, 2]},
             "grid": {"shape": "spiky", "n": [2, 3]},
             "cases": [{"custom": "dimer.txt", "dphi": 0.02}],
         },
         tmp_path,
-    )
+    ))
     assert len(cases) == 2 * 2 + 2
     custom = [c for c in cases if c.parameters["custom"]]
     assert {c.parameters["shape"] for c in custom} == {"dimer"} and all(c.config.count == 7 for c in cases)
     assert custom[0].config.shape.radii.tolist() == [30.0, 30.0]
     # the identity holds the file's content, not its name: an edited file is another case
     (tmp_path / "dimer.txt").write_text("0 0 0 30\n61 0 0 30\n")
-    again = expand({"cases": [{"custom": "dimer.txt", "dphi": 0.02, "count": 7}]}, tmp_path)
+    again = list(expand({"cases": [{"custom": "dimer.txt", "dphi": 0.02, "count": 7}]}, tmp_path))
     assert again[0].folder != custom[0].folder
 
 
@@ -149,6 +151,113 @@ def test_bad_spec_on_the_command_line_is_one_line_and_exit_2(tmp_path, capsys, t
     (tmp_path / "broken.toml").write_text("[grid\n")
     tools.assert_clean_error(sweep(tmp_path / "broken.toml"), "broken.toml", "TOML")
     tools.assert_clean_error(sweep(tmp_path / "missing.toml"), "missing.toml")
+
+
+def counting_case_of(monkeypatch) -> list:
+    """Count the cases made (`case_of` calls) from here on."""
+    from sdbd.sweep import spec as sweep_spec
+
+    made: list = []
+    real = sweep_spec.case_of
+    monkeypatch.setattr(sweep_spec, "case_of", lambda *args: made.append(1) or real(*args))
+    return made
+
+
+def test_the_cases_are_made_as_they_are_iterated(monkeypatch):
+    """A 10 000-case spec makes each seed's case once to validate it and keeps none of them but
+    the first; iterating it then makes one case per step."""
+    made = counting_case_of(monkeypatch)
+    sweep = expand({"grid": {"shape": "sphere", "count": 2, "seed": {"first": 0, "last": 9999}}})
+    assert len(sweep) == 10_000 and len(made) == 10_000
+    stream = iter(sweep)
+    assert [next(stream).parameters["seed"] for _ in range(3)] == [0, 1, 2]
+    assert len(made) == 10_000 + 2  # the first case is kept from the validation
+
+
+def test_validation_makes_the_sum_of_the_list_lengths_not_their_product(monkeypatch):
+    """A 100 x 100 grid is validated by 1 + 99 + 99 cases (each value in the first case), not by
+    its 10 000 combinations."""
+    made = counting_case_of(monkeypatch)
+    sweep = expand({"grid": {"shape": "sphere", "count": {"first": 1, "last": 100}, "seed": {"first": 0, "last": 99}}})
+    assert len(sweep) == 10_000 and len(made) == 199
+
+
+def test_an_expanded_sweep_holds_no_more_than_its_first_cases():
+    """Validating 10 000 cases keeps none of them: the sweep holds a few hundred kB (its values,
+    the first case, the particle), where a list of its cases holds tens of MB."""
+    import gc
+    import tracemalloc
+
+    spec = {"grid": {"shape": "spiky", "count": 2, "seed": {"first": 0, "last": 9999}}}
+    gc.collect()
+    tracemalloc.start()
+    sweep = expand(spec)
+    gc.collect()
+    held, _ = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    assert len(sweep) == 10_000 and held < 2_000_000, held
+
+
+@pytest.mark.parametrize(
+    "spec, named",
+    [
+        ('dphi = [0.01, 2.0, 0.03]\nseed = 1', ["grid.dphi", "2.0", "pi/2"]),  # the middle of a list
+        ('dphi = [0.01, 0.03, "fast"]\nseed = 1', ["grid.dphi", "fast", "pi/2"]),  # its end
+        ('dphi = [0.01, 0.03]\nseed = [1, 2, -1]', ["grid.seed", "-1", "[0, 2**32)"]),  # a grid's second axis
+        ('seed = 1\n[[cases]]\nshape = "sphere"\n[[cases]]\nshape = "sphere"\ncount = [5, 0]',
+         ["cases[1].count", "0", ">= 1"]),  # a later block
+        ('seed = [1, 2]\n[[cases]]\nshape = ["sphere", "blob"]', ["cases[0].shape", "blob", "one of"]),
+    ],
+)
+def test_a_bad_value_anywhere_is_refused_before_any_case_runs(tmp_path, capsys, tools, spec, named):
+    """Every value is validated up front, wherever it stands in its list or in which block: exit 2,
+    one line naming the block, the key, the value and what is allowed, and no folder written."""
+    path = write_spec(tmp_path, f'[grid]\nshape = "sphere"\ncount = 5\ncell = 900\n{spec}\n')
+    assert main(["sweep", str(path), "--out", str(tmp_path / "out")]) == 2
+    tools.assert_clean_error(capsys.readouterr().err, *named)
+    assert not (tmp_path / "out").exists()
+
+
+def test_only_a_combination_of_values_each_valid_alone_is_a_failed_case():
+    """A cell of 500 holds a sphere and a spiky particle fits a cell of 3000, so each value passes
+    the up-front validation; the spiky particle in the cell of 500 is an invalid case (no
+    `Config`) whose error names the block, the key, the value and what is allowed, which the
+    runner records as failed."""
+    cases = list(expand({"grid": {"shape": ["sphere", "spiky"], "cell": [3000, 500], "count": 5}}))
+    assert [case.config is None for case in cases] == [False, False, False, True]
+    bad = cases[-1]
+    assert "grid.cell" in bad.error and "500" in bad.error and "wider" in bad.error and bad.parameters == {}
+    assert bad.folder.startswith("invalid_grid_") and len({case.folder for case in cases}) == 4
+
+
+@pytest.mark.slow
+def test_no_more_than_a_batch_of_cases_is_made_before_the_first_submission(tmp_path, monkeypatch, warm_numba):
+    """With `SUBMITTED_AHEAD` = 4, the first case is submitted after at most 4 of the 63 cases
+    are made by the runner (an eager list makes all 63 first); a combination that is not a valid
+    case is recorded as a failed case with its error."""
+    from distributed import Client, LocalCluster
+
+    from sdbd.sweep import runner
+    from sdbd.sweep.spec import Sweep
+
+    monkeypatch.setattr(runner, "SUBMITTED_AHEAD", 4)
+    spec = {"grid": {"shape": "sphere", "count": 1, "cell": 900, "seed": {"first": 1, "last": 59}},
+            "cases": [{"shape": ["sphere", "spiky"], "count": 1, "cell": [900, 500], "seed": 60}]}
+    sweep = expand(spec)
+    made: list = []  # the cases made as the sweep is iterated (all but each block's first)
+    real = Sweep._case
+    monkeypatch.setattr(Sweep, "_case", lambda self, *args: made.append(1) or real(self, *args))
+    made_at_first_submission = []
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+        with Client(cluster) as client:
+            submit = client.submit
+            monkeypatch.setattr(client, "submit", lambda *a, **k: made_at_first_submission.append(len(made))
+                                or submit(*a, **k))
+            table = runner.run_sweep(sweep, tmp_path / "out", client=client, progress=False, echo=lambda t: None)
+    assert made_at_first_submission[0] <= 4, made_at_first_submission[:3]
+    assert len(made) == 63 - 2 and len(made_at_first_submission) == 62
+    assert list(table["status"]) == ["done"] * 62 + ["failed"]
+    assert "cases[0].cell" in table["error"].iloc[-1] and "500" in table["error"].iloc[-1]
 
 
 # ---- a sweep on the local cluster ----------------------------------------------------------------
@@ -326,7 +435,6 @@ def test_sigkill_mid_sweep_then_resume_recomputes_only_what_is_missing(tmp_path,
     result = tools.run(["sweep", spec, "--out", out, "--workers", "2"], tmp_path)
     assert result.returncode == 0, result.stderr
     rerun = len(survivors) - 1
-    assert f"{rerun} of 16 cases already complete" in result.stderr
     assert f"16 cases: {16 - rerun} run, {rerun} already complete, 0 failed" in result.stderr
     table = pd.read_csv(out / "results.csv")
     assert len(table) == 16 and (table["status"] == "done").all()
@@ -368,7 +476,7 @@ def test_ctrl_c_stops_the_sweep_cleanly_and_writes_the_table_of_what_finished(tm
 @pytest.mark.slow  # a sweep command
 def test_a_folder_of_other_parameters_under_a_case_name_is_an_error(tmp_path, tools):
     spec = write_spec(tmp_path, '[grid]\nshape = "sphere"\ncount = 3\n')
-    case = load_spec(spec)[0]
+    case = next(iter(load_spec(spec)))
     folder = tmp_path / "out" / "cases" / case.folder
     folder.mkdir(parents=True)
     (folder / "case.json").write_text(json.dumps({"status": "done", "identity": {"count": 4}}))
@@ -415,7 +523,7 @@ def test_a_failing_case_is_recorded_with_its_error_and_the_others_are_done(tmp_p
         with Client(cluster) as client:
             table = run_sweep(spec, tmp_path / "out", client=client, progress=False, echo=messages.append)
     assert table["status"].tolist() == ["done", "done", "done"]
-    assert "2 of 3 cases already complete" in "\n".join(messages)
+    assert "3 cases: 1 run, 2 already complete, 0 failed" in messages[-1]
 
 
 class DieOnSeed2(WorkerPlugin):
@@ -520,7 +628,7 @@ def sweep_in_process(spec: dict, base: Path, out: Path) -> pd.DataFrame:
 
 def test_library_shapes_mixtures_and_sizes_expand_with_their_own_columns(tmp_path):
     (tmp_path / "sizes.txt").write_text("0.9 0.5\n1.1 0.5\n")
-    cases = expand(
+    cases = list(expand(
         {
             "defaults": {"count": 5},
             "grid": {"shape": ["rod:aspect=4", "rod"], "n": [2, 3]},  # rods ignore n: one case each
@@ -533,7 +641,7 @@ def test_library_shapes_mixtures_and_sizes_expand_with_their_own_columns(tmp_pat
             ],
         },
         tmp_path,
-    )
+    ))
     assert [c.parameters["shape"] for c in cases] == ["rod:aspect=4", "rod", "mixture", "mixture", "sphere", "sphere"]
     assert cases[0].config.shape.name == "rod" and cases[0].parameters["n"] is None
     assert len(cases[0].config.shape.radii) != len(cases[1].config.shape.radii)  # aspect 4 is longer
@@ -548,9 +656,9 @@ def test_library_shapes_mixtures_and_sizes_expand_with_their_own_columns(tmp_pat
     assert all(len(c.folder) <= 200 and "/" not in c.folder and " " not in c.folder for c in cases)
     # a size table's content is the identity, not its name
     (tmp_path / "sizes.txt").write_text("0.8 0.5\n1.2 0.5\n")
-    again = expand({"cases": [{"shape": "sphere", "size": "table(sizes.txt)", "count": 5}]}, tmp_path)
+    again = list(expand({"cases": [{"shape": "sphere", "size": "table(sizes.txt)", "count": 5}]}, tmp_path))
     assert again[0].folder != cases[5].folder
-    table = build_table(cases, {})
+    table = build_table([(case.parameters, case.folder) for case in cases], {})
     assert table["species"].tolist()[2] == "spiky:n=3 0.5; cube:n=3 0.5"
     assert table["size"].tolist()[4] == "lognormal(1,0.2)" and pd.isna(table["mesh"]).all()
 
@@ -604,12 +712,12 @@ def test_a_mesh_case_equals_sdbd_deposit_mesh_and_its_identity_is_the_file_and_o
     options = ["--mesh", str(tmp_path / "capsule.stl"), "--resolution", "30", "--spheres", "4"]
     expected = deposit_with(tmp_path / "deposit", "1", options, monkeypatch, capsys)
     assert (tmp_path / "out" / row["folder"] / "positions").read_bytes() == expected
-    case = expand(spec, tmp_path)[0]
+    case = next(iter(expand(spec, tmp_path)))
     assert row["folder"] == f"cases/{case.folder}" and len(case.config.shape.radii) == 4
-    other_options = expand({"cases": [{"mesh": {**mesh, "spheres": 3}, "count": 30, "cell": 900}]}, tmp_path)[0]
+    other_options = next(iter(expand({"cases": [{"mesh": {**mesh, "spheres": 3}, "count": 30, "cell": 900}]}, tmp_path)))
     assert other_options.folder != case.folder
     trimesh.creation.capsule(height=90, radius=30).export(tmp_path / "capsule.stl")  # same name, other content
-    assert expand(spec, tmp_path)[0].folder != case.folder
+    assert next(iter(expand(spec, tmp_path))).folder != case.folder
 
 
 @pytest.mark.parametrize(
