@@ -43,7 +43,7 @@ from . import surroundings
 #: Height above the pile's top at which the lowest sphere of a new particle starts falling.
 DROP_CLEARANCE = 10.0
 #: Particles per thread in a round of the speculative kernel (`sdbd.descent.speculative`).
-WINDOW_PER_THREAD = 4
+WINDOW_PER_THREAD = 8
 
 
 class ContainerOverflow(RuntimeError):

@@ -64,6 +64,7 @@ def test_deposited_leaves_out_fixed_spheres():
     assert deposited(packing).n_spheres == 1 and deposited(packing).n_particles == 1
 
 
+@pytest.mark.slow  # 5.5 s; the quick lane keeps under 3 min
 def test_analyze_a_container_pile(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     (tmp_path / "input").write_text("nx: 8\nny: 8\ndx: 120\ndy: 120\n")

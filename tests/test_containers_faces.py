@@ -97,12 +97,12 @@ def test_overflow_writes_what_settled(tmp_path, monkeypatch, capsys):
 def test_sweep_keys(tmp_path):
     spec = {"grid": {"shape": "sphere", "count": 20, "cell": 960, "container": ["cylinder:diameter=500", "box:lx=400,ly=300"],
                      "floor": "rough", "source": "uniform", "seed": 1}}
-    cases = load_spec(spec, tmp_path)
+    cases = list(load_spec(spec, tmp_path))
     assert [c.config.container.kind for c in cases] == ["cylinder", "box"]
     assert all(c.config.floor.kind == "rough" and c.config.source is None for c in cases)
     assert cases[0].parameters["container"] == "cylinder:diameter=500.0" and "source" not in cases[0].parameters
     assert cases[0].folder != cases[1].folder and "cylinder" in cases[0].folder
-    plain = load_spec({"grid": {"shape": "sphere", "count": 20, "cell": 960, "seed": 1}}, tmp_path)[0]
+    plain = next(iter(load_spec({"grid": {"shape": "sphere", "count": 20, "cell": 960, "seed": 1}}, tmp_path)))
     assert "container" not in plain.identity  # earlier cases keep their identity
     with pytest.raises(ConfigError) as raised:
         load_spec({"grid": {"shape": "sphere", "container": "cylinder:diameter=5000"}}, tmp_path)

@@ -182,6 +182,7 @@ def test_validation_makes_the_sum_of_the_list_lengths_not_their_product(monkeypa
     assert len(sweep) == 10_000 and len(made) == 199
 
 
+@pytest.mark.slow  # 12 s; the quick lane keeps under 3 min
 def test_an_expanded_sweep_holds_no_more_than_its_first_cases():
     """Validating 10 000 cases keeps none of them: the sweep holds a few hundred kB (its values,
     the first case, the particle), where a list of its cases holds tens of MB."""
