@@ -935,10 +935,7 @@ def test_family_sample(family, tmp_path_factory, warm_numba):
 
 
 @pytest.mark.slow
-@pytest.mark.fuzz
-@pytest.mark.timeout(3600)
 @pytest.mark.parametrize("family", sorted(FAMILIES))
 def test_family(family, tmp_path_factory, warm_numba):
-    """Every case of each family: on request (``-m fuzz``), as they take longer than the whole
-    suite's budget."""
+    """Every case of each family (the 511 after the samples took 21 s in all)."""
     _family(family, range(QUICK_CASES, FAMILIES[family][1]), tmp_path_factory)
