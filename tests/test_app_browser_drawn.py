@@ -178,7 +178,7 @@ def test_an_uploaded_particle_is_visible_in_every_preset(browser, finished, tmp_
             app.camera.preset(client, preset)
             wait_for(lambda: np.allclose(client.camera.position, app.camera.view(preset, app.camera.window(client)).position,
                                          atol=1e-3), timeout=60)
-            image = seen(client)
+            image = seen(client, width=900)  # the preview is small: at 450 wide it was 28-40 pixels
             Image.fromarray(image).save(tmp_path / f"preview-{preset}.png")  # to look at
             assert preview_pixels(image) > 30, preset
     finally:
