@@ -813,6 +813,27 @@ def stop_case(rng: random.Random, folder: Path, index: int) -> str:
 SIZE_VALUES = ["1", "2", "3", "10", "60", "100", "1e3", "1e4", "1e7", "1e300", "1e308", "5000", "10001"]
 
 
+def _load_spec_bounded(folder: Path, what: str):
+    """`load_spec` of ``folder/s.toml`` under tracemalloc and the case guard: ``(cases, '')``, or
+    ``(None, '')`` for a refusal within 32 MiB, or ``(None, what broke)`` naming ``what``."""
+    import tracemalloc
+
+    from sdbd.errors import ConfigError
+    from sdbd.sweep.spec import load_spec
+
+    tracemalloc.start()
+    try:
+        with _guarded():
+            return load_spec(folder / "s.toml"), ""
+    except ConfigError:
+        peak = tracemalloc.get_traced_memory()[1]
+        return None, "" if peak < 2**25 else f"{what}: refused after {peak / 2**20:.0f} MiB"
+    except BaseException as error:  # noqa: BLE001
+        return None, f"{what}: {type(error).__name__}: {str(error)[:200]}"
+    finally:
+        tracemalloc.stop()
+
+
 def sizes_case(rng: random.Random, folder: Path, index: int) -> str:
     """A library shape of random parameters through a random face, or a sweep of a random
     number of cases, or a mesh at a random resolution: refused at once (exit 2 naming the limit)
@@ -833,21 +854,7 @@ def sizes_case(rng: random.Random, folder: Path, index: int) -> str:
                 "species": ["deposit", "0.01", "1", "3", "1", "2", "1", "t", "--species", spec, "1", "--quiet"],
                 "shape": ["shape", spec, "--out", "c.txt"], "sweep": ["sweep", "s.toml", "--out", "o"]}[face]
         if face == "sweep":  # only what load_spec checks: running the sweep's cases starts a cluster
-            from sdbd.errors import ConfigError
-            from sdbd.sweep.spec import load_spec
-
-            tracemalloc.start()
-            try:
-                with _guarded():
-                    load_spec(folder / "s.toml")
-                return ""
-            except ConfigError:
-                peak = tracemalloc.get_traced_memory()[1]
-                return "" if peak < 2**25 else f"load_spec of shape {spec}: refused after {peak / 2**20:.0f} MiB"
-            except BaseException as error:  # noqa: BLE001
-                return f"load_spec of shape {spec}: {type(error).__name__}: {str(error)[:200]}"
-            finally:
-                tracemalloc.stop()
+            return _load_spec_bounded(folder, f"load_spec of shape {spec}")[1]
     elif kind == "sweep":
         ranges = {key: rng.choice(["{first = 1, last = %d}" % rng.choice([3, 99, 10_000, 10_001, 10**6]),
                                    "{first = 0.01, last = 0.1, num = %d}" % rng.choice([2, 100, 10_001, 10**8])])
@@ -856,21 +863,10 @@ def sizes_case(rng: random.Random, folder: Path, index: int) -> str:
                   for key, value in ranges.items()}
         (folder / "s.toml").write_text('[grid]\nshape = "sphere"\ncount = 2\n'
                                        + "".join(f"{key} = {value}\n" for key, value in ranges.items()))
-        from sdbd.errors import ConfigError
-        from sdbd.sweep.spec import load_spec
-
-        tracemalloc.start()
-        try:
-            with _guarded():
-                cases = load_spec(folder / "s.toml")
-            return "" if len(cases) <= 10_000 else f"{len(cases)} cases expanded"
-        except ConfigError:
-            peak = tracemalloc.get_traced_memory()[1]
-            return "" if peak < 2**25 else f"sweep {ranges}: refused after {peak / 2**20:.0f} MiB"
-        except BaseException as error:  # noqa: BLE001
-            return f"sweep {ranges}: {type(error).__name__}: {str(error)[:200]}"
-        finally:
-            tracemalloc.stop()
+        cases, problem = _load_spec_bounded(folder, f"sweep {ranges}")
+        if cases is None:
+            return problem
+        return "" if len(cases) <= 10_000 else f"{len(cases)} cases expanded"
     else:
         import trimesh
 
