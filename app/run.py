@@ -30,10 +30,12 @@ log = logging.getLogger("sdbd.app")
 
 #: WebGL renderers without a GPU.
 SOFTWARE_RENDERER = re.compile(r"swiftshader|llvmpipe|softpipe|software", re.IGNORECASE)
-#: Spheres drawn as meshes at most once a browser without a GPU is connected (measured with
-#: benchmarks/app_scale.py: SwiftShader draws 10^6 spheres as points in 18 s, with 50 000 of
-#: them as meshes in 43 s).
-SOFTWARE_SPHERE_BUDGET = 12_000
+#: Spheres drawn as meshes at most once a browser without a GPU is connected: none; sphere
+#: points look the same (static/view.js). Measured with benchmarks/app_scale.py (SwiftShader, 800 x 600, 10^5
+#: spheres): a mesh costs ~66 us of a frame whatever the resolution (its triangles), a sphere
+#: point ~7.5 us at full resolution and less at a lower pixel ratio, which static/view.js
+#: lowers to keep a frame near 0.2 s.
+SOFTWARE_SPHERE_BUDGET = 0
 #: At most this many status refreshes a second (unless forced).
 STATUS_RATE = 4.0
 
@@ -196,7 +198,7 @@ class RunControl:
 
     def browser_renderer(self, renderer: str, client=None) -> None:
         """A browser said which WebGL renderer it draws with: without a GPU, draw at most
-        `SOFTWARE_SPHERE_BUDGET` spheres in full detail (the scene is shared: for every browser)."""
+        `SOFTWARE_SPHERE_BUDGET` spheres as meshes (the scene is shared: for every browser)."""
         log.info("browser %s renders with %s", getattr(client, "client_id", "?"), renderer)
         streamer = self.pile.streamer
         budget = streamer.sphere_budget
@@ -206,8 +208,8 @@ class RunControl:
         self.gui.set_sphere_budget(SOFTWARE_SPHERE_BUDGET)
         streamer.flush()
         self.gui.notify(
-            client, "No GPU", f"This browser draws in software: at most {SOFTWARE_SPHERE_BUDGET:,} "
-            "spheres are drawn in full detail, older ones coarser (View and export).")
+            client, "No GPU", "This browser draws in software: spheres as shaded points, "
+            "at a lower resolution while the view changes.")
 
     def load_custom_shape(self, name: str, content: bytes) -> None:
         """A cluster file or a mesh becomes the particle; it is shown beside the cell (a mesh:

@@ -15,6 +15,7 @@ cell before it is deposited.
 
 from __future__ import annotations
 
+import json
 import threading
 from dataclasses import dataclass, field
 
@@ -205,8 +206,9 @@ class StreamStats:
 #: Radius classes of a chunk drawn as sphere points: one point size per class, so a sphere's
 #: drawn radius is within this fraction of its own.
 RADIUS_CLASS_WIDTH = 0.02
-#: The marker in the node names of sphere points: static/spheres.js draws them as lit spheres
-#: (each point's normal and depth computed per pixel), the look of the meshes.
+#: The marker in the node names of sphere points: static/view.js draws them as lit spheres
+#: (each point's normal and depth computed per pixel), the look of the meshes; the name ends
+#: in ``_r`` and the spheres' radius in scene units, which the script reads.
 SPHERES_MARKER = "_spheres_"
 
 
@@ -245,6 +247,10 @@ class SphereStreamer:
     chunk_size : spheres per chunk (the most one update resends).
     sphere_budget : spheres drawn as meshes at most (None: all); older chunks are sphere points.
     unit : scene units per engine unit.
+    script : runs JavaScript in every browser (`sdbd.app.gui.run_javascript` bound to the
+        server): the opacity of the sphere points, which viser's point clouds do not have, is
+        set through static/view.js. Without it, sphere points are hidden while the pile is
+        ghosted.
     """
 
     def __init__(
@@ -258,6 +264,7 @@ class SphereStreamer:
         subdivisions: int = 1,
         sphere_budget: int | None = SPHERE_BUDGET,
         unit: float = UNIT,
+        script=None,
     ) -> None:
         if chunk_size < 1:
             raise ValueError("chunk_size must be >= 1")
@@ -268,6 +275,7 @@ class SphereStreamer:
         self.lod = lod
         self.sphere_budget = sphere_budget
         self.unit = float(unit)
+        self.script = script
         self.vertices, self.faces = unit_sphere(subdivisions)
         self.colouring = Colouring()
         self.stats = StreamStats()
@@ -378,15 +386,18 @@ class SphereStreamer:
             self.recolour()
 
     def set_opacity(self, opacity: float | None) -> None:
-        """Draw the mesh chunks with ``opacity`` (None: opaque), e.g. a ghosted pile; the chunks
-        of sphere points (no opacity of their own) are hidden meanwhile. Sent at once (one small
-        message per chunk)."""
+        """Draw the spheres with ``opacity`` (None: opaque), e.g. a ghosted pile: the mesh chunks'
+        own opacity, and the sphere points' through `script` (without it, they are hidden
+        meanwhile). Sent at once (one small message per chunk)."""
         with self._flush_lock, self._lock:
             self._opacity = opacity
+            if self.script is not None:
+                self.script("window.__sdbdView && window.__sdbdView.setOpacity("
+                            f"{json.dumps(self.name + '/')}, {1.0 if opacity is None else float(opacity)});")
             for chunk in self._chunks:
                 for handle in chunk.handles:
                     if chunk.impostors:
-                        handle.visible = opacity is None and chunk.visible and not self._hidden
+                        handle.visible = self._shown(chunk) and chunk.visible
                     else:
                         handle.opacity = opacity
 
@@ -396,8 +407,7 @@ class SphereStreamer:
             self._hidden = bool(hidden)
             for chunk in self._chunks:
                 for handle in chunk.handles:
-                    handle.visible = chunk.visible and not self._hidden and not (
-                        chunk.impostors and self._opacity is not None)
+                    handle.visible = chunk.visible and self._shown(chunk)
 
     def pick(self, origin, direction) -> int | None:
         """Index of the first shown sphere the ray ``origin + s direction`` (s > 0, scene units)
@@ -432,7 +442,7 @@ class SphereStreamer:
     def _collect(self):
         work = []
         n = self._count if self._limit is None else min(self._count, self._limit)
-        meshes = len(self._chunks) if self.sphere_budget is None else max(1, -(-self.sphere_budget // self.chunk_size))
+        meshes = len(self._chunks) if self.sphere_budget is None else -(-self.sphere_budget // self.chunk_size)
         first_mesh = len(self._chunks) - meshes  # chunks before it are drawn as sphere points
         for index, chunk in enumerate(self._chunks):
             a = chunk.start
@@ -468,7 +478,8 @@ class SphereStreamer:
         chunk.handles, chunk.classes = [], []
 
     def _shown(self, chunk: _Chunk) -> bool:
-        return not self._hidden and not (chunk.impostors and self._opacity is not None)
+        ghosted_points = chunk.impostors and self._opacity is not None and self.script is None
+        return not self._hidden and not ghosted_points
 
     def _send(self, index, chunk, arrays, colours_only, visible) -> None:
         if not visible:
@@ -536,7 +547,7 @@ class SphereStreamer:
         with self.server.atomic():
             for k, (radius, members) in enumerate(radius_classes(radii)):
                 chunk.handles.append(self.server.scene.add_point_cloud(
-                    f"{self.name}/chunk_{index:04d}{SPHERES_MARKER}{k}", points=centres[members],
+                    f"{self.name}/chunk_{index:04d}{SPHERES_MARKER}{k}_r{radius:.9g}", points=centres[members],
                     colors=colours[members], point_size=radius, point_shape="circle",
                     precision="float32", visible=self._shown(chunk)))
                 chunk.classes.append(members)

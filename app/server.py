@@ -30,7 +30,7 @@ from sdbd import ConfigError
 from . import export
 from .analyst import Analyst
 from .camera import CameraControl
-from .gui import Actions, Gui
+from .gui import Actions, Gui, run_javascript
 from .pile_view import OpenedPile, PileView
 from .replay_control import ReplayControl
 from .run import RunControl
@@ -98,7 +98,7 @@ class App:
         export.configure_for_export(server)
         self.uploads = UploadFolder()
         self.gui = gui = Gui(server, settings, self.uploads.name_of)
-        self.streamer = SphereStreamer(server, "/pile", chunk_size)
+        self.streamer = SphereStreamer(server, "/pile", chunk_size, script=lambda source: run_javascript(server, source))
         self.pile = pile_view = PileView(
             self.streamer, fixed_streamer(server, chunk_size=chunk_size), lambda box, height: CellOutline(server, box, height), gui.show_legend,
             settings=settings, config=config)

@@ -11,9 +11,11 @@ streamer and queue every chunk, and the bytes of the arrays queued (viser sends 
 raw binary buffers, so they are the message's bulk). Client side (Debian's /usr/bin/chromium,
 software WebGL: SwiftShader): the time from opening the page until two small renders in a row
 agree (the scene is drawn), and the page's main-thread stalls meanwhile (the longest wait for a
-trivial ``page.evaluate``), then the time of one frame of the framed pile (three frames drawn
-and waited for, static/view.js's ``measure``): the figure the sphere budget of a browser without
-a GPU (`sdbd.app.run.SOFTWARE_SPHERE_BUDGET`) is chosen by, a frame under ~0.2 s.
+trivial ``page.evaluate``), then the time of one frame of the framed pile at the full pixel
+ratio (three frames drawn and waited for, static/view.js's ``measure``), and of each frame drawn
+as the camera turns in 12 steps, which static/view.js draws at a pixel ratio that keeps them
+near its budget (~0.2 s): the figures the sphere budget of a browser without a GPU
+(`sdbd.app.run.SOFTWARE_SPHERE_BUDGET`) and that frame budget are chosen by.
 """
 
 from __future__ import annotations
@@ -134,9 +136,26 @@ def main() -> None:
             client = next(iter(server.get_clients().values()))
             client.camera.position, client.camera.look_at = tuple(view.position), tuple(view.look_at)
             time.sleep(2.0)
-            frames = page.evaluate("window.__sdbdView.measure(3)")
-            print(f"client: one frame of the framed pile (800 x 600) takes {min(frames) / 1000:.2f} s "
+            frames = page.evaluate("window.__sdbdView.measure(3, 1)")
+            print(f"client: one frame of the framed pile (800 x 600, the full pixel ratio) takes {min(frames) / 1000:.2f} s "
                   f"(3 frames: {', '.join(f'{t / 1000:.2f}' for t in frames)} s)", flush=True)
+            moving = []  # (seconds, pixel ratio) of the frames drawn as the camera turns
+            for step in range(12):
+                drawn = page.evaluate("window.__sdbdView.drawn")
+                angle = 0.05 * (step + 1)
+                offset = np.asarray(view.position) - np.asarray(view.look_at)
+                turned = np.array([offset[0] * math.cos(angle) - offset[1] * math.sin(angle),
+                                   offset[0] * math.sin(angle) + offset[1] * math.cos(angle), offset[2]])
+                client.camera.position = tuple(np.asarray(view.look_at) + turned)
+                end = time.perf_counter() + 30
+                while page.evaluate("window.__sdbdView.drawn") == drawn and time.perf_counter() < end:
+                    time.sleep(0.02)
+                moving.append(page.evaluate("[window.__sdbdView.lastMs, window.__sdbdView.ratio]"))
+            settled = moving[4:]  # after the pixel ratio has adapted
+            print(f"client: frames drawn as the camera turns (12 steps): "
+                  f"{', '.join(f'{t / 1000:.2f} s at {r:.2f}' for t, r in moving)}; "
+                  f"median of the last 8: {np.median([t for t, _ in settled]) / 1000:.2f} s at pixel ratio "
+                  f"{np.median([r for _, r in settled]):.2f}", flush=True)
         else:
             print(f"client: not drawn within {args.timeout:.0f} s ({drawn.get('error', 'still loading')}); "
                   f"longest main-thread stall {max(stalls):.2f} s", flush=True)

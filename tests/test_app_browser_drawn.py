@@ -96,6 +96,82 @@ def test_spheres_beyond_the_budget_look_like_the_meshes(browser, tmp_path):
         page.close()
 
 
+def yellow_pixels(image: np.ndarray) -> int:
+    return int(((image[..., 0] > 180) & (image[..., 1] > 150) & (image[..., 2] < 90)).sum())
+
+
+def test_a_mesh_around_a_sphere_point_is_in_front_of_it(browser):
+    """300 spheres drawn as meshes, then as sphere points, a tenth of them inside a yellow mesh
+    sphere 4 % larger (the selection's highlight): the yellow covers about as much either way.
+    A sphere point's depth computed from the projection in the shader lost ~1e-5 near 1, more
+    than the 4 % gap, so the points hid most of the highlight (977 yellow pixels against 2173
+    over meshes; 2453 with the depth taken from the rasteriser's)."""
+    from sdbd.app.framing import frame_pile
+    from sdbd.app.scene import unit_sphere
+
+    rng = np.random.default_rng(2)
+    centres = np.column_stack([rng.uniform(0, 600, 300), rng.uniform(0, 600, 300), rng.uniform(30, 600, 300)])
+    marked = centres[::10]
+    view = frame_pile((600.0, 600.0), 630.0, aspect=1.0)
+    shown = {}
+    with bare_server() as server:
+        page, client = connect(browser, server, 600, 600)
+        vertices, faces = unit_sphere(2)
+        server.scene.add_batched_meshes_simple(
+            "/selected", vertices, faces,
+            batched_wxyzs=np.tile(np.array([1.0, 0.0, 0.0, 0.0], dtype=np.float32), (len(marked), 1)),
+            batched_positions=(marked * UNIT).astype(np.float32),
+            batched_scales=np.full(len(marked), 1.04 * 30.0 * UNIT, dtype=np.float32),
+            batched_colors=np.tile(np.array([255, 214, 0], dtype=np.uint8), (len(marked), 1)),
+            lod="off", cast_shadow=False, receive_shadow=False)
+        for budget in (None, 0):
+            streamer = SphereStreamer(server, "/pile", 64, sphere_budget=budget)
+            streamer.append(centres, np.full(300, 30.0), np.arange(300))
+            streamer.flush()
+            wait_until_drawn(client, view, size=(100, 100), timeout=300)
+            shown[budget] = yellow_pixels(render(client, view, 300, 300, timeout=300))
+            streamer.clear()
+        page.close()
+    assert shown[None] > 1000 and shown[0] > 0.85 * shown[None], shown
+
+
+def test_frames_for_a_change_keep_to_their_time_and_the_rest_is_drawn_whole(browser):
+    """With a frame budget no frame can meet (1 ms), a camera move is drawn at a lower pixel
+    ratio, down to 0.3 of the screen's, and once the page rests one frame is drawn at the full
+    ratio; the camera messages keep reporting the canvas's full size. A click on a panel over
+    the view draws nothing (it used to wake the view for 0.4 s of frames)."""
+    with bare_server() as server:
+        page, client = connect(browser, server)
+        streamer = SphereStreamer(server, "/pile", 64, sphere_budget=0)
+        grid = np.array([[90.0 * i, 90.0 * j, 30.0] for i in range(8) for j in range(8)])
+        streamer.append(grid, np.full(64, 30.0), np.zeros(64, dtype=np.int64))
+        streamer.flush()
+        width = page.evaluate("window.__sdbdView.canvas.width")
+        page.evaluate("window.__sdbdView.targetMs = 1")
+        for k in range(6):
+            client.camera.position = tuple(np.array([300.0 + 40 * k, -900.0, 900.0]) * UNIT)
+            client.camera.look_at = tuple(np.array([315.0, 315.0, 30.0]) * UNIT)
+            time.sleep(0.3)
+        wait_for(lambda: page.evaluate("window.__sdbdView.ratio") < 0.5, timeout=30)
+        assert page.evaluate("window.__sdbdView.canvas.width") < 0.5 * width
+        assert client.camera.image_width == width  # what the server sizes PNGs by
+        wait_for(lambda: page.evaluate("window.__sdbdView.refined") >= 1, timeout=30)
+        assert page.evaluate("window.__sdbdView.canvas.width") == width
+        time.sleep(2.0)
+        before = page.evaluate("window.__sdbdView.drawn")
+        page.evaluate("""(function () {  // a panel over the view, as viser's are
+            var panel = document.createElement("div");
+            panel.style.cssText = "position:fixed;left:0;top:0;width:80px;height:80px;z-index:9999;background:#fff";
+            document.body.appendChild(panel);
+        })()""")
+        for _ in range(12):  # over 3 s, so that viser's heartbeats (1 a second) fall in any wake
+            page.mouse.move(20, 20)
+            page.mouse.click(20, 20)
+            time.sleep(0.25)
+        assert page.evaluate("window.__sdbdView.drawn") == before
+        page.close()
+
+
 # ---- the app ---------------------------------------------------------------------------------
 
 CHART = """() => Object.values(window.__viserTestpoints.uplots || {}).map(e => {
