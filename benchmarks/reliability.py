@@ -10,6 +10,12 @@ Each figure comes from a fresh ``sdbd`` process: wall time, and its peak residen
   and of 200 000 identical spheres (the pair search's distance budget ends the count);
 - ``analyze --cell 1e6 1e6`` of two spheres (the height map and the cell list are capped);
 - ``deposit`` refusals that used to allocate or hang: count 1e7, n = 1e6, Δφ = 1e-9;
+- the refusals of issue 18's first class, each once built before its limit was checked: library
+  shapes of too many spheres (``oblate:aspect=1e3``, ``helix:turns=1e7``, through ``deposit``,
+  ``--species`` and ``shape``), mesh conversions of too many voxels (a box at resolution 1500, a
+  1 x 1 x 10^5 needle, the 60 x 60 x 3600 rod's 684-byte STL), sweeps of too many cases
+  (``seed = {first = 0, last = 999999}``, ``num = 100000000``), and reads of no regular file
+  (``table(/dev/zero)``, a FIFO as ``--custom``);
 - SIGTERM and SIGINT to ``deposit 0.01 1 3 1 20000 1 s --checkpoint ck.npz --every 20`` one
   second after its first checkpoint: seconds from the signal to the process's end, outputs written.
 """
@@ -18,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import gzip
+import os
 import shutil
 import signal
 import statistics
@@ -73,6 +80,13 @@ def main() -> None:
         (cwd / "two.txt").write_text("100 100 30 30\n400 400 30 30\n")
         (cwd / "same20k.gz").write_bytes(gzip.compress(b"100 100 30 30\n" * 20_000, 9))
         (cwd / "same200k.gz").write_bytes(gzip.compress(b"100 100 30 30\n" * 200_000, 9))
+        import trimesh
+
+        for name, extents in (("box", (1, 1, 1)), ("needle", (1, 1, 1e5)), ("rod", (60, 60, 3600))):
+            trimesh.creation.box(extents).export(cwd / f"{name}.stl")
+        (cwd / "seeds.toml").write_text('[grid]\nshape = "sphere"\ncount = 2\nseed = {first = 0, last = 999999}\n')
+        (cwd / "num.toml").write_text('[grid]\nshape = "sphere"\ncount = 2\ndphi = {first = 0.01, last = 0.1, num = 100000000}\n')
+        os.mkfifo(cwd / "fifo")
         cases = {
             "baseline: analyze one sphere": ["analyze", "one.txt", "--json"],
             f"analyze 20 000 identical ({(cwd / 'same20k.gz').stat().st_size} B gzip)": ["analyze", "same20k.gz", "--json"],
@@ -81,6 +95,20 @@ def main() -> None:
             "deposit count 1e7 (refused)": ["deposit", "0.01", "1", "3", "1", "10000000", "1", "t"],
             "deposit n = 1e6 (refused)": ["deposit", "0.01", "1", "1000000", "1", "5", "1", "t"],
             "deposit dphi 1e-9 (refused)": ["deposit", "1e-9", "1", "3", "2", "50", "1", "c"],
+            "deposit oblate:aspect=1e3 (refused)": ["deposit", "0.01", "1", "3", "oblate:aspect=1e3", "5", "1", "t"],
+            "deposit helix:turns=1e7 (refused)": ["deposit", "0.01", "1", "3", "helix:turns=1e7", "5", "1", "t"],
+            "deposit --species helix:turns=1e7 (refused)": ["deposit", "0.01", "1", "3", "1", "5", "1", "t", "--species",
+                                                            "helix:turns=1e7", "1"],
+            "shape helix:turns=1e7 (refused)": ["shape", "helix:turns=1e7", "--out", "c.txt"],
+            "deposit --mesh box --resolution 1500 (refused)": ["deposit", "0.01", "1", "3", "1", "5", "1", "t", "--mesh",
+                                                               "box.stl", "--resolution", "1500"],
+            "shape needle 1 x 1 x 1e5 (refused)": ["shape", "needle.stl", "--out", "c.txt"],
+            f"shape rod 60 x 60 x 3600 ({(cwd / 'rod.stl').stat().st_size} B STL, refused)": ["shape", "rod.stl", "--out", "c.txt"],
+            "sweep seed 0..999999 (refused)": ["sweep", "seeds.toml", "--out", "o"],
+            "sweep dphi num 1e8 (refused)": ["sweep", "num.toml", "--out", "o"],
+            "deposit table(/dev/zero) (refused)": ["deposit", "0.01", "1", "3", "1", "5", "1", "t", "--size-distribution",
+                                                    "table(/dev/zero)"],
+            "deposit --custom FIFO (refused)": ["deposit", "0.01", "1", "3", "1", "5", "1", "t", "--custom", "fifo"],
         }
         measured(cases["baseline: analyze one sphere"], cwd)  # warm the numba cache
         for name, args in cases.items():

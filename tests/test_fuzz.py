@@ -777,8 +777,12 @@ def stop_case(rng: random.Random, folder: Path, index: int) -> str:
     with pytest.MonkeyPatch.context() as patch:
         patch.setattr(sdbd.deposition.Deposition, "run", run)
         patch.setattr(sdbd.pile.Pile, "overlaps", overlaps)
-        for module, name in (("sdbd.packing_files", "position_lines"), ("sdbd.packing_files", "_position_lines"),
-                             ("sdbd.cli.streaming", "position_lines")):
+        sites = (("sdbd.packing_files", "position_lines"), ("sdbd.packing_files", "_position_lines"),
+                 ("sdbd.cli.streaming", "position_lines"))
+        for module, _ in sites:  # every module imported before any is patched: one imported later
+            with contextlib.suppress(ImportError):  # would take the wrapped function and count twice
+                __import__(module, fromlist=["x"])
+        for module, name in sites:
             try:
                 owner = __import__(module, fromlist=["x"])
             except ImportError:
