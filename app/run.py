@@ -31,10 +31,10 @@ log = logging.getLogger("sdbd.app")
 #: WebGL renderers without a GPU.
 SOFTWARE_RENDERER = re.compile(r"swiftshader|llvmpipe|softpipe|software", re.IGNORECASE)
 #: Spheres drawn as meshes at most once a browser without a GPU is connected: none; sphere
-#: points look the same (static/view.js). Measured with benchmarks/app_scale.py (SwiftShader, 800 x 600, 10^5
-#: spheres): a mesh costs ~66 us of a frame whatever the resolution (its triangles), a sphere
-#: point ~7.5 us at full resolution and less at a lower pixel ratio, which static/view.js
-#: lowers to keep a frame near 0.2 s.
+#: points look the same (static/view.js). Measured with benchmarks/app_scale.py (SwiftShader,
+#: 800 x 600, 10^5 spheres): a mesh costs ~66 us of a frame whatever the resolution (its
+#: triangles), a sphere point ~7.5 us at full resolution and less at a lower pixel ratio, which
+#: static/view.js lowers to keep a frame near 0.2 s.
 SOFTWARE_SPHERE_BUDGET = 0
 #: At most this many status refreshes a second (unless forced).
 STATUS_RATE = 4.0

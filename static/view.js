@@ -267,50 +267,57 @@
     var screen = function () { return window.devicePixelRatio || 1; };
     var interactive = screen();  // the pixel ratio of frames drawn for a change
 
-    function drawAt(ratio, camera, timed) {
-      if (Math.abs(gl.getPixelRatio() - ratio) > 1e-6) {
-        gl.setPixelRatio(ratio);
-        prepareSpheres(mutable, camera, gl);
-      }
+    function setRatio(ratio, camera) {  // true if it changed (the sizes of the sphere points follow)
+      if (Math.abs(gl.getPixelRatio() - ratio) <= 1e-6) return false;
+      gl.setPixelRatio(ratio);
+      prepareSpheres(mutable, camera, gl);
+      return true;
+    }
+    function clampRatio(ratio, full) {
+      return Math.min(Math.max(ratio, MIN_RATIO * full), full);
+    }
+
+    function drawAt(ratio, camera, timed) {  // true if the pixel ratio changed
+      var changed = setRatio(ratio, camera);
       var t0 = performance.now();
       render(mutable.scene, camera);
       if (timed) context.readPixels(0, 0, 1, 1, context.RGBA, context.UNSIGNED_BYTE, pixel);  // waits for the frame
       stats.lastMs = performance.now() - t0;
       stats.ratio = ratio;
       stats.drawn += 1;
+      return changed;
     }
 
     gl.render = function (target, camera) {
       prepareSpheres(mutable, camera, gl);
       var full = screen();
       if (target !== mutable.scene || camera !== mutable.camera || gl.getRenderTarget() !== null) {
-        if (gl.getRenderTarget() === null && gl.getPixelRatio() < full) {
-          // a capture (get_render) drawn on the page's canvas at its own size: at full resolution
-          gl.setPixelRatio(full);
-          prepareSpheres(mutable, camera, gl);
-        }
+        // a capture (get_render) drawn on the page's canvas at its own size: at full resolution
+        if (gl.getRenderTarget() === null && gl.getPixelRatio() < full) setRatio(full, camera);
         return render(target, camera);
       }
       var now = performance.now();
-      if (signature(target, camera, gl) !== last || now <= stats.awakeUntil) {
+      var key = signature(target, camera, gl);
+      var resized;  // the drawing buffer's size is in the signature
+      if (key !== last || now <= stats.awakeUntil) {
         changedAt = now;
-        interactive = Math.min(Math.max(interactive, MIN_RATIO * full), full);
+        interactive = clampRatio(interactive, full);
         // waited for when it may be slow (with a GPU, one in 30 checks that it stays fast)
         var timed = interactive < full || stats.lastMs > stats.targetMs / 8 || stats.drawn % 30 === 0;
-        drawAt(interactive, camera, timed);
+        resized = drawAt(interactive, camera, timed);
         if (timed && (stats.lastMs > stats.targetMs || interactive < full)) {
           // time ~ pixels ~ ratio^2: aim a little under the budget, move by at most 2x a frame
           var step = Math.sqrt((0.8 * stats.targetMs) / Math.max(stats.lastMs, 1));
-          interactive = Math.min(Math.max(interactive * Math.min(Math.max(step, 0.5), 2), MIN_RATIO * full), full);
+          interactive = clampRatio(interactive * Math.min(Math.max(step, 0.5), 2), full);
         }
       } else if (gl.getPixelRatio() < full && now - Math.max(changedAt, stats.inputAt) >= REST_MS) {
-        drawAt(full, camera, false);  // at rest: the whole resolution, once
+        resized = drawAt(full, camera, false);  // at rest: the whole resolution, once
         stats.refined += 1;
       } else {
         stats.skipped += 1;
         return;
       }
-      last = signature(target, camera, gl);
+      last = resized ? signature(target, camera, gl) : key;
     };
     stats.measure = function (n, ratio) {  // ratio: the screen's times this (default: as it is)
       var times = [];

@@ -96,16 +96,12 @@ def test_spheres_beyond_the_budget_look_like_the_meshes(browser, tmp_path):
         page.close()
 
 
-def yellow_pixels(image: np.ndarray) -> int:
-    return int(((image[..., 0] > 180) & (image[..., 1] > 150) & (image[..., 2] < 90)).sum())
-
-
 def test_a_mesh_around_a_sphere_point_is_in_front_of_it(browser):
-    """300 spheres drawn as meshes, then as sphere points, a tenth of them inside a yellow mesh
-    sphere 4 % larger (the selection's highlight): the yellow covers about as much either way.
-    A sphere point's depth computed from the projection in the shader lost ~1e-5 near 1, more
-    than the 4 % gap, so the points hid most of the highlight (977 yellow pixels against 2173
-    over meshes; 2453 with the depth taken from the rasteriser's)."""
+    """300 blue spheres drawn as meshes, then as sphere points, a tenth of them inside a yellow
+    mesh sphere 4 % larger (the selection's highlight): the yellow covers about as much either
+    way. A sphere point's depth computed from the projection in the shader lost ~1e-5 near 1,
+    more than the 4 % gap, so the points hid the highlight (27 yellow pixels against 3706 over
+    meshes; 3747 with the depth taken from the rasteriser's)."""
     from sdbd.app.framing import frame_pile
     from sdbd.app.scene import unit_sphere
 
@@ -127,9 +123,10 @@ def test_a_mesh_around_a_sphere_point_is_in_front_of_it(browser):
         for budget in (None, 0):
             streamer = SphereStreamer(server, "/pile", 64, sphere_budget=budget)
             streamer.append(centres, np.full(300, 30.0), np.arange(300))
+            streamer.set_colours(np.tile(np.array([[90, 120, 200]], dtype=np.uint8), (300, 1)))  # no yellow of its own
             streamer.flush()
             wait_until_drawn(client, view, size=(100, 100), timeout=300)
-            shown[budget] = yellow_pixels(render(client, view, 300, 300, timeout=300))
+            shown[budget] = yellow(render(client, view, 300, 300, timeout=300))
             streamer.clear()
         page.close()
     assert shown[None] > 1000 and shown[0] > 0.85 * shown[None], shown

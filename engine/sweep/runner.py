@@ -17,7 +17,7 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Collection, Iterator
 from pathlib import Path
 
 import dask
@@ -117,7 +117,7 @@ def check_dashboard(address: str | None) -> None:
 
 
 def run_sweep(
-    spec: str | os.PathLike | dict | Iterable[Case],
+    spec: str | os.PathLike | dict | Collection[Case],
     out: str | os.PathLike,
     *,
     workers: int | None = None,
